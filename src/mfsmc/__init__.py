@@ -1,0 +1,61 @@
+"""mfsmc: the model-free sliding mode controller, its plants and a fast sampled simulator.
+
+The controller needs no model of the plant, only its order n and
+measurements of x, ẋ, …, x^(n): it reads the unknown dynamics off the last
+sample (time-delay estimation) and adds a switching term, or a boundary layer
+against chattering.
+
+Examples
+--------
+>>> import mfsmc
+>>> ctrl = mfsmc.ModelFreeSMC(order=1, lam=20.0, eta=0.1, reaching_gain=20.0)
+>>> r = mfsmc.simulate(mfsmc.first_order_linear(), ctrl, mfsmc.Sine(), t_final=2.0, ts=1e-4)
+>>> r.metrics["max_abs_error"][0] < 1e-5
+True
+"""
+
+__version__ = "0.1.0"
+
+from mfsmc._jit import PerformanceWarning
+from mfsmc.controllers import BoundaryLayer, ConstantInput, LawTerms, ModelFreeSMC, Saturation, Sign, SlotineSMC, slotine_li_example
+from mfsmc.plants import (
+    BUILTIN_PLANTS,
+    Plant,
+    builtin_plant,
+    first_order_linear,
+    first_order_nonlinear,
+    mck_linear,
+    mck_nonlinear,
+    slotine,
+)
+from mfsmc.references import FunctionReference, Polynomial, Reference, Sine, SmoothStep
+from mfsmc.simulation import METRIC_KEYS, SimulationResult, simulate
+
+__all__ = [
+    "BUILTIN_PLANTS",
+    "METRIC_KEYS",
+    "BoundaryLayer",
+    "ConstantInput",
+    "FunctionReference",
+    "LawTerms",
+    "ModelFreeSMC",
+    "PerformanceWarning",
+    "Plant",
+    "Polynomial",
+    "Reference",
+    "Saturation",
+    "Sign",
+    "SimulationResult",
+    "SlotineSMC",
+    "Sine",
+    "SmoothStep",
+    "__version__",
+    "builtin_plant",
+    "first_order_linear",
+    "first_order_nonlinear",
+    "mck_linear",
+    "mck_nonlinear",
+    "simulate",
+    "slotine",
+    "slotine_li_example",
+]

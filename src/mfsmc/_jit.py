@@ -1,0 +1,183 @@
+"""Helpers around Numba: pure-Python twins and stable fingerprints of functions."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import types
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numba import types as nbtypes
+from numba.core import cgutils
+from numba.core.registry import CPUDispatcher
+from numba.extending import intrinsic
+
+
+class PerformanceWarning(UserWarning):
+    """A computation runs far slower than it could (for example, in pure Python)."""
+
+
+def python_function(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """The plain Python function behind a Numba dispatcher (or ``fn`` itself)."""
+    return fn.py_func if isinstance(fn, CPUDispatcher) else fn
+
+
+def pure_python(fn: Callable[..., Any], _memo: dict[int, Any] | None = None) -> Callable[..., Any]:
+    """A copy of ``fn`` that runs in plain Python all the way down.
+
+    Numba dispatchers that ``fn`` reaches through its globals or closure are
+    replaced, recursively, by their pure-Python functions, so the copy calls no
+    compiled code. The copy is the reference twin of a compiled function: the
+    tests check that both agree.
+
+    Parameters
+    ----------
+    fn : callable
+        A Python function or a Numba dispatcher.
+
+    Returns
+    -------
+    callable
+        A plain Python function computing the same thing.
+    """
+    memo = {} if _memo is None else _memo
+    func = python_function(fn)
+    if not isinstance(func, types.FunctionType):
+        return func
+    if id(func) in memo:
+        return memo[id(func)]
+    names = _referenced_names(func.__code__)
+    new_globals = dict(func.__globals__)
+    twin = types.FunctionType(func.__code__, new_globals, func.__name__, func.__defaults__, func.__closure__)
+    memo[id(func)] = twin
+    for name in names:
+        value = func.__globals__.get(name)
+        if isinstance(value, CPUDispatcher):
+            new_globals[name] = pure_python(value, memo)
+        elif id(value) in PYTHON_TWINS:
+            new_globals[name] = PYTHON_TWINS[id(value)]
+    if func.__closure__:
+        cells = []
+        for cell in func.__closure__:
+            value = cell.cell_contents
+            cells.append(types.CellType(pure_python(value, memo) if isinstance(value, CPUDispatcher) else value))
+        twin = types.FunctionType(func.__code__, new_globals, func.__name__, func.__defaults__, tuple(cells))
+        memo[id(func)] = twin
+    return twin
+
+
+def _referenced_names(code: types.CodeType) -> set[str]:
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            names |= _referenced_names(const)
+    return names
+
+
+def fingerprint(*objects: object) -> str:
+    """A hash of functions and values that is stable across processes.
+
+    Functions are hashed by their byte code, constants, and the values they
+    reach through closures and globals (recursively), so editing a function,
+    or a constant it uses, changes its fingerprint.
+
+    Examples
+    --------
+    >>> def f(t, x):
+    ...     return -x[0]
+    >>> def g(t, x):
+    ...     return -2.0 * x[0]
+    >>> fingerprint(f) == fingerprint(f), fingerprint(f) == fingerprint(g)
+    (True, False)
+    """
+    digest = hashlib.sha256()
+    seen: set[int] = set()
+    for obj in objects:
+        _feed(digest, obj, seen)
+    return digest.hexdigest()[:20]
+
+
+def _feed(digest: Any, obj: object, seen: set[int]) -> None:
+    obj = python_function(obj) if isinstance(obj, CPUDispatcher) else obj
+    if isinstance(obj, types.FunctionType):
+        if id(obj) in seen:
+            digest.update(b"<recursion>")
+            return
+        seen.add(id(obj))
+        digest.update(obj.__qualname__.encode())
+        _feed_code(digest, obj.__code__)
+        for cell in obj.__closure__ or ():
+            _feed(digest, cell.cell_contents, seen)
+        for name in sorted(_referenced_names(obj.__code__)):
+            if name in obj.__globals__:
+                digest.update(name.encode())
+                _feed(digest, obj.__globals__[name], seen)
+    elif isinstance(obj, types.ModuleType):
+        digest.update(b"module:" + obj.__name__.encode())
+    elif isinstance(obj, np.ndarray):
+        digest.update(str(obj.dtype).encode() + str(obj.shape).encode() + obj.tobytes())
+    elif isinstance(obj, float) and math.isnan(obj):
+        digest.update(b"nan")
+    elif isinstance(obj, bool | int | float | complex | str | bytes | type(None)):
+        digest.update(type(obj).__name__.encode() + repr(obj).encode())
+    elif isinstance(obj, tuple | list):
+        digest.update(b"(")
+        for item in obj:
+            _feed(digest, item, seen)
+        digest.update(b")")
+    elif isinstance(obj, types.BuiltinFunctionType | type):
+        digest.update(f"{getattr(obj, '__module__', '')}.{obj.__qualname__}".encode())
+    else:
+        # Unknown objects hash by identity: correct, but not reused across processes.
+        digest.update(f"{type(obj).__qualname__}@{id(obj)}".encode())
+
+
+def _feed_code(digest: Any, code: types.CodeType) -> None:
+    digest.update(code.co_code)
+    digest.update(repr(code.co_names).encode() + repr(code.co_varnames).encode())
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            _feed_code(digest, const)
+        else:
+            digest.update(repr(const).encode())
+
+
+@intrinsic
+def stack_empty(typingctx: Any, size: Any, extra: Any) -> Any:
+    """An uninitialised float64 array of ``size + extra`` items on the stack.
+
+    Both arguments must be compile-time integer constants. Unlike
+    ``np.empty``, the array lives in the caller's frame, so LLVM keeps its
+    items in registers: the closed loop's state vectors cost no memory
+    traffic. The array must not outlive the function that made it.
+    """
+    if not isinstance(size, nbtypes.IntegerLiteral) or not isinstance(extra, nbtypes.IntegerLiteral):
+        return None
+    count = size.literal_value + extra.literal_value
+    array_type = nbtypes.Array(nbtypes.float64, 1, "C")
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        data = cgutils.alloca_once(builder, context.get_value_type(nbtypes.float64), size=count)
+        array = context.make_array(array_type)(context, builder)
+        itemsize = context.get_constant(nbtypes.intp, 8)
+        context.populate_array(
+            array,
+            data=data,
+            shape=cgutils.pack_array(builder, [context.get_constant(nbtypes.intp, count)]),
+            strides=cgutils.pack_array(builder, [itemsize]),
+            itemsize=itemsize,
+            meminfo=None,
+        )
+        return array._getvalue()
+
+    return array_type(size, extra), codegen
+
+
+def _stack_empty_python(size: int, extra: int) -> np.ndarray:
+    return np.empty(size + extra)
+
+
+# Pure-Python stand-ins for compiled intrinsics, used by pure_python().
+PYTHON_TWINS: dict[int, Callable[..., Any]] = {id(stack_empty): _stack_empty_python}

@@ -1,0 +1,83 @@
+"""Argument checks shared by the public entry points.
+
+Every check raises ``ValueError`` (or ``TypeError`` for a wrong kind of
+value) with a message that names the parameter, the value given and what is
+allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def check_real(name: str, value: object) -> float:
+    """Return ``value`` as a finite float, or raise naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return value
+
+
+def check_positive(name: str, value: object) -> float:
+    """Return ``value`` as a float > 0, or raise naming ``name``."""
+    value = check_real(name, value)
+    if value <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+    return value
+
+
+def check_nonnegative(name: str, value: object) -> float:
+    """Return ``value`` as a float ≥ 0, or raise naming ``name``."""
+    value = check_real(name, value)
+    if value < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value}")
+    return value
+
+
+def check_order(value: object, name: str = "order") -> int:
+    """Return a plant order as an int ≥ 1, or raise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer >= 1, got {value!r}")
+    if value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value}")
+    return int(value)
+
+
+def check_count(name: str, value: object) -> int:
+    """Return a count as an int ≥ 1, or raise."""
+    return check_order(value, name)
+
+
+def check_vector(name: str, value: object, length: int) -> np.ndarray:
+    """Return a finite float64 vector of the given length, or raise."""
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):
+        raise TypeError(f"{name} must be a sequence of {length} numbers, got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a sequence of {length} numbers, got {value!r}") from None
+    if arr.ndim != 1 or arr.shape[0] != length:
+        raise ValueError(f"{name} must have length {length}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return np.ascontiguousarray(arr)
+
+
+def check_limits(name: str, value: object) -> tuple[float, float]:
+    """Return ``(lo, hi)`` with lo < hi (either may be ±inf), or raise."""
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray) or len(value) != 2:
+        raise TypeError(f"{name} must be a pair (lo, hi), got {value!r}")
+    lo, hi = value
+    for part in (lo, hi):
+        if isinstance(part, bool) or not isinstance(part, numbers.Real) or math.isnan(part):
+            raise TypeError(f"{name} must be a pair of numbers (lo, hi), got {value!r}")
+    lo, hi = float(lo), float(hi)
+    if not lo < hi:
+        raise ValueError(f"{name} must have lo < hi, got ({lo}, {hi})")
+    return lo, hi

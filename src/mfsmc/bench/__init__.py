@@ -1,0 +1,149 @@
+"""The speed benchmark: the mf-lin2-sign case, compiled, in pure Python and in C.
+
+Run it with ``mfsmc bench`` or ``python -m mfsmc.bench``. Figures are the best
+of several runs; the one-off cost of the first call (compiling, or loading
+the compiled loop from the disk cache) is reported apart.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.plants.plant import Plant
+from mfsmc.references.reference import Sine
+from mfsmc.simulation.simulate import simulate
+
+STEPS = 300_000
+TS = 1e-4
+
+
+def mck_drift(t: float, x: np.ndarray) -> float:
+    """2ẍ + 0.8ẋ + 2x = u written as a user would: f = −(0.8ẋ + 2x)/2."""
+    return -(0.8 * x[1] + 2.0 * x[0]) / 2.0
+
+
+@dataclass
+class BenchReport:
+    """What one benchmark run measured (times in ms, per-step figures in ns)."""
+
+    steps: int
+    repeats: int
+    first_call_ms: float
+    compiled_ms: float
+    compiled_ns_per_step: float
+    python_steps: int
+    python_ns_per_step: float
+    c_fresh_ns_per_step: float | None
+    c_reuse_ns_per_step: float | None
+    c_compiler: str | None
+    x_final_python: float
+    x_final_c: float | None
+
+    @property
+    def speedup_over_python(self) -> float:
+        return self.python_ns_per_step / self.compiled_ns_per_step
+
+    def as_dict(self) -> dict[str, object]:
+        d = asdict(self)
+        d["speedup_over_python"] = self.speedup_over_python
+        for name in ("fresh", "reuse"):
+            c = getattr(self, f"c_{name}_ns_per_step")
+            d[f"ratio_to_c_{name}"] = None if c is None else self.compiled_ns_per_step / c
+        return d
+
+
+def _case(t_final: float) -> tuple[Plant, ModelFreeSMC, Sine, float]:
+    return Plant(2, mck_drift, gain=0.5, name="mck (user function)"), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine(), t_final
+
+
+def _best(fn: object, repeats: int) -> float:
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()  # type: ignore[operator]
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def run_c(repeats: int, compiler: str | None = None) -> tuple[float, float, float, str] | None:
+    """Build the C yardstick with ``-O2`` and run it; None when no compiler is found."""
+    cc = compiler or shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    source = resources.files("mfsmc.bench").joinpath("mf_lin2_sign.c")
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "mf_lin2_sign"
+        with resources.as_file(source) as src:
+            subprocess.run([cc, "-O2", "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
+        fresh, x_final = subprocess.run([str(exe), str(repeats), "fresh"], check=True, capture_output=True, text=True).stdout.split()
+        reuse, _ = subprocess.run([str(exe), str(repeats), "reuse"], check=True, capture_output=True, text=True).stdout.split()
+    return float(fresh), float(reuse), float(x_final), cc
+
+
+def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, compiler: str | None = None) -> BenchReport:
+    """Time the mf-lin2-sign case (300,000 steps, every signal recorded).
+
+    Parameters
+    ----------
+    repeats : int
+        Runs per figure; the best is kept.
+    python_steps : int
+        Steps of the pure-Python run (it is slow; the figure is per step).
+    c : bool
+        Also build and time the C loop (needs a C compiler).
+    compiler : str, optional
+        The C compiler (default gcc, else cc).
+    """
+    plant, ctrl, ref, t_final = _case(STEPS * TS)
+    start = time.perf_counter()
+    result = simulate(plant, ctrl, ref, t_final, TS)
+    first = time.perf_counter() - start
+    compiled = _best(lambda: simulate(plant, ctrl, ref, t_final, TS), repeats)
+    py = _best(lambda: simulate(plant, ctrl, ref, python_steps * TS, TS, settle=0.0, compiled=False), max(1, repeats // 3))
+    c_figures = run_c(repeats, compiler) if c else None
+    return BenchReport(
+        steps=STEPS,
+        repeats=repeats,
+        first_call_ms=first * 1e3,
+        compiled_ms=compiled * 1e3,
+        compiled_ns_per_step=compiled / STEPS * 1e9,
+        python_steps=python_steps,
+        python_ns_per_step=py / python_steps * 1e9,
+        c_fresh_ns_per_step=None if c_figures is None else c_figures[0],
+        c_reuse_ns_per_step=None if c_figures is None else c_figures[1],
+        c_compiler=None if c_figures is None else c_figures[3],
+        x_final_python=float(result.x[-1, 0]),
+        x_final_c=None if c_figures is None else c_figures[2],
+    )
+
+
+def format_report(r: BenchReport) -> str:
+    """The benchmark as a small table."""
+    lines = [
+        f"mf-lin2-sign, {r.steps:,} steps, every signal recorded; best of {r.repeats}",
+        f"  first call (compile or load from cache): {r.first_call_ms:9.1f} ms",
+        f"  mfsmc.simulate, compiled               : {r.compiled_ms:9.2f} ms  {r.compiled_ns_per_step:8.1f} ns/step",
+        f"  same loop in pure Python ({r.python_steps:,} steps)  : {r.python_ns_per_step:18.0f} ns/step"
+        f"  ({r.speedup_over_python:,.0f}x slower)",
+    ]
+    if r.c_fresh_ns_per_step is not None and r.c_reuse_ns_per_step is not None:
+        lines += [
+            f"  C loop, gcc -O2, new output arrays     : {r.c_fresh_ns_per_step * r.steps / 1e6:9.2f} ms  "
+            f"{r.c_fresh_ns_per_step:8.1f} ns/step  (simulate / C = {r.compiled_ns_per_step / r.c_fresh_ns_per_step:.2f})",
+            f"  C loop, gcc -O2, reused output arrays  : {r.c_reuse_ns_per_step * r.steps / 1e6:9.2f} ms  "
+            f"{r.c_reuse_ns_per_step:8.1f} ns/step  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f})",
+            f"  x(t_final): mfsmc {r.x_final_python:.6e}, C {r.x_final_c:.6e}",
+        ]
+    else:
+        lines.append("  C loop: no C compiler found")
+    return "\n".join(lines)

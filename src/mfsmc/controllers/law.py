@@ -1,0 +1,213 @@
+"""The model-free sliding mode control law, compiled once (thesis ch. 3).
+
+This module holds the *only* implementation of the law. The real-time
+controller :class:`mfsmc.ModelFreeSMC` calls :func:`model_free_step` sample by
+sample, and the simulation kernel inlines the very same function, so the two
+cannot disagree.
+
+A step reads two flat ``float64`` arrays: the parameters ``p`` (layout
+``P_*``) and the controller memory ``state`` (layout ``S_*``), which the step
+updates in place. Keeping both as plain arrays lets one compiled function
+serve every order n, every switching function and every parameter value
+without recompiling.
+
+Notation follows the thesis: ``lam`` is λ, ``eta`` η, ``K`` the switching
+gain, ``phi`` the boundary-layer width φ, ``s`` the sliding variable and
+``sdot`` its derivative.
+"""
+
+from __future__ import annotations
+
+import math
+from math import comb
+
+import numba
+import numpy as np
+
+# Switching function codes (see mfsmc.controllers.switching).
+SIGN = 0
+SAT = 1
+BOUNDARY_LAYER = 2
+
+# Parameter layout of the model-free law.
+P_ORDER = 0
+P_LAM = 1
+P_ETA = 2
+P_K = 3
+P_KS = 4  # reaching gain k_s
+P_INV_BBAR = 5  # 1/b̄, the inverse of the input-gain estimate
+P_MODE = 6
+P_PHI = 7  # fixed layer width (sat) or initial width (boundary layer)
+P_ULO = 8
+P_UHI = 9
+P_COEF = 10  # n coefficients C(n-1, i)·λ^i, i = 0 … n-1
+
+# Parameter layout of the constant input (open loop).
+P_U_CONST = 0
+
+# Memory layout shared by every law in the package.
+S_UPREV = 0  # u_{k-1}: the input actually applied at the last sample
+S_PHI_NEXT = 1  # φ to use at the next sample
+S_S = 2  # s at the last sample
+S_SDOT = 3  # ṡ from the measurements at the last sample
+S_PHI = 4  # φ used at the last sample
+S_PHIDOT = 5  # φ̇ at the last sample
+S_W = 6  # switching term w at the last sample
+S_UCMD = 7  # commanded u before the actuator limits
+STATE_SIZE = 8
+
+
+def surface_coefficients(order: int, lam: float) -> np.ndarray:
+    """Coefficients of the sliding surface s = (d/dt + λ)^(n-1) x̃ (eq. 41).
+
+    Parameters
+    ----------
+    order : int
+        Plant order n ≥ 1.
+    lam : float
+        Surface slope λ > 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``c[i] = C(n-1, i)·λ^i`` for i = 0 … n-1, so that
+        ``s = Σ c[i]·x̃^(n-1-i)`` and ``ṡ = Σ c[i]·x̃^(n-i)``.
+
+    Examples
+    --------
+    >>> surface_coefficients(3, 2.0).tolist()
+    [1.0, 4.0, 4.0]
+    """
+    return np.array([comb(order - 1, i) * lam**i for i in range(order)], dtype=np.float64)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def sgn(y: float) -> float:
+    """Signum with sgn(0) = 0."""
+    if y > 0.0:
+        return 1.0
+    if y < 0.0:
+        return -1.0
+    return 0.0
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def sat(y: float) -> float:
+    """Saturation: y for |y| ≤ 1, sgn(y) otherwise (eq. 52)."""
+    if y > 1.0:
+        return 1.0
+    if y < -1.0:
+        return -1.0
+    return y
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def surface(p: np.ndarray, meas: np.ndarray, ref: np.ndarray, n: int) -> tuple[float, float]:
+    """s and ṡ from the measured and desired derivatives (eq. 41).
+
+    ``s = Σ_{i=0}^{n-1} C(n-1,i) λ^i x̃^(n-1-i)`` and
+    ``ṡ = Σ_{i=0}^{n-1} C(n-1,i) λ^i x̃^(n-i)``, with ``x̃^(j) = meas[j] − ref[j]``
+    and the coefficients C(n-1,i) λ^i read from ``p[P_COEF + i]``.
+    """
+    s = 0.0
+    sdot = 0.0
+    for i in range(n):
+        c = p[P_COEF + i]
+        s += c * (meas[n - 1 - i] - ref[n - 1 - i])
+        sdot += c * (meas[n - i] - ref[n - i])
+    return s, sdot
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def switching_term(
+    mode: float, s: float, K: float, lam: float, drive: float, phi: float, dt: float
+) -> tuple[float, float, float]:
+    """The switching term w(s), its layer rate φ̇ and the next width φ.
+
+    sign:            w = K·sgn(s)                                  (eq. 47)
+    sat:             w = K·sat(s/φ), φ fixed
+    boundary layer:  w = (K − φ̇)·sat(s/φ), φ̇ = −λφ + drive         (eq. 54–56)
+                     φ advanced over one sample by the exact solution
+                     of φ̇ = −λφ + drive, drive held over the period dt.
+
+    The model-free law drives the layer with η (eq. 55); the model-based law
+    of Slotine & Li with its switching gain at the desired state (eq. 38).
+    """
+    if mode == SIGN:
+        return K * sgn(s), 0.0, phi
+    if mode == SAT:
+        return K * sat(s / phi), 0.0, phi
+    phidot = -lam * phi + drive  # eq. 55
+    w = (K - phidot) * sat(s / phi)  # eq. 54
+    phi_inf = drive / lam
+    phi_next = phi_inf + (phi - phi_inf) * math.exp(-lam * dt)
+    return w, phidot, phi_next
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def apply_limits(u: float, lo: float, hi: float) -> float:
+    """Clip u to the actuator range [lo, hi] (±inf when unlimited)."""
+    if u < lo:
+        return lo
+    if u > hi:
+        return hi
+    return u
+
+
+@numba.njit(cache=True, error_model="numpy")
+def model_free_step(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float
+) -> float:
+    """One sample of the model-free law; returns the applied input u_k.
+
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Parameters, layout ``P_*`` (built by :class:`mfsmc.ModelFreeSMC`).
+    state : numpy.ndarray
+        Controller memory, layout ``S_*``; updated in place.
+    meas : numpy.ndarray
+        Measured ``x, ẋ, …, x^(n)`` at t_k (length n+1).
+    ref : numpy.ndarray
+        Desired ``x_d, …, x_d^(n)`` at t_k (length n+1).
+    t : float
+        Sample time (unused by this law; kept so every law has one signature).
+    dt : float
+        Sample period, used only to advance the boundary layer.
+
+    Notes
+    -----
+    With x^(n)_meas = f + b·u_{k-1}, time-delay estimation reads the unknown
+    dynamics off the last sample, f̂_k = x^(n)_meas − b̄·u_{k-1} (eq. 40), and
+    the law is (eq. 43, 47, 50)
+
+    .. math:: u_k = u_{k-1} - \\frac{1}{\\bar b}\\,[\\dot s + k_s s + w(s)]
+
+    The u_{k-1} used is the input actually applied, after the actuator limits.
+    """
+    n = int(p[P_ORDER])
+    s, sdot = surface(p, meas, ref, n)  # eq. 41
+    phi = state[S_PHI_NEXT]
+    w, phidot, phi_next = switching_term(p[P_MODE], s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
+    u_cmd = state[S_UPREV] - (sdot + p[P_KS] * s + w) * p[P_INV_BBAR]  # eq. 43
+    u = apply_limits(u_cmd, p[P_ULO], p[P_UHI])
+    state[S_UPREV] = u
+    state[S_PHI_NEXT] = phi_next
+    state[S_S] = s
+    state[S_SDOT] = sdot
+    state[S_PHI] = phi
+    state[S_PHIDOT] = phidot
+    state[S_W] = w
+    state[S_UCMD] = u_cmd
+    return u
+
+
+@numba.njit(cache=True, error_model="numpy")
+def constant_step(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float
+) -> float:
+    """An open-loop "law" that holds u = p[P_U_CONST]: the plant's free response under a fixed input."""
+    u = p[P_U_CONST]
+    state[S_UPREV] = u
+    state[S_UCMD] = u
+    return u

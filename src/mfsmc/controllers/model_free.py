@@ -1,0 +1,126 @@
+"""The model-free sliding mode controller (thesis ch. 3, eq. 40–56)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from mfsmc._validation import check_limits, check_order, check_positive, check_real
+from mfsmc.controllers import law
+from mfsmc.controllers.base import SampledLaw, limits_or_infinite
+from mfsmc.controllers.switching import Switching, make_switching
+
+
+class ModelFreeSMC(SampledLaw):
+    """Model-free sliding mode controller for an nth-order single-input plant.
+
+    It needs no model of the plant, only its order n and measurements of
+    x, ẋ, …, x^(n). The unknown dynamics are read off the last sample
+    (time-delay estimation) and a switching term drives s to zero.
+
+    Parameters
+    ----------
+    order : int
+        Plant order n ≥ 1.
+    lam : float
+        Slope λ > 0 of the sliding surface s = (d/dt + λ)^(n-1) x̃.
+    eta : float
+        η > 0 of the sliding condition s·ṡ ≤ −η|s|.
+    K : float, optional
+        Switching gain, K ≥ η (the proof needs it). Default η.
+    switching : {"sign", "sat", "boundary_layer"} or switching object
+        ``"sign"``: K·sgn(s). ``"sat"``: K·sat(s/φ) with the fixed width
+        ``phi``. ``"boundary_layer"``: (K − φ̇)·sat(s/φ), φ̇ = −λφ + η,
+        φ(0) = ``phi`` or η/λ.
+    phi : float, optional
+        Layer width (``"sat"``, required) or initial width (``"boundary_layer"``).
+    reaching_gain : float, optional
+        k_s ≥ 0, the gain of the k_s·s term. The thesis uses k_s = λ in its
+        first-order laws and 0 in its second-order ones.
+    input_gain : float, optional
+        b̄ > 0, the estimate of the plant's input gain b. TDE is stable for
+        0 < b/b̄ < 2.
+    u_limits : (float, float), optional
+        Actuator limits (lo, hi), lo < hi. The u_{k-1} the law uses is the
+        input actually applied, so the estimate does not wind up.
+
+    Notes
+    -----
+    With x̃ = x − x_d and the measured ṡ = Σ C(n-1,i) λ^i x̃^(n-i) (eq. 41),
+
+    .. math:: u_k = u_{k-1} - \\frac{1}{\\bar b}\\,[\\dot s + k_s s + w(s)]
+
+    (eq. 43, 47). With b̄ = 1 and k_s = λ this is the thesis's eq. 43 literally.
+    V = s²/2 gives V̇ = −K|s| ≤ −η|s| under the model-free form (eq. 44–50).
+
+    Examples
+    --------
+    >>> ctrl = ModelFreeSMC(order=1, lam=20.0, eta=0.1, reaching_gain=20.0)
+    >>> ctrl.step(meas=(0.1, 0.0), ref=(0.0, 0.0))   # s = 0.1, ṡ = 0
+    -2.1
+    >>> round(ctrl.terms.s, 12), ctrl.terms.switching
+    (0.1, 0.1)
+    >>> ctrl.reset(); ctrl.u
+    0.0
+    """
+
+    def __init__(
+        self,
+        order: int,
+        lam: float,
+        eta: float,
+        K: float | None = None,
+        switching: str | Switching = "sign",
+        phi: float | None = None,
+        reaching_gain: float = 0.0,
+        input_gain: float = 1.0,
+        u_limits: tuple[float, float] | None = None,
+    ) -> None:
+        self.order = check_order(order)
+        self.lam = check_positive("lam", lam)
+        self.eta = check_positive("eta", eta)
+        self.K = self.eta if K is None else check_real("K", K)
+        if self.K < self.eta:
+            raise ValueError(f"K must be >= eta = {self.eta} (the proof needs K >= eta), got {self.K}")
+        self.switching = make_switching(switching, phi)
+        self.reaching_gain = check_real("reaching_gain", reaching_gain)
+        if self.reaching_gain < 0:
+            raise ValueError(f"reaching_gain must be >= 0, got {self.reaching_gain}")
+        self.input_gain = check_positive("input_gain", input_gain)
+        self.u_limits = None if u_limits is None else check_limits("u_limits", u_limits)
+        super().__init__()
+
+    def _parameters(self) -> np.ndarray:
+        lo, hi = limits_or_infinite(self.u_limits)
+        head = np.zeros(law.P_COEF)
+        head[law.P_ORDER] = self.order
+        head[law.P_LAM] = self.lam
+        head[law.P_ETA] = self.eta
+        head[law.P_K] = self.K
+        head[law.P_KS] = self.reaching_gain
+        head[law.P_INV_BBAR] = 1.0 / self.input_gain
+        head[law.P_MODE] = self.switching.code
+        head[law.P_PHI] = self.switching.initial_phi(self.lam, self.eta)
+        head[law.P_ULO] = lo
+        head[law.P_UHI] = hi
+        return np.concatenate([head, law.surface_coefficients(self.order, self.lam)])
+
+    @property
+    def compiled_step(self) -> Callable[..., float]:
+        return law.model_free_step
+
+    def kernel_key(self) -> tuple[object, ...]:
+        return ("model_free", law.model_free_step)
+
+    def quasi_sliding_gain(self, w: np.ndarray) -> float:
+        return self.K
+
+    def __repr__(self) -> str:
+        sw = self.switching
+        phi = getattr(sw, "phi", getattr(sw, "phi0", None))
+        return (
+            f"ModelFreeSMC(order={self.order}, lam={self.lam}, eta={self.eta}, K={self.K}, "
+            f"switching={sw.name!r}, phi={phi}, reaching_gain={self.reaching_gain}, "
+            f"input_gain={self.input_gain}, u_limits={self.u_limits})"
+        )

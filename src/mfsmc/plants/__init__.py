@@ -1,0 +1,23 @@
+"""Plants: the user's own (:class:`Plant`) and the thesis's built-ins."""
+
+from mfsmc.plants.builtin import (
+    BUILTIN_PLANTS,
+    builtin_plant,
+    first_order_linear,
+    first_order_nonlinear,
+    mck_linear,
+    mck_nonlinear,
+    slotine,
+)
+from mfsmc.plants.plant import Plant
+
+__all__ = [
+    "BUILTIN_PLANTS",
+    "Plant",
+    "builtin_plant",
+    "first_order_linear",
+    "first_order_nonlinear",
+    "mck_linear",
+    "mck_nonlinear",
+    "slotine",
+]

@@ -1,0 +1,113 @@
+"""A plant x^(n) = f(t, x, ẋ, …, x^(n-1)) + b·u, written as a Python function."""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+
+from mfsmc._validation import check_order, check_positive, check_real
+
+Drift = Callable[..., float]
+
+
+class Plant:
+    """An nth-order single-input plant in controllable canonical form.
+
+    .. math:: x^{(n)} = f(t, x, \\dot x, …, x^{(n-1)}) + b\\,u
+
+    Parameters
+    ----------
+    order : int
+        n ≥ 1.
+    drift : callable
+        ``drift(t, x)`` returning f, the highest derivative without input, with
+        ``x = (x, ẋ, …, x^(n-1))`` a float array. A drift may also take the
+        plant's parameters as a third argument, ``drift(t, x, p)``, with ``p``
+        the values of ``params`` in order: then changing a parameter needs no
+        new compilation. Written with arithmetic, ``abs``, the ``math`` module
+        or NumPy scalar functions, it runs compiled by Numba with nothing for
+        you to do; anything else still runs, in Python, with a warning.
+    gain : float, optional
+        The input gain b > 0 (default 1).
+    name : str, optional
+        A label for reports (default: the function's name).
+    params : mapping of str to float, optional
+        Named parameters passed to a three-argument drift as ``p``.
+
+    Examples
+    --------
+    >>> import math
+    >>> def pendulum(t, x):
+    ...     return -9.81 * math.sin(x[0])
+    >>> plant = Plant(2, pendulum, gain=2.0)
+    >>> plant
+    Plant(order=2, drift=pendulum, gain=2.0, name='pendulum', params={})
+    >>> plant.derivative(0.0, [math.pi / 2, 0.0], u=1.0)
+    -7.81
+    """
+
+    def __init__(
+        self,
+        order: int,
+        drift: Drift,
+        gain: float = 1.0,
+        name: str | None = None,
+        params: Mapping[str, float] | None = None,
+    ) -> None:
+        self.order = check_order(order)
+        if not callable(drift):
+            raise TypeError(f"drift must be a function drift(t, x) -> float, got {drift!r}")
+        self.gain = check_positive("gain", gain)
+        self.params = {str(k): check_real(f"params[{k!r}]", v) for k, v in (params or {}).items()}
+        arity = _positional_arity(drift)
+        if arity not in (2, 3):
+            raise TypeError(f"drift must take (t, x) or (t, x, p), got a function of {arity} arguments")
+        if arity == 2 and self.params:
+            raise TypeError("params given, but drift takes no third argument p: write drift(t, x, p)")
+        self.drift = drift
+        self.takes_params = arity == 3
+        self.name = name if name is not None else getattr(drift, "__name__", "plant")
+        self._p = np.array(list(self.params.values()), dtype=np.float64)
+
+    @property
+    def param_array(self) -> np.ndarray:
+        """The parameter values as the float array passed to a drift(t, x, p)."""
+        return self._p.copy()
+
+    def f(self, t: float, x: Any) -> float:
+        """The drift f(t, x), evaluated in Python."""
+        xs = np.asarray(x, dtype=np.float64)
+        return float(self.drift(t, xs, self._p) if self.takes_params else self.drift(t, xs))
+
+    def derivative(self, t: float, x: Any, u: float) -> float:
+        """The highest derivative x^(n) = f(t, x) + b·u."""
+        return self.f(t, x) + self.gain * u
+
+    def with_params(self, **changes: float) -> Plant:
+        """A copy with some parameters changed (names must exist)."""
+        unknown = set(changes) - set(self.params)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {sorted(unknown)} for plant {self.name!r}; it has {sorted(self.params)}")
+        return Plant(self.order, self.drift, self.gain, self.name, {**self.params, **changes})
+
+    def with_gain(self, gain: float) -> Plant:
+        """A copy with another input gain b."""
+        return Plant(self.order, self.drift, gain, self.name, self.params)
+
+    def __repr__(self) -> str:
+        fn = getattr(self.drift, "__name__", repr(self.drift))
+        return f"Plant(order={self.order}, drift={fn}, gain={self.gain}, name={self.name!r}, params={self.params})"
+
+
+def _positional_arity(fn: Callable[..., Any]) -> int:
+    fn = getattr(fn, "py_func", fn)
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return 2
+    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    return sum(1 for p in sig.parameters.values() if p.kind in kinds and p.default is inspect.Parameter.empty)
+

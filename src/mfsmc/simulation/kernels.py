@@ -1,0 +1,251 @@
+"""Compiled closed loops, one per plant drift and control law, cached on disk.
+
+Numba inlines a function only when it is a compile-time constant of the
+caller, and caches machine code only for functions that live in a source
+file. So the loop template :mod:`mfsmc.simulation._loop` is copied once per
+(drift, law, order) into the kernel cache directory, under a name made from a
+fingerprint of the drift's code and constants, and the copy's ``drift``,
+``control`` and ``ORDER`` are bound before its first call. A second process
+with the same plant finds the copy and Numba's cached machine code next to
+it, and compiles nothing. Editing the drift changes its fingerprint, hence
+the copy used.
+
+The cache lives in ``$MFSMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mfsmc`` or
+``~/.cache/mfsmc``; where none is writable, in the temporary directory.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import os
+import sys
+import tempfile
+import threading
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numba
+import numpy as np
+from numba.core.errors import NumbaError
+from numba.core.registry import CPUDispatcher
+
+from mfsmc import __version__
+from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, pure_python, python_function, stack_empty
+from mfsmc.controllers.base import SampledLaw
+from mfsmc.plants.plant import Plant
+
+_TEMPLATE = Path(__file__).with_name("_loop.py")
+_LOCK = threading.Lock()
+_MODULES: dict[str, ModuleType] = {}
+_PYTHON_FALLBACK: dict[str, str] = {}  # key -> why the compiled loop is unavailable
+
+LoopFunction = Callable[..., int]
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A closed-loop function for one plant and law.
+
+    Attributes
+    ----------
+    run : callable
+        ``run(p_plant, b, p_ctrl, state, ref, x0, ts, substeps, bound, T, X, U, S, SD, PHI, W)``
+        → number of samples recorded.
+    compiled : bool
+        True for machine code, False for the pure-Python twin.
+    key : str
+        The fingerprint naming the kernel.
+    reason : str or None
+        Why the kernel is pure Python, when it had to be.
+    """
+
+    run: LoopFunction
+    compiled: bool
+    key: str
+    reason: str | None = None
+
+
+def cache_dir() -> Path:
+    """The directory holding the generated loop copies and their machine code."""
+    env = os.environ.get("MFSMC_CACHE_DIR")
+    if env:
+        base = Path(env)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        base = (Path(xdg) if xdg else Path.home() / ".cache") / "mfsmc"
+    path = base / f"kernels-{__version__}-numba{numba.__version__}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+    except OSError:
+        path = Path(tempfile.gettempdir()) / f"mfsmc-{os.getuid() if hasattr(os, 'getuid') else 'user'}" / path.name
+        path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _drift3(plant: Plant) -> Callable[..., float]:
+    """The plant's drift as a compiled drift(t, x, p)."""
+    fn = plant.drift
+    jitted = fn if isinstance(fn, CPUDispatcher) else numba.njit(fn, error_model="numpy", inline="always")
+    if plant.takes_params:
+        return jitted
+
+    @numba.njit(error_model="numpy", inline="always")
+    def drift(t, x, p):  # type: ignore[no-untyped-def]
+        return jitted(t, x)
+
+    return drift
+
+
+def _python_drift3(plant: Plant) -> Callable[..., float]:
+    fn = pure_python(plant.drift)
+    if plant.takes_params:
+        return fn
+    return lambda t, x, p: fn(t, x)
+
+
+@functools.cache
+def _package_source_hash() -> str:
+    """A hash of mfsmc's own sources: Numba does not notice when an inlined callee changes."""
+    root = Path(__file__).resolve().parents[1]
+    return fingerprint(*(p.read_bytes() for p in sorted(root.rglob("*.py"))))
+
+
+def kernel_key(plant: Plant, controller: SampledLaw) -> str:
+    """The fingerprint of the loop for this plant and law."""
+    return fingerprint(
+        _package_source_hash(),
+        __version__,
+        numba.__version__,
+        plant.order,
+        plant.takes_params,
+        python_function(plant.drift),
+        controller.kernel_key(),
+    )
+
+
+def _load_copy(key: str) -> ModuleType:
+    with _LOCK:
+        if key in _MODULES:
+            return _MODULES[key]
+        name = f"mfsmc_loop_{key}"
+        path = cache_dir() / f"{name}.py"
+        if not path.exists():
+            # Written once, atomically: Numba's cache trusts the file's time stamp.
+            source = _TEMPLATE.read_text(encoding="utf-8") + f"\n# kernel {key}\n"
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(source)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        _MODULES[key] = module
+        return module
+
+
+def python_kernel(plant: Plant, controller: SampledLaw, reason: str | None = None) -> Kernel:
+    """The pure-Python twin of the loop: the same source, no compiled code."""
+    namespace: dict[str, Any] = {"__name__": "mfsmc_loop_python"}
+    exec(compile(_TEMPLATE.read_text(encoding="utf-8"), str(_TEMPLATE), "exec"), namespace)  # noqa: S102
+    namespace["drift"] = _python_drift3(plant)
+    namespace["control"] = pure_python(controller.compiled_step)
+    namespace["ORDER"] = plant.order
+    namespace["stack_empty"] = PYTHON_TWINS[id(stack_empty)]
+    loop = namespace["closed_loop"].py_func
+
+    def run(*args: Any) -> int:
+        U = args[11]
+        U[:] = np.nan  # a recorded input is always finite: the first NaN marks the end
+        with np.errstate(all="ignore"):
+            try:
+                return loop(*args)
+            except (OverflowError, ZeroDivisionError, ValueError):
+                # Python raises where compiled code yields inf or NaN: the run diverged there.
+                finite = np.isfinite(U)
+                return len(U) if finite.all() else int(np.argmin(finite))
+
+    return Kernel(run, compiled=False, key="python", reason=reason)
+
+
+def compiled_kernel(plant: Plant, controller: SampledLaw) -> Kernel:
+    """The compiled loop for this plant and law, falling back to Python with a warning.
+
+    A drift (or a law's model) that Numba cannot compile still runs, in pure
+    Python, with a :class:`~mfsmc.PerformanceWarning` that says why.
+    """
+    key = kernel_key(plant, controller)
+    if key in _PYTHON_FALLBACK:
+        return python_kernel(plant, controller, _PYTHON_FALLBACK[key])
+    module = _load_copy(key)
+    if module.drift is None:
+        module.drift = _drift3(plant)
+        module.control = controller.compiled_step
+        module.ORDER = plant.order
+    loop = module.closed_loop
+
+    def run(*args: Any) -> int:
+        return loop(*args)
+
+    return Kernel(run, compiled=True, key=key)
+
+
+def run_kernel(kernel: Kernel, plant: Plant, controller: SampledLaw, args: tuple[Any, ...]) -> tuple[int, Kernel]:
+    """Run a kernel; on a Numba compile error, warn and rerun in pure Python."""
+    try:
+        return kernel.run(*args), kernel
+    except NumbaError as err:
+        if not kernel.compiled:
+            raise
+        reason = _first_line(err)
+        _PYTHON_FALLBACK[kernel.key] = reason
+        _MODULES.pop(kernel.key, None)
+        culprit = f"the drift of plant {plant.name!r}"
+        if _compiles(_drift3(plant)) and not _step_compiles(controller):
+            culprit = f"the model of {type(controller).__name__}"
+        warnings.warn(
+            f"Numba cannot compile {culprit} ({reason}); the simulation runs in pure Python, "
+            "hundreds of times slower. Write it with arithmetic, abs, the math module or NumPy "
+            "scalar functions on x[i] to run it compiled.",
+            PerformanceWarning,
+            stacklevel=3,
+        )
+        slow = python_kernel(plant, controller, reason)
+        for out in args[9:]:
+            out[...] = 0.0
+        args[3][:] = controller.initial_state()
+        return slow.run(*args), slow
+
+
+def _compiles(drift: Callable[..., float]) -> bool:
+    try:
+        drift.compile((numba.float64, numba.float64[::1], numba.float64[::1]))  # type: ignore[attr-defined]
+    except NumbaError:
+        return False
+    return True
+
+
+def _step_compiles(controller: SampledLaw) -> bool:
+    vec = numba.float64[::1]
+    try:
+        controller.compiled_step.compile((vec, vec, vec, vec, numba.float64, numba.float64))  # type: ignore[attr-defined]
+    except NumbaError:
+        return False
+    return True
+
+
+def _first_line(err: Exception) -> str:
+    for line in str(err).splitlines():
+        line = line.strip()
+        if line and not line.startswith(("Failed in", "During:", "File", "\x1b")):
+            return line[:200]
+    return type(err).__name__
