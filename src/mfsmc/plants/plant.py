@@ -45,7 +45,7 @@ class Plant:
     >>> plant = Plant(2, pendulum, gain=2.0)
     >>> plant
     Plant(order=2, drift=pendulum, gain=2.0, name='pendulum', params={})
-    >>> plant.derivative(0.0, [math.pi / 2, 0.0], u=1.0)
+    >>> round(plant.derivative(0.0, [math.pi / 2, 0.0], u=1.0), 12)
     -7.81
     """
 

@@ -185,6 +185,7 @@ def compiled_kernel(plant: Plant, controller: SampledLaw) -> Kernel:
     """
     key = kernel_key(plant, controller)
     if key in _PYTHON_FALLBACK:
+        _warn_slow(_PYTHON_FALLBACK[key])
         return python_kernel(plant, controller, _PYTHON_FALLBACK[key])
     module = _load_copy(key)
     if module.drift is None:
@@ -206,24 +207,27 @@ def run_kernel(kernel: Kernel, plant: Plant, controller: SampledLaw, args: tuple
     except NumbaError as err:
         if not kernel.compiled:
             raise
-        reason = _first_line(err)
-        _PYTHON_FALLBACK[kernel.key] = reason
-        _MODULES.pop(kernel.key, None)
         culprit = f"the drift of plant {plant.name!r}"
         if _compiles(_drift3(plant)) and not _step_compiles(controller):
             culprit = f"the model of {type(controller).__name__}"
-        warnings.warn(
-            f"Numba cannot compile {culprit} ({reason}); the simulation runs in pure Python, "
-            "hundreds of times slower. Write it with arithmetic, abs, the math module or NumPy "
-            "scalar functions on x[i] to run it compiled.",
-            PerformanceWarning,
-            stacklevel=3,
-        )
+        reason = f"Numba cannot compile {culprit} ({_first_line(err)})"
+        _PYTHON_FALLBACK[kernel.key] = reason
+        _MODULES.pop(kernel.key, None)
+        _warn_slow(reason)
         slow = python_kernel(plant, controller, reason)
         for out in args[9:]:
             out[...] = 0.0
         args[3][:] = controller.initial_state()
         return slow.run(*args), slow
+
+
+def _warn_slow(reason: str) -> None:
+    warnings.warn(
+        f"{reason}; the simulation runs in pure Python, hundreds of times slower. Write it with "
+        "arithmetic, abs, the math module or NumPy scalar functions on x[i] to run it compiled.",
+        PerformanceWarning,
+        stacklevel=4,
+    )
 
 
 def _compiles(drift: Callable[..., float]) -> bool:

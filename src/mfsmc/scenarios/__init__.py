@@ -1,0 +1,13 @@
+"""Scenario files (TOML) and the thesis's ten cases shipped as scenarios."""
+
+from mfsmc.scenarios.loader import (
+    THESIS_CASES,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    parse_scenario,
+    thesis_case,
+    thesis_case_ids,
+)
+
+__all__ = ["THESIS_CASES", "Scenario", "ScenarioError", "load_scenario", "parse_scenario", "thesis_case", "thesis_case_ids"]

@@ -1,0 +1,252 @@
+"""Load and check scenario files, and build the objects they describe."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.slotine import SlotineSMC, slotine_bound, slotine_fhat
+from mfsmc.plants.builtin import BUILTIN_PLANTS, builtin_plant
+from mfsmc.plants.plant import Plant
+from mfsmc.references.reference import Polynomial, Reference, Sine, SmoothStep
+from mfsmc.scenarios.schema import (
+    ControllerTable,
+    PlantTable,
+    PolynomialTable,
+    PublishedTable,
+    ScenarioFile,
+    SineTable,
+    SmoothStepTable,
+)
+from mfsmc.simulation.result import SimulationResult
+from mfsmc.simulation.simulate import simulate
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be run: names the file, the key or line, and what is allowed."""
+
+    def __init__(self, source: str, where: str, message: str) -> None:
+        self.source, self.where, self.message = source, where, message
+        super().__init__(f"{source}: {where}: {message}" if where else f"{source}: {message}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario: the objects to simulate and the settings to run them with."""
+
+    id: str
+    title: str
+    source: str
+    plant: Plant
+    controller: SampledLaw
+    reference: Reference
+    t_final: float
+    ts: float
+    substeps: int
+    settle: float
+    x0: tuple[float, ...] | None
+    published: PublishedTable | None
+    spec: ScenarioFile
+
+    def run(self, t_final: float | None = None) -> SimulationResult:
+        """Simulate the scenario, optionally over a shorter horizon (settle shrinks to fit)."""
+        horizon = self.t_final if t_final is None else t_final
+        settle = min(self.settle, horizon / 2) if t_final is not None else self.settle
+        return simulate(
+            self.plant, self.controller, self.reference, horizon, self.ts,
+            x0=self.x0, substeps=self.substeps, settle=settle,
+        )  # fmt: skip
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read, check and build a scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        For a file that does not exist or parse, an unknown key, a wrong type,
+        a missing field, an out-of-range value, or a function that does not import.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ScenarioError(source, "", f"cannot read the file ({err.strerror or err})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
+    return parse_scenario(data, source, default_id=path.stem)
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_id: str = "scenario") -> Scenario:
+    """Check a scenario given as a mapping (the parsed TOML) and build it."""
+    data = dict(data)
+    if isinstance(data.get("reference"), dict):
+        data["reference"] = {"kind": "sine", **data["reference"]}
+    try:
+        spec = ScenarioFile.model_validate(data)
+    except ValidationError as err:
+        first = err.errors()[0]
+        where = ".".join(str(part) for part in first["loc"] if part not in {"sine", "polynomial", "smooth_step"})
+        raise ScenarioError(source, where, _describe(first)) from None
+    plant = _build("plant", source, lambda: _plant(spec.plant, source))
+    controller = _build("controller", source, lambda: _controller(spec.controller, plant.order, source))
+    reference = _build("reference", source, lambda: _reference(spec.reference))
+    sim = spec.simulation
+    if sim.x0 is not None and len(sim.x0) != plant.order:
+        raise ScenarioError(source, "simulation.x0", f"must hold {plant.order} values (x … x^(n-1)), got {len(sim.x0)}")
+    if sim.t_final < sim.ts:
+        raise ScenarioError(source, "simulation.t_final", f"must be >= ts = {sim.ts}, got {sim.t_final}")
+    if sim.settle >= sim.t_final:
+        raise ScenarioError(source, "simulation.settle", f"must be < t_final = {sim.t_final}, got {sim.settle}")
+    return Scenario(
+        id=spec.id or default_id,
+        title=spec.title or spec.id or default_id,
+        source=source,
+        plant=plant,
+        controller=controller,
+        reference=reference,
+        t_final=sim.t_final,
+        ts=sim.ts,
+        substeps=sim.substeps,
+        settle=sim.settle,
+        x0=None if sim.x0 is None else tuple(sim.x0),
+        published=spec.published,
+        spec=spec,
+    )
+
+
+def _describe(error: Mapping[str, Any]) -> str:
+    kind, msg = error["type"], error["msg"]
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "missing":
+        return "missing (required)"
+    if kind == "union_tag_invalid":
+        return f"kind must be one of 'sine', 'polynomial', 'smooth_step', got {error['input'].get('kind')!r}"
+    return f"{msg[0].lower()}{msg[1:]}, got {error['input']!r}"
+
+
+def _build(table: str, source: str, make: Callable[[], Any]) -> Any:
+    try:
+        return make()
+    except ScenarioError:
+        raise
+    except (ValueError, TypeError) as err:
+        raise ScenarioError(source, table, str(err)) from None
+
+
+def import_function(spec: str, source: str, key: str) -> Callable[..., Any]:
+    """Import ``module:name`` from the current directory or PYTHONPATH."""
+    module_name, sep, attr = spec.partition(":")
+    if not sep or not module_name or not attr:
+        raise ScenarioError(source, key, f"must be 'module:name', got {spec!r}")
+    cwd = os.getcwd()
+    added = cwd not in sys.path
+    if added:
+        sys.path.insert(0, cwd)
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as err:  # an import runs user code: any failure is reported the same way
+        raise ScenarioError(source, key, f"cannot import module {module_name!r} ({type(err).__name__}: {err})") from None
+    finally:
+        if added:
+            sys.path.remove(cwd)
+    try:
+        fn = getattr(module, attr)
+    except AttributeError:
+        raise ScenarioError(source, key, f"module {module_name!r} has no {attr!r}") from None
+    if not callable(fn):
+        raise ScenarioError(source, key, f"{spec!r} is not a function")
+    return fn  # type: ignore[no-any-return]
+
+
+def _plant(t: PlantTable, source: str) -> Plant:
+    if (t.builtin is None) == (t.function is None):
+        raise ScenarioError(source, "plant", "give exactly one of builtin (a built-in id) or function ('module:name')")
+    if t.builtin is not None:
+        if t.order is not None:
+            raise ScenarioError(source, "plant.order", f"is fixed by the built-in plant {t.builtin!r}; remove it")
+        if t.builtin not in BUILTIN_PLANTS:
+            raise ScenarioError(source, "plant.builtin", f"must be one of {sorted(BUILTIN_PLANTS)}, got {t.builtin!r}")
+        plant = builtin_plant(t.builtin, **t.params)
+        return plant.with_gain(t.gain) if t.gain is not None else plant
+    if t.order is None:
+        raise ScenarioError(source, "plant.order", "missing (required with function)")
+    drift = import_function(t.function or "", source, "plant.function")
+    return Plant(t.order, drift, gain=1.0 if t.gain is None else t.gain, name=t.name, params=t.params or None)
+
+
+def _controller(t: ControllerTable, order: int, source: str) -> SampledLaw:
+    limits = None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])
+    if t.law == "model_free":
+        for key in ("model", "fhat", "bound"):
+            if getattr(t, key) is not None:
+                raise ScenarioError(source, f"controller.{key}", "applies to law = 'slotine' only")
+        return ModelFreeSMC(
+            order, t.lam, t.eta, K=t.K, switching=t.switching, phi=t.phi,
+            reaching_gain=0.0 if t.reaching_gain is None else t.reaching_gain,
+            input_gain=t.input_gain, u_limits=limits,
+        )  # fmt: skip
+    for key in ("K", "reaching_gain"):
+        if getattr(t, key) is not None:
+            raise ScenarioError(source, f"controller.{key}", "applies to law = 'model_free' only")
+    if t.model == "slotine-li":
+        if t.fhat is not None or t.bound is not None:
+            raise ScenarioError(source, "controller.model", "give either model or fhat and bound, not both")
+        fhat, bound = slotine_fhat, slotine_bound
+    elif t.fhat is not None and t.bound is not None:
+        fhat = import_function(t.fhat, source, "controller.fhat")
+        bound = import_function(t.bound, source, "controller.bound")
+    else:
+        raise ScenarioError(source, "controller", "law = 'slotine' needs model = 'slotine-li', or fhat and bound")
+    return SlotineSMC(order, fhat, bound, t.lam, t.eta, switching=t.switching, phi=t.phi,
+                      input_gain=t.input_gain, u_limits=limits)  # fmt: skip
+
+
+def _reference(t: SineTable | PolynomialTable | SmoothStepTable) -> Reference:
+    if isinstance(t, SineTable):
+        return Sine(t.amplitude, t.omega, t.phase, t.offset)
+    if isinstance(t, PolynomialTable):
+        return Polynomial(t.coefficients)
+    return SmoothStep(t.t0, t.t1, t.y0, t.y1, t.smoothness)
+
+
+def thesis_case_ids() -> list[str]:
+    """The ids of the ten thesis cases shipped with the package, in the thesis's order."""
+    return list(THESIS_CASES)
+
+
+def thesis_case(case_id: str) -> Scenario:
+    """A shipped thesis case by its SPEC id (e.g. ``"mf-lin2-sign"``)."""
+    if case_id not in THESIS_CASES:
+        raise ValueError(f"unknown case {case_id!r}; the thesis cases are {THESIS_CASES}")
+    with resources.as_file(resources.files("mfsmc.scenarios").joinpath("thesis", f"{case_id}.toml")) as path:
+        return load_scenario(path)
+
+
+THESIS_CASES = (
+    "mb-slotine-sign",
+    "mb-slotine-bl",
+    "mf-lin1-sign",
+    "mf-lin2-sign",
+    "mf-lin1-bl",
+    "mf-lin2-bl",
+    "mf-non1-sign",
+    "mf-non2-sign",
+    "mf-non1-bl",
+    "mf-non2-bl",
+)
