@@ -18,8 +18,8 @@ from mfsmc.simulation.result import SimulationResult
 # Where a faithful run misses the bar, with what we measured. strict: once it lands, this fails.
 KNOWN_DEPARTURES = {
     ("mf-lin2-bl", "position"): (
-        "ours 9.7e-7 against the published −4e-6..13e-6 (ratio 0.075): with η = K the layer law is "
-        "w = λ·s inside the layer whatever φ, so no choice of φ(0) moves it; see the case's report"
+        "ours 9.3e-7 against the published −4e-6..13e-6 (ratio 0.072): with η = K the layer law is "
+        "w = λ·s inside the layer whatever φ, so no choice of φ(0) moves it"
     ),
 }
 

@@ -101,6 +101,8 @@ def fingerprint(*objects: object) -> str:
 
 def _feed(digest: Any, obj: object, seen: set[int]) -> None:
     obj = python_function(obj) if isinstance(obj, CPUDispatcher) else obj
+    while callable(obj) and hasattr(obj, "__wrapped__"):  # functools wrappers (lru_cache, wraps)
+        obj = obj.__wrapped__
     if isinstance(obj, types.FunctionType):
         if id(obj) in seen:
             digest.update(b"<recursion>")

@@ -1,43 +1,200 @@
-"""``mfsmc`` subcommands."""
+"""``mfsmc`` subcommands: each parses its arguments and calls the library."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import sys
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Callable, Sequence
+from functools import wraps
+from pathlib import Path
+from typing import Any, TypeVar
 
 import click
 
 from mfsmc import __version__
 
+F = TypeVar("F", bound=Callable[..., Any])
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+
+class UserError(click.ClickException):
+    """A one-line error for bad input: printed as ``mfsmc: error: …``, exit code 2, no traceback."""
+
+    exit_code = 2
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"mfsmc: error: {self.format_message()}", err=True)
+
+
+def user_errors(fn: F) -> F:
+    """Turn the library's ValueError and TypeError for bad input into a one-line error."""
+
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except (ValueError, TypeError) as err:
+            raise UserError(str(err)) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="mfsmc")
 def cli() -> None:
-    """The model-free sliding mode controller: simulate it, benchmark it, reproduce the thesis."""
+    """The model-free sliding mode controller: reproduce the thesis, run scenarios, benchmark.
+
+    \b
+    mfsmc reproduce           run the thesis's ten cases, write ./mfsmc-report/
+    mfsmc run FILE.toml       run one scenario file
+    mfsmc list                the shipped cases and built-in plants
+    mfsmc bench               the speed benchmark
+    """
+
+
+def _split_cases(values: Sequence[str]) -> list[str]:
+    return [c for v in values for c in v.split(",") if c]
+
+
+@cli.command()
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("mfsmc-report"),
+              show_default=True, help="Report directory (replaced as a whole when the run succeeds).")  # fmt: skip
+@click.option("--cases", multiple=True, metavar="ID[,ID…]",
+              help="Cases to run (repeat the option or separate with commas); default all ten. See `mfsmc list`.")  # fmt: skip
+@click.argument("case_ids", nargs=-1, metavar="[ID]...")
+@click.option("--t-final", type=float, default=None, metavar="S", help="A shorter horizon than the thesis's 30 s.")
+@click.option("--no-figures", is_flag=True, help="Skip the figures (summary.json and the reports only).")
+@click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
+              help="Worker processes for the cases (default: one per core, at most 2).")  # fmt: skip
+@user_errors
+def reproduce(out: Path, cases: Sequence[str], case_ids: Sequence[str], t_final: float | None, no_figures: bool,
+              jobs: int | None) -> None:  # fmt: skip
+    """Reproduce the thesis's simulation study and write a report.
+
+    Runs the ten cases of SPEC §3 at the thesis's settings (Ts = 1e-4 s, 30 s, λ = 20,
+    η = K = 0.1, x_d = sin(πt/2)) and writes OUT/summary.json (metrics, published values,
+    ratios, the five claims decided from the numbers), OUT/report.html (one self-contained
+    page with the figures), OUT/report.md and OUT/figures/<case>/*.png.
+
+    Case ids may follow the options too: `mfsmc reproduce --cases mf-lin1-sign mf-lin2-sign`.
+    """
+    from mfsmc.reporting.parallel import reproduce_parallel
+    from mfsmc.reporting.report import check_request
+
+    ids = check_request(_split_cases(cases) + list(case_ids) or None, t_final)
+    with click.progressbar(length=len(ids), label="cases", file=sys.stderr, show_eta=True,
+                           item_show_func=lambda c: c or "") as bar:  # fmt: skip
+        summary = reproduce_parallel(out, ids, t_final, not no_figures, jobs, progress=lambda c: bar.update(1, c))
+    held = sum(1 for c in summary["claims"].values() if c["holds"])
+    click.echo(f"wrote {out}/report.html, report.md, summary.json: {len(summary['cases'])} cases, "
+               f"{held} of {len(summary['claims'])} claims hold")  # fmt: skip
+    for line in summary["outside_an_order_of_magnitude"]:
+        click.echo(f"  outside an order of magnitude: {line}")
+
+
+@cli.command()
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write the trajectory (run.csv, run.npz) and metrics.json here.")  # fmt: skip
+@click.option("--plot", is_flag=True, help="With --out, also draw the figure set into OUT/figures/.")
+@click.option("--json", "as_json", is_flag=True, help='Print exactly one JSON object {"scenario": …, "metrics": {…}}.')
+@click.option("--t-final", type=float, default=None, metavar="S", help="Override the scenario's horizon.")
+@user_errors
+def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: float | None) -> None:
+    """Run one scenario file and print its metrics.
+
+    \b
+    The file is TOML with four tables (see the README for every key):
+      [plant]       builtin = "mck-linear", params = {m = 2.0, c = 0.8, k = 2.0}
+                    or function = "my_plants:drift", order = 3, gain = 1.0
+      [reference]   kind = "sine" | "polynomial" | "smooth_step" and its parameters
+      [controller]  law = "model_free" | "slotine", lam, eta, K, switching, phi,
+                    reaching_gain, input_gain, u_limits
+      [simulation]  t_final, ts, substeps, settle, x0
+    A plant function "module:name" is imported from the current directory or PYTHONPATH.
+    """
+    from mfsmc.scenarios import load_scenario
+
+    if plot and out is None:
+        raise UserError("--plot needs --out DIR (where to write the figures)")
+    case = load_scenario(scenario)
+    result = case.run(t_final)
+    metrics = result.metrics
+    if out is not None:
+        _write_run(case.id, result, out, plot)
+    if as_json:
+        click.echo(json.dumps({"scenario": case.id, "metrics": metrics}, allow_nan=False))
+        return
+    click.echo(f"{case.id}: {case.title}")
+    click.echo(_metrics_table(metrics))
+    if out is not None:
+        click.echo(f"wrote {out}/")
+
+
+def _write_run(case_id: str, result: Any, out: Path, plot: bool) -> None:
+    from mfsmc.reporting.figures import write_figures
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    try:
+        result.to_csv(tmp / "run.csv")
+        result.to_npz(tmp / "run.npz")
+        (tmp / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
+        if plot:
+            list(write_figures(result, case_id, tmp / "figures"))
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _metrics_table(m: dict[str, Any]) -> str:
+    def fmt(v: Any) -> str:
+        if isinstance(v, list):
+            return "  ".join(fmt(x) for x in v)
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return "–" if v is None else str(v)
+
+    width = max(len(k) for k in m)
+    return "\n".join(f"  {k:<{width}}  {fmt(v)}" for k, v in m.items())
+
+
+@cli.command(name="list")
+def list_() -> None:
+    """List the shipped thesis cases and the built-in plants with their parameters."""
+    from mfsmc.plants.builtin import BUILTIN_PLANTS
+    from mfsmc.scenarios import thesis_case, thesis_case_ids
+
+    click.echo("Thesis cases (mfsmc reproduce --cases ID):")
+    for case_id in thesis_case_ids():
+        case = thesis_case(case_id)
+        pub = case.published
+        click.echo(f"  {case_id:<16} {case.title}" + (f"  [thesis figs {pub.figures}, {pub.law}]" if pub else ""))
+    click.echo("\nBuilt-in plants ([plant] builtin = ID, params = {…}):")
+    for plant in BUILTIN_PLANTS.values():
+        params = ", ".join(f"{k} = {v:g}" for k, v in plant.defaults.items())
+        click.echo(f"  {plant.id:<22} order {plant.order}  {plant.equation:<38} {params}")
 
 
 @cli.command()
 @click.option("--repeats", type=click.IntRange(1, 100), default=7, show_default=True, help="Runs per figure; the best is kept.")
-@click.option(
-    "--python-steps",
-    type=click.IntRange(100, 1_000_000),
-    default=20_000,
-    show_default=True,
-    help="Steps of the pure-Python run (slow: the figure is per step).",
-)
+@click.option("--python-steps", type=click.IntRange(100, 1_000_000), default=20_000, show_default=True,
+              help="Steps of the pure-Python run (slow: the figure is per step).")  # fmt: skip
 @click.option("--no-c", is_flag=True, help="Skip building and timing the C yardstick.")
 @click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the yardstick (default gcc, else cc).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
 def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool) -> None:
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
-    Prints ns per step for mfsmc.simulate (compiled, plant written as a plain
-    Python function), for the same loop in pure Python, and for the same
-    algorithm as a C loop built with gcc -O2 on this machine, both writing
-    into new output arrays (as a simulator returning its results must) and
-    into reused ones. The first call, which compiles or loads the loop from
-    the disk cache, is reported apart.
+    Prints ns per step for mfsmc.simulate (compiled, plant written as a plain Python
+    function), for the same loop in pure Python, and for the same algorithm as a C loop
+    built with gcc -O2 on this machine, writing into new output arrays (as a simulator
+    returning its results must) and into reused ones. The first call, which compiles or
+    loads the loop from the disk cache, is reported apart.
     """
     from mfsmc.bench import benchmark, format_report
 
@@ -46,5 +203,21 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """Entry point of the ``mfsmc`` console script."""
-    cli.main(args=list(argv) if argv is not None else sys.argv[1:], prog_name="mfsmc")
+    """Entry point of the ``mfsmc`` console script: errors in the arguments are one line, exit 2."""
+    try:
+        cli.main(args=list(argv) if argv is not None else sys.argv[1:], prog_name="mfsmc", standalone_mode=False)
+    except click.exceptions.NoArgsIsHelpError as err:  # `mfsmc` alone: the help, as usual
+        click.echo(err.ctx.get_help() if err.ctx else str(err))
+        sys.exit(2)
+    except click.UsageError as err:
+        hint = f" (see `{err.ctx.command_path} --help`)" if err.ctx else ""
+        click.echo(f"mfsmc: error: {err.format_message()}{hint}", err=True)
+        sys.exit(2)
+    except click.ClickException as err:
+        err.show()
+        sys.exit(err.exit_code)
+    except click.exceptions.Abort:
+        click.echo("mfsmc: aborted", err=True)
+        sys.exit(130)
+    except click.exceptions.Exit as err:
+        sys.exit(err.exit_code)

@@ -112,16 +112,17 @@ def _python_drift3(plant: Plant) -> Callable[..., float]:
 
 
 @functools.cache
-def _package_source_hash() -> str:
-    """A hash of mfsmc's own sources: Numba does not notice when an inlined callee changes."""
+def _numerics_source_hash() -> str:
+    """A hash of the sources compiled into a loop: Numba does not notice when an inlined callee changes."""
     root = Path(__file__).resolve().parents[1]
-    return fingerprint(*(p.read_bytes() for p in sorted(root.rglob("*.py"))))
+    files = [root / "_jit.py", *sorted((root / "controllers").glob("*.py")), *sorted((root / "simulation").glob("*.py"))]
+    return fingerprint(*(p.read_bytes() for p in files))
 
 
 def kernel_key(plant: Plant, controller: SampledLaw) -> str:
     """The fingerprint of the loop for this plant and law."""
     return fingerprint(
-        _package_source_hash(),
+        _numerics_source_hash(),
         __version__,
         numba.__version__,
         plant.order,

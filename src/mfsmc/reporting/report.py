@@ -1,0 +1,247 @@
+"""``mfsmc reproduce``: run the thesis's cases, decide its claims, write the report.
+
+The report goes to a temporary directory beside the target and is moved into
+place only when complete, so a failed or interrupted run leaves nothing
+half-written.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jinja2
+
+from mfsmc import __version__
+from mfsmc.reporting.claims import chatter_indices, evaluate_claims
+from mfsmc.reporting.compare import SIGNALS, compare
+from mfsmc.reporting.figures import write_figures
+from mfsmc.scenarios.loader import THESIS_CASES, thesis_case
+
+# Where this implementation departs from the printed thesis, as SPEC resolves it.
+DEPARTURES = (
+    "The reaching gain k_s is set per case as the printed law has it: k_s = λ in the first-order laws "
+    "(eq. 58, 62, 70, 74), k_s = 0 in the second-order ones (eq. 60, 66, 72, 78).",
+    "Eq. 78 is printed with first-order terms; the second-order law of eq. 66 is used for mf-non2-bl.",
+    "The reference printed as sin(π/2) is read as x_d(t) = sin(πt/2).",
+    "The model-based plant uses a(t) = |sin t| + 1 (Slotine & Li's choice within 1 ≤ a ≤ 2); eq. 37's "
+    "1.5ẋ²|cos 3x| is read as −f̂ = 1.5ẋ²cos 3x (the bars are a typo).",
+    "Every case starts on the reference: x^(i)(0) = x_d^(i)(0).",
+    "The highest derivative is measured at each sample under the input still held from the last one, "
+    "and the plant is integrated with RK4 under a zero-order hold (the Simulink solver is lost).",
+    "The second-order plants have b = 1/m = 0.5 while the law assumes b̄ = 1; time-delay estimation "
+    "is stable for 0 < b/b̄ < 2, so the law still works.",
+    "The 'moving' boundary layer does not move: with η = K, φ(0) = η/λ is the equilibrium of "
+    "φ̇ = −λφ + η and φ stays 0.005. More: with η = K the layer term is (K − φ̇)·s/φ = λ·s inside the "
+    "layer whatever φ is, so the layer law is a linear reaching term of gain λ there.",
+)
+
+
+@dataclass(frozen=True)
+class CaseRun:
+    """One case's outcome, as summary.json holds it."""
+
+    id: str
+    title: str
+    metrics: dict[str, Any]
+    published: dict[str, list[float]]
+    ratio: dict[str, float | None]
+    ours: dict[str, float | None]
+    ours_range: dict[str, list[float | None]]
+    figures: list[str]
+    wall_s: float
+    figures_of_thesis: str
+    law: str
+
+
+Progress = Callable[[str], None]
+
+
+def run_case(case_id: str, t_final: float | None, figures_dir: Path | None) -> CaseRun:
+    """Simulate one thesis case and, with ``figures_dir``, draw its figure set."""
+    case = thesis_case(case_id)
+    start = time.perf_counter()
+    result = case.run(t_final)
+    wall = time.perf_counter() - start
+    metrics = {**result.metrics, "chatter_index": chatter_indices(result)}
+    if case.published is None:
+        raise ValueError(f"case {case_id!r} carries no [published] table")
+    cmp = compare(result, case.published)
+    figures = []
+    if figures_dir is not None:
+        figures = [str(p.relative_to(figures_dir.parent)) for p in write_figures(result, case_id, figures_dir / case_id)]
+    return CaseRun(
+        id=case_id,
+        title=case.title,
+        metrics=metrics,
+        published=cmp["published"],
+        ratio=cmp["ratio"],
+        ours=cmp["ours"],
+        ours_range=cmp["ours_range"],
+        figures=figures,
+        wall_s=wall,
+        figures_of_thesis=case.published.figures,
+        law=case.published.law,
+    )
+
+
+def build_summary(runs: Sequence[CaseRun], t_final: float | None) -> dict[str, Any]:
+    """summary.json: cases (metrics, published, ratio), claims (decided from the numbers), settings."""
+    claims = evaluate_claims({r.id: r.metrics for r in runs})
+    outside = [
+        f"{r.id} {signal}: ours/published = {ratio:.3g}"
+        for r in runs
+        for signal, ratio in r.ratio.items()
+        if ratio is not None and not 0.1 <= ratio <= 10.0
+    ]
+    return {
+        "mfsmc_version": __version__,
+        "settings": {"t_final": t_final if t_final is not None else 30.0, "ts": 1e-4, "lam": 20.0, "eta": 0.1, "K": 0.1},
+        "cases": {
+            r.id: {
+                "title": r.title,
+                "law": r.law,
+                "thesis_figures": r.figures_of_thesis,
+                "metrics": r.metrics,
+                "published": r.published,
+                "ratio": r.ratio,
+                "ours_range": r.ours_range,
+                "figures": r.figures,
+                "wall_s": r.wall_s,
+            }
+            for r in runs
+        },
+        "claims": claims,
+        "outside_an_order_of_magnitude": outside,
+        "departures": list(DEPARTURES),
+    }
+
+
+def _fmt(value: object) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.3g}" if math.isfinite(value) else str(value)
+    return str(value)
+
+
+def _range(pair: Sequence[float | None] | None) -> str:
+    if not pair:
+        return "–"
+    lo, hi = pair
+    if lo is not None and hi is not None and math.isclose(-lo, hi):
+        return f"±{_fmt(hi)}"
+    return f"{_fmt(lo)} … {_fmt(hi)}"
+
+
+def _environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("mfsmc.reporting", "templates"),
+        autoescape=jinja2.select_autoescape(["html"]),
+        trim_blocks=True,
+        lstrip_blocks=True,
+        undefined=jinja2.StrictUndefined,
+    )
+    env.filters["fmt"] = _fmt
+    env.filters["range"] = _range
+    return env
+
+
+def render(summary: dict[str, Any], root: Path) -> tuple[str, str]:
+    """report.md and report.html (figures embedded) from the summary."""
+    env = _environment()
+
+    def embed(rel: str) -> str:
+        return "data:image/png;base64," + base64.b64encode((root / rel).read_bytes()).decode("ascii")
+
+    context = {"s": summary, "signals": SIGNALS, "embed": embed}
+    return env.get_template("report.md.j2").render(**context), env.get_template("report.html.j2").render(**context)
+
+
+def check_request(cases: Sequence[str] | None, t_final: float | None) -> list[str]:
+    """The case ids to run (all ten by default); a ValueError for an unknown id or a bad horizon."""
+    ids = list(cases) if cases else list(THESIS_CASES)
+    unknown = [c for c in ids if c not in THESIS_CASES]
+    if unknown:
+        raise ValueError(f"unknown case(s) {unknown}; the thesis cases are {list(THESIS_CASES)}")
+    if len(set(ids)) != len(ids):
+        raise ValueError(f"a case is named twice in {ids}")
+    if t_final is not None and not (math.isfinite(t_final) and t_final > 1e-3):
+        raise ValueError(f"--t-final must be a finite number of seconds > 0.001, got {t_final}")
+    return ids
+
+
+def reproduce(
+    out: Path,
+    cases: Sequence[str] | None = None,
+    t_final: float | None = None,
+    figures: bool = True,
+    progress: Progress | None = None,
+    pool: Executor | None = None,
+) -> dict[str, Any]:
+    """Run the thesis's cases and write ``out``: summary.json, report.md, report.html, figures/.
+
+    Parameters
+    ----------
+    out : Path
+        The report directory; replaced as a whole when the run succeeds.
+    cases : sequence of str, optional
+        Case ids (default: all ten).
+    t_final : float, optional
+        A shorter horizon than the thesis's 30 s.
+    figures : bool
+        Draw the figure set.
+    progress : callable, optional
+        Called with the case id as each case finishes.
+    pool : concurrent.futures.Executor, optional
+        Runs the cases (each case is independent); default: one after the other here.
+    """
+    ids = check_request(cases, t_final)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
+    try:
+        figures_dir = tmp / "figures" if figures else None
+        if pool is None:
+            runs = []
+            for case_id in ids:
+                runs.append(run_case(case_id, t_final, figures_dir))
+                if progress is not None:
+                    progress(case_id)
+        else:
+            futures = {pool.submit(run_case, case_id, t_final, figures_dir): case_id for case_id in ids}
+            for done in as_completed(futures):
+                done.result()
+                if progress is not None:
+                    progress(futures[done])
+            runs = [f.result() for f in futures]
+        summary = build_summary(runs, t_final)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        md, html = render(summary, tmp)
+        (tmp / "report.md").write_text(md, encoding="utf-8")
+        (tmp / "report.html").write_text(html, encoding="utf-8")
+        _move_into_place(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return summary
+
+
+def _move_into_place(tmp: Path, out: Path) -> None:
+    if out.exists():
+        old = out.with_name(f".{out.name}-old-{os.getpid()}")
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(out)
