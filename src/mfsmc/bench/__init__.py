@@ -129,21 +129,26 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
 
 def format_report(r: BenchReport) -> str:
     """The benchmark as a small table."""
+
+    def row(label: str, ns: float, extra: str = "", total: bool = True) -> str:
+        ms = f"{ns * r.steps / 1e6:9.2f} ms" if total else " " * 12
+        return f"  {label:<44} {ms} {ns:9.1f} ns/step{extra}"
+
     lines = [
         f"mf-lin2-sign, {r.steps:,} steps, every signal recorded; best of {r.repeats}",
-        f"  first call (compile or load from cache): {r.first_call_ms:9.1f} ms",
-        f"  mfsmc.simulate, compiled               : {r.compiled_ms:9.2f} ms  {r.compiled_ns_per_step:8.1f} ns/step",
-        f"  same loop in pure Python ({r.python_steps:,} steps)  : {r.python_ns_per_step:18.0f} ns/step"
-        f"  ({r.speedup_over_python:,.0f}x slower)",
-    ]
+        f"  {'first call (compile, or load from the disk cache)':<44} {r.first_call_ms:9.1f} ms",
+        row("mfsmc.simulate, compiled", r.compiled_ns_per_step),
+        row(f"same loop in pure Python ({r.python_steps:,} steps)", r.python_ns_per_step,
+            f"  ({r.speedup_over_python:,.0f}x slower)", total=False),
+    ]  # fmt: skip
     if r.c_fresh_ns_per_step is not None and r.c_reuse_ns_per_step is not None:
         lines += [
-            f"  C loop, gcc -O2, new output arrays     : {r.c_fresh_ns_per_step * r.steps / 1e6:9.2f} ms  "
-            f"{r.c_fresh_ns_per_step:8.1f} ns/step  (simulate / C = {r.compiled_ns_per_step / r.c_fresh_ns_per_step:.2f})",
-            f"  C loop, gcc -O2, reused output arrays  : {r.c_reuse_ns_per_step * r.steps / 1e6:9.2f} ms  "
-            f"{r.c_reuse_ns_per_step:8.1f} ns/step  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f})",
-            f"  x(t_final): mfsmc {r.x_final_python:.6e}, C {r.x_final_c:.6e}",
-        ]
+            row("C loop, gcc -O2, new output arrays", r.c_fresh_ns_per_step,
+                f"  (simulate / C = {r.compiled_ns_per_step / r.c_fresh_ns_per_step:.2f})"),
+            row("C loop, gcc -O2, reused output arrays", r.c_reuse_ns_per_step,
+                f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f})"),
+            f"  x(t_final): mfsmc {r.x_final_python:.9e}, C {r.x_final_c:.9e}",
+        ]  # fmt: skip
     else:
         lines.append("  C loop: no C compiler found")
     return "\n".join(lines)

@@ -1,6 +1,8 @@
-"""``python -m mfsmc.bench``: the same as ``mfsmc bench``."""
+"""``python -m mfsmc.bench [OPTIONS]``: the same as ``mfsmc bench [OPTIONS]``."""
+
+import sys
 
 from mfsmc.cli import main
 
 if __name__ == "__main__":
-    main(["bench"])
+    main(["bench", *sys.argv[1:]])

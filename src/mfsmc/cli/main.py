@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import shutil
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from functools import wraps
 from pathlib import Path
@@ -133,22 +131,15 @@ def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: fl
 
 
 def _write_run(case_id: str, result: Any, out: Path, plot: bool) -> None:
+    from mfsmc._atomic import atomic_directory
     from mfsmc.reporting.figures import write_figures
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
-    try:
+    with atomic_directory(out) as tmp:
         result.to_csv(tmp / "run.csv")
         result.to_npz(tmp / "run.npz")
         (tmp / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
         if plot:
             list(write_figures(result, case_id, tmp / "figures"))
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def _metrics_table(m: dict[str, Any]) -> str:

@@ -10,9 +10,6 @@ from __future__ import annotations
 import base64
 import json
 import math
-import os
-import shutil
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, as_completed
@@ -23,6 +20,7 @@ from typing import Any
 import jinja2
 
 from mfsmc import __version__
+from mfsmc._atomic import atomic_directory
 from mfsmc.reporting.claims import chatter_indices, evaluate_claims
 from mfsmc.reporting.compare import SIGNALS, compare
 from mfsmc.reporting.figures import write_figures
@@ -207,10 +205,7 @@ def reproduce(
         Runs the cases (each case is independent); default: one after the other here.
     """
     ids = check_request(cases, t_final)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}-", dir=out.parent))
-    try:
+    with atomic_directory(Path(out)) as tmp:
         figures_dir = tmp / "figures" if figures else None
         if pool is None:
             runs = []
@@ -230,18 +225,5 @@ def reproduce(
         md, html = render(summary, tmp)
         (tmp / "report.md").write_text(md, encoding="utf-8")
         (tmp / "report.html").write_text(html, encoding="utf-8")
-        _move_into_place(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return summary
 
-
-def _move_into_place(tmp: Path, out: Path) -> None:
-    if out.exists():
-        old = out.with_name(f".{out.name}-old-{os.getpid()}")
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
