@@ -176,7 +176,3 @@ class SampledLaw(ABC):
         """The input applied at the last sample, u_{k-1} of the next one."""
         return float(self._state[law.S_UPREV])
 
-
-def limits_or_infinite(u_limits: tuple[float, float] | None) -> tuple[float, float]:
-    """Actuator range as floats, ±inf when unlimited."""
-    return (-math.inf, math.inf) if u_limits is None else u_limits

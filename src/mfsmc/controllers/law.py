@@ -81,6 +81,40 @@ def surface_coefficients(order: int, lam: float) -> np.ndarray:
     return np.array([comb(order - 1, i) * lam**i for i in range(order)], dtype=np.float64)
 
 
+def pack_parameters(
+    order: int,
+    lam: float,
+    eta: float,
+    K: float,
+    reaching_gain: float,
+    input_gain: float,
+    mode: int,
+    phi: float,
+    u_limits: tuple[float, float] | None,
+) -> np.ndarray:
+    """The parameter array (layout ``P_*``) of a sliding mode law.
+
+    Examples
+    --------
+    >>> p = pack_parameters(2, 20.0, 0.1, 0.1, 0.0, 2.0, SIGN, 0.0, None)
+    >>> float(p[P_INV_BBAR]), float(p[P_ULO]), p[P_COEF:].tolist()
+    (0.5, -inf, [1.0, 20.0])
+    """
+    lo, hi = (-math.inf, math.inf) if u_limits is None else u_limits
+    head = np.zeros(P_COEF)
+    head[P_ORDER] = order
+    head[P_LAM] = lam
+    head[P_ETA] = eta
+    head[P_K] = K
+    head[P_KS] = reaching_gain
+    head[P_INV_BBAR] = 1.0 / input_gain
+    head[P_MODE] = mode
+    head[P_PHI] = phi
+    head[P_ULO] = lo
+    head[P_UHI] = hi
+    return np.concatenate([head, surface_coefficients(order, lam)])
+
+
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def sgn(y: float) -> float:
     """Signum with sgn(0) = 0."""

@@ -8,7 +8,7 @@ import numpy as np
 
 from mfsmc._validation import check_limits, check_order, check_positive, check_real
 from mfsmc.controllers import law
-from mfsmc.controllers.base import SampledLaw, limits_or_infinite
+from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.switching import Switching, make_switching
 
 
@@ -92,19 +92,9 @@ class ModelFreeSMC(SampledLaw):
         super().__init__()
 
     def _parameters(self) -> np.ndarray:
-        lo, hi = limits_or_infinite(self.u_limits)
-        head = np.zeros(law.P_COEF)
-        head[law.P_ORDER] = self.order
-        head[law.P_LAM] = self.lam
-        head[law.P_ETA] = self.eta
-        head[law.P_K] = self.K
-        head[law.P_KS] = self.reaching_gain
-        head[law.P_INV_BBAR] = 1.0 / self.input_gain
-        head[law.P_MODE] = self.switching.code
-        head[law.P_PHI] = self.switching.initial_phi(self.lam, self.eta)
-        head[law.P_ULO] = lo
-        head[law.P_UHI] = hi
-        return np.concatenate([head, law.surface_coefficients(self.order, self.lam)])
+        sw = self.switching
+        return law.pack_parameters(self.order, self.lam, self.eta, self.K, self.reaching_gain, self.input_gain,
+                                   sw.code, sw.initial_phi(self.lam, self.eta), self.u_limits)  # fmt: skip
 
     @property
     def compiled_step(self) -> Callable[..., float]:
