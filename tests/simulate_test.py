@@ -101,7 +101,7 @@ def test_simulate_leaves_the_controller_untouched() -> None:
 def test_divergence_stops_the_run_and_says_so() -> None:
     # b/b̄ = 2.5 > 2: time-delay estimation is unstable whatever K is (SPEC §4).
     plant = mfsmc.mck_linear().with_gain(2.5)
-    with np.errstate(all="raise"):  # no floating-point warnings on the way
+    with np.errstate(all="raise"), pytest.warns(mfsmc.TDEStabilityWarning, match=r"b/b̄ = 2.5, outside \(0, 2\)"):
         r = simulate(plant, ModelFreeSMC(2, 20.0, 0.1), Sine(), 30.0, 1e-4, settle=0.0)
     assert r.diverged
     assert 0.0 < r.t_diverged < 1.0
@@ -112,6 +112,7 @@ def test_divergence_stops_the_run_and_says_so() -> None:
     json.dumps(m, allow_nan=False)  # nothing NaN in the metrics
 
 
+@pytest.mark.filterwarnings("ignore::mfsmc.TDEStabilityWarning")
 def test_pure_python_run_diverges_at_the_same_sample() -> None:
     plant = mfsmc.mck_linear().with_gain(2.5)
     fast = simulate(plant, ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.2, 1e-4, settle=0.0)
@@ -147,7 +148,7 @@ def _result(s: list[float], sdot: list[float], switching: str = "sign", phi: flo
     n = len(s)
     z = np.zeros(n)
     return mfsmc.SimulationResult(
-        t=np.arange(n) * 1e-3, x=np.zeros((n, 2)), x_d=np.zeros((n, 2)), u=z, s=np.array(s), sdot=np.array(sdot),
+        t=np.arange(n) * 1e-3, x=np.zeros((n, 2)), x_d=np.zeros((n, 2)), u=z, u_commanded=z, s=np.array(s), sdot=np.array(sdot),
         phi=np.full(n, phi), w=z, ts=1e-3, settle=0.0, eta=0.1, switching=switching, quasi_sliding_gain=1.0,
     )  # fmt: skip
 
@@ -175,7 +176,7 @@ def test_sliding_condition_fails_when_the_loop_does_not_slide() -> None:
 def test_exports_round_trip(tmp_path) -> None:
     r = simulate(mfsmc.first_order_linear(), ModelFreeSMC(1, 20.0, 0.1, reaching_gain=20.0), Sine(), 0.05, 1e-3, settle=0.0)
     cols = r.columns()
-    assert list(cols) == ["t", "x0", "x1", "xd0", "xd1", "u", "s", "sdot", "phi", "w"]
+    assert list(cols) == ["t", "x0", "x1", "xd0", "xd1", "u", "u_cmd", "s", "sdot", "phi", "w"]
     csv_path = r.to_csv(tmp_path / "run.csv")
     data = np.genfromtxt(csv_path, delimiter=",", names=True)
     np.testing.assert_array_equal(data["u"], r.u)

@@ -17,7 +17,10 @@ True
 __version__ = "0.1.0"
 
 from mfsmc._jit import PerformanceWarning
+from mfsmc.actuators import Actuator
 from mfsmc.controllers import BoundaryLayer, ConstantInput, LawTerms, ModelFreeSMC, Saturation, Sign, SlotineSMC, slotine_li_example
+from mfsmc.controllers.tde import TDEMargin, TDEStabilityWarning, tde_margin
+from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (
     BUILTIN_PLANTS,
     Plant,
@@ -29,12 +32,26 @@ from mfsmc.plants import (
     slotine,
 )
 from mfsmc.references import FunctionReference, Polynomial, Reference, Sine, SmoothStep
+from mfsmc.sensors import BackwardDifference, FilteredDifference, Levant, Sensor, levant_differentiate
 from mfsmc.simulation import METRIC_KEYS, SimulationResult, simulate
 
 __all__ = [
     "BUILTIN_PLANTS",
     "METRIC_KEYS",
+    "Actuator",
+    "BackwardDifference",
+    "BandLimitedNoise",
     "BoundaryLayer",
+    "FilteredDifference",
+    "FunctionDisturbance",
+    "Levant",
+    "Sensor",
+    "SineDisturbance",
+    "StepDisturbance",
+    "TDEMargin",
+    "TDEStabilityWarning",
+    "levant_differentiate",
+    "tde_margin",
     "ConstantInput",
     "FunctionReference",
     "LawTerms",

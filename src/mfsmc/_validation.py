@@ -54,6 +54,15 @@ def check_count(name: str, value: object) -> int:
     return check_order(value, name)
 
 
+def check_nonnegative_int(name: str, value: object) -> int:
+    """Return a count as an int ≥ 0, or raise."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name} must be an integer >= 0, got {value!r}")
+    if value < 0:
+        raise ValueError(f"{name} must be an integer >= 0, got {value}")
+    return int(value)
+
+
 def check_vector(name: str, value: object, length: int) -> np.ndarray:
     """Return a finite float64 vector of the given length, or raise."""
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | np.ndarray):

@@ -150,5 +150,5 @@ def format_report(r: BenchReport) -> str:
             f"  x(t_final): mfsmc {r.x_final_python:.9e}, C {r.x_final_c:.9e}",
         ]  # fmt: skip
     else:
-        lines.append("  C loop: no C compiler found")
+        lines.append("  C loop: not run (--no-c, or no C compiler found)")
     return "\n".join(lines)

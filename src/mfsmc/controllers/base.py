@@ -81,6 +81,11 @@ class SampledLaw(ABC):
         p.flags.writeable = False
         return p
 
+    @property
+    def coefficients(self) -> np.ndarray:
+        """The sliding surface's C(n-1, i)·λ^i, i = 0 … n-1 (eq. 41)."""
+        return law.surface_coefficients(self.order, self.lam)
+
     def initial_state(self) -> np.ndarray:
         """The controller memory at k = 0: u_{-1} = 0 and φ(0)."""
         state = np.zeros(law.STATE_SIZE)

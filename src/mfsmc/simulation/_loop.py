@@ -1,41 +1,57 @@
 """Template of the compiled closed loop (SPEC §2).
 
 This file is the one implementation of the sampled closed loop. It is never
-compiled as it stands: for each plant drift and control law,
-:mod:`mfsmc.simulation.kernels` writes a copy of it into the kernel cache and
-binds ``drift``, ``control`` and ``ORDER`` there before the first call, so that
-Numba inlines the user's drift and the law into one loop and caches the
-machine code on disk, keyed by the copy's file. The pure-Python twin of the
-loop runs this same source with Python functions bound.
+compiled as it stands: for each plant drift, control law and choice of
+sensor, estimator and actuator steps, :mod:`mfsmc.simulation.kernels` writes
+a copy of it into the kernel cache and binds ``drift``, ``control``,
+``sense``, ``estimate``, ``actuate`` and ``ORDER`` there before the first
+call, so that Numba inlines them all into one loop and caches the machine
+code on disk, keyed by the copy's file. The ideal sensor and actuator are
+identities and cost nothing. The pure-Python twin of the loop runs this same
+source with Python functions bound.
 
 Per sample k (t_k = k·Ts):
 
-1. the controller reads x(t_k), …, x^(n-1)(t_k) and the highest derivative as
-   a sensor reads it, under the input still held: x^(n)_meas = f(t_k, x) + b·u_{k-1};
-2. the law returns u_k, held (zero-order hold) over [t_k, t_k+1);
-3. recorded: t_k, the state, the highest derivative during the interval
-   f(t_k, x) + b·u_k, u_k, s, ṡ (the rate during the interval), φ and w;
-4. the plant is integrated over the interval with ``substeps`` classic RK4
-   steps under the held input.
+1. the true sample is x(t_k), …, x^(n-1)(t_k) and the highest derivative
+   under the input acting then: f(t_k, x) + b·u(t_k) + d(t_k);
+2. the sensor step turns it into what the controller reads (delay, bias,
+   noise, quantisation) and the estimator fills the unmeasured derivatives;
+   the input they hand back is the one the law takes as u_{k-1} (the input
+   that produced the measurement), unless the actuator feeds back commands;
+3. the law returns the command u_k; the actuator step turns it into the
+   input over [t_k, t_k+1): held (zero-order hold), or relaxing through a lag;
+4. recorded: t_k, the state, the highest derivative f + b·u(t_k⁺) + d, the
+   applied and the commanded input, the true s and ṡ (the rate during the
+   interval), φ and w;
+5. the plant is integrated over the interval with ``substeps`` classic RK4
+   steps, the input and the disturbance read at every stage time.
 
 The loop stops at the first sample where the state, the highest derivative
 or the input is non-finite or beyond ``bound`` in magnitude, and returns the
 number of samples recorded.
 """
 
+import math
+
 import numba
 
 from mfsmc._jit import stack_empty
-from mfsmc.controllers.law import S_PHI, S_S, S_SDOT, S_W, STATE_SIZE
+from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
+from mfsmc.controllers.law import S_PHI, S_UPREV, S_W, STATE_SIZE
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
 control = None  # control(p, state, meas, ref, t, dt) -> u
+sense = None  # sense(ps, ss, k, true_meas, u_fb, noise, out) -> u_fb
+estimate = None  # estimate(pe, se, k, meas, u_fb, ts) -> u_fb
+actuate = None  # actuate(pa, sa, k, u_cmd, u_out, ts) -> (u0, c)
 ORDER = 1  # the plant order n, a compile-time constant in each copy
 
 
 @numba.njit(cache=True, error_model="numpy")
-def closed_loop(p_plant, b, p_ctrl, memory, ref, x0, ts, substeps, bound, T, X, U, S, SD, PHI, W):  # noqa: PLR0913
+def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
+                ps, ss, noise, pe, se, pa, sa, dist,
+                T, X, U, UC, S, SD, PHI, W):  # fmt: skip
     n = ORDER
     samples = ref.shape[0]
     # Work vectors on the stack, so that they live in registers.
@@ -45,6 +61,7 @@ def closed_loop(p_plant, b, p_ctrl, memory, ref, x0, ts, substeps, bound, T, X, 
     k2 = stack_empty(ORDER, 0)
     k3 = stack_empty(ORDER, 0)
     k4 = stack_empty(ORDER, 0)
+    true_meas = stack_empty(ORDER, 1)
     meas = stack_empty(ORDER, 1)
     ref_k = stack_empty(ORDER, 1)
     state = stack_empty(STATE_SIZE, 0)  # the law's memory, copied back on return
@@ -53,58 +70,84 @@ def closed_loop(p_plant, b, p_ctrl, memory, ref, x0, ts, substeps, bound, T, X, 
     for i in range(STATE_SIZE):
         state[i] = memory[i]
     h = ts / substeps
-    u_hold = 0.0  # u_{-1} = 0
+    tau = pa[PA_TAU]
+    e_half = math.exp(-0.5 * h / tau) if tau > 0.0 else 0.0  # lag decay over h/2 and h
+    e_full = e_half * e_half
+    feedback_applied = pa[PA_FEEDBACK_APPLIED] > 0.0
+    has_dist = dist.shape[0] > 0
+    u_out = 0.0  # the input acting at t_k; u_{-1} = 0
     for k in range(samples):
         t = k * ts
         f0 = drift(t, x, p_plant)
+        d0 = dist[2 * substeps * k] if has_dist else 0.0
         for i in range(n):
-            meas[i] = x[i]
-        meas[n] = f0 + b * u_hold  # x^(n)_meas,k under the held input
+            true_meas[i] = x[i]
+        true_meas[n] = f0 + b * u_out + d0  # x^(n) as a sensor reads it, under the input acting
+        u_fb = sense(ps, ss, k, true_meas, u_out, noise, meas)
+        u_fb = estimate(pe, se, k, meas, u_fb, ts)
+        if feedback_applied:
+            state[S_UPREV] = u_fb  # u_{k-1}: the input that produced the measurement
         for i in range(n + 1):
             ref_k[i] = ref[k, i]
-        u = control(p_ctrl, state, meas, ref_k, t, ts)
-        hd = f0 + b * u  # x^(n) during [t_k, t_k+1)
-        ok = abs(hd) <= bound and abs(u) <= bound
+        u_cmd = control(p_ctrl, state, meas, ref_k, t, ts)
+        u0, c = actuate(pa, sa, k, u_cmd, u_out, ts)
+        hd = f0 + b * u0 + d0  # x^(n) at t_k⁺
+        ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
         for i in range(n):
             ok = ok and abs(x[i]) <= bound
         if not ok:
             memory[:] = state
             return k
+        s = 0.0
+        sd = coef[0] * (hd - ref_k[n])
+        for i in range(n):
+            s += coef[i] * (x[n - 1 - i] - ref_k[n - 1 - i])  # s = Σ C(n-1,i) λ^i x̃^(n-1-i)
+            if i > 0:
+                sd += coef[i] * (x[n - i] - ref_k[n - i])  # ṡ during the interval
         T[k] = t
         for i in range(n):
             X[k, i] = x[i]
         X[k, n] = hd
-        U[k] = u
-        S[k] = state[S_S]
-        SD[k] = state[S_SDOT] + (hd - meas[n])  # ṡ under u_k: only x^(n) changed
+        U[k] = u0
+        UC[k] = u_cmd
+        S[k] = s
+        SD[k] = sd
         PHI[k] = state[S_PHI]
         W[k] = state[S_W]
-        u_hold = u
         if k == samples - 1:
             break
-        # Classic RK4 over the sample interval, input held (zero-order hold).
+        # Classic RK4 over the sample interval; input and disturbance at each stage time.
+        um = u0
         for m in range(substeps):
             tm = t + m * h
+            j = 2 * (k * substeps + m)
+            da = dist[j] if has_dist else 0.0
+            dh = dist[j + 1] if has_dist else 0.0
+            de = dist[j + 2] if has_dist else 0.0
+            uh = c + (um - c) * e_half
+            ue = c + (um - c) * e_full
             fa = f0 if m == 0 else drift(tm, x, p_plant)
             for i in range(n - 1):
                 k1[i] = x[i + 1]
-            k1[n - 1] = fa + b * u
+            k1[n - 1] = fa + b * um + da
             for i in range(n):
                 xt[i] = x[i] + 0.5 * h * k1[i]
             for i in range(n - 1):
                 k2[i] = xt[i + 1]
-            k2[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * u
+            k2[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
             for i in range(n):
                 xt[i] = x[i] + 0.5 * h * k2[i]
             for i in range(n - 1):
                 k3[i] = xt[i + 1]
-            k3[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * u
+            k3[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
             for i in range(n):
                 xt[i] = x[i] + h * k3[i]
             for i in range(n - 1):
                 k4[i] = xt[i + 1]
-            k4[n - 1] = drift(tm + h, xt, p_plant) + b * u
+            k4[n - 1] = drift(tm + h, xt, p_plant) + b * ue + de
             for i in range(n):
                 x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            um = ue
+        u_out = um
     memory[:] = state
     return samples

@@ -37,7 +37,9 @@ from numba.core.registry import CPUDispatcher
 from mfsmc import __version__
 from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, pure_python, python_function, stack_empty
 from mfsmc.controllers.base import SampledLaw
+from mfsmc.actuators.steps import ideal_actuate
 from mfsmc.plants.plant import Plant
+from mfsmc.sensors.steps import ideal_sense, no_estimate
 
 _TEMPLATE = Path(__file__).with_name("_loop.py")
 _LOCK = threading.Lock()
@@ -45,6 +47,8 @@ _MODULES: dict[str, ModuleType] = {}
 _PYTHON_FALLBACK: dict[str, str] = {}  # key -> why the compiled loop is unavailable
 
 LoopFunction = Callable[..., int]
+
+_U_ARG = 20  # the position of U in closed_loop's arguments
 
 
 @dataclass(frozen=True)
@@ -54,7 +58,7 @@ class Kernel:
     Attributes
     ----------
     run : callable
-        ``run(p_plant, b, p_ctrl, state, ref, x0, ts, substeps, bound, T, X, U, S, SD, PHI, W)``
+        ``run(*args)`` with the arguments of ``closed_loop`` in ``_loop.py``
         → number of samples recorded.
     compiled : bool
         True for machine code, False for the pure-Python twin.
@@ -119,8 +123,20 @@ def _numerics_source_hash() -> str:
     return fingerprint(*(p.read_bytes() for p in files))
 
 
-def kernel_key(plant: Plant, controller: SampledLaw) -> str:
-    """The fingerprint of the loop for this plant and law."""
+@dataclass(frozen=True)
+class Pieces:
+    """The sensor, estimator and actuator steps a loop binds (the ideal ones cost nothing)."""
+
+    sense: Callable[..., float] = ideal_sense
+    estimate: Callable[..., float] = no_estimate
+    actuate: Callable[..., tuple[float, float]] = ideal_actuate
+
+
+IDEAL = Pieces()
+
+
+def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
+    """The fingerprint of the loop for this plant, law and sensor/estimator/actuator steps."""
     return fingerprint(
         _numerics_source_hash(),
         __version__,
@@ -129,6 +145,7 @@ def kernel_key(plant: Plant, controller: SampledLaw) -> str:
         plant.takes_params,
         python_function(plant.drift),
         controller.kernel_key(),
+        (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__),
     )
 
 
@@ -154,18 +171,21 @@ def _load_copy(key: str) -> ModuleType:
         return module
 
 
-def python_kernel(plant: Plant, controller: SampledLaw, reason: str | None = None) -> Kernel:
+def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, reason: str | None = None) -> Kernel:
     """The pure-Python twin of the loop: the same source, no compiled code."""
     namespace: dict[str, Any] = {"__name__": "mfsmc_loop_python"}
     exec(compile(_TEMPLATE.read_text(encoding="utf-8"), str(_TEMPLATE), "exec"), namespace)  # noqa: S102
     namespace["drift"] = _python_drift3(plant)
     namespace["control"] = pure_python(controller.compiled_step)
+    namespace["sense"] = pure_python(pieces.sense)
+    namespace["estimate"] = pure_python(pieces.estimate)
+    namespace["actuate"] = pure_python(pieces.actuate)
     namespace["ORDER"] = plant.order
     namespace["stack_empty"] = PYTHON_TWINS[id(stack_empty)]
     loop = namespace["closed_loop"].py_func
 
     def run(*args: Any) -> int:
-        U = args[11]
+        U = args[_U_ARG]
         U[:] = np.nan  # a recorded input is always finite: the first NaN marks the end
         with np.errstate(all="ignore"):
             try:
@@ -178,20 +198,23 @@ def python_kernel(plant: Plant, controller: SampledLaw, reason: str | None = Non
     return Kernel(run, compiled=False, key="python", reason=reason)
 
 
-def compiled_kernel(plant: Plant, controller: SampledLaw) -> Kernel:
+def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> Kernel:
     """The compiled loop for this plant and law, falling back to Python with a warning.
 
     A drift (or a law's model) that Numba cannot compile still runs, in pure
     Python, with a :class:`~mfsmc.PerformanceWarning` that says why.
     """
-    key = kernel_key(plant, controller)
+    key = kernel_key(plant, controller, pieces)
     if key in _PYTHON_FALLBACK:
         _warn_slow(_PYTHON_FALLBACK[key])
-        return python_kernel(plant, controller, _PYTHON_FALLBACK[key])
+        return python_kernel(plant, controller, pieces, _PYTHON_FALLBACK[key])
     module = _load_copy(key)
     if module.drift is None:
         module.drift = _drift3(plant)
         module.control = controller.compiled_step
+        module.sense = pieces.sense
+        module.estimate = pieces.estimate
+        module.actuate = pieces.actuate
         module.ORDER = plant.order
     loop = module.closed_loop
 
@@ -201,7 +224,9 @@ def compiled_kernel(plant: Plant, controller: SampledLaw) -> Kernel:
     return Kernel(run, compiled=True, key=key)
 
 
-def run_kernel(kernel: Kernel, plant: Plant, controller: SampledLaw, args: tuple[Any, ...]) -> tuple[int, Kernel]:
+def run_kernel(
+    kernel: Kernel, plant: Plant, controller: SampledLaw, args: tuple[Any, ...], pieces: Pieces = IDEAL
+) -> tuple[int, Kernel]:
     """Run a kernel; on a Numba compile error, warn and rerun in pure Python."""
     try:
         return kernel.run(*args), kernel
@@ -215,11 +240,8 @@ def run_kernel(kernel: Kernel, plant: Plant, controller: SampledLaw, args: tuple
         _PYTHON_FALLBACK[kernel.key] = reason
         _MODULES.pop(kernel.key, None)
         _warn_slow(reason)
-        slow = python_kernel(plant, controller, reason)
-        for out in args[9:]:
-            out[...] = 0.0
-        args[3][:] = controller.initial_state()
-        return slow.run(*args), slow
+        slow = python_kernel(plant, controller, pieces, reason)
+        return slow.run(*args), slow  # a compile error comes before the loop: the arguments are untouched
 
 
 def _warn_slow(reason: str) -> None:

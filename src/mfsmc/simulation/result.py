@@ -42,7 +42,9 @@ class SimulationResult:
     x_d : ndarray, shape (N, n+1)
         The reference and its derivatives.
     u : ndarray, shape (N,)
-        The input applied over [t_k, t_k+1).
+        The input applied at t_k⁺ (held over [t_k, t_k+1), or the start of a lag's response).
+    u_commanded : ndarray, shape (N,)
+        The law's command at t_k, before the actuator.
     s, sdot : ndarray, shape (N,)
         The sliding variable and its rate during the interval.
     phi : ndarray, shape (N,)
@@ -60,6 +62,7 @@ class SimulationResult:
     x: np.ndarray
     x_d: np.ndarray
     u: np.ndarray
+    u_commanded: np.ndarray
     s: np.ndarray
     sdot: np.ndarray
     phi: np.ndarray
@@ -121,7 +124,7 @@ class SimulationResult:
         return compute_metrics(self)
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The signals as named columns: t, x0 … xn, xd0 … xdn, u, s, sdot, phi, w.
+        """The signals as named columns: t, x0 … xn, xd0 … xdn, u, u_cmd, s, sdot, phi, w.
 
         ``xj`` is the j-th derivative of x and ``xdj`` that of x_d.
         """
@@ -130,7 +133,7 @@ class SimulationResult:
             cols[f"x{j}"] = self.x[:, j]
         for j in range(self.order + 1):
             cols[f"xd{j}"] = self.x_d[:, j]
-        cols.update(u=self.u, s=self.s, sdot=self.sdot, phi=self.phi, w=self.w)
+        cols.update(u=self.u, u_cmd=self.u_commanded, s=self.s, sdot=self.sdot, phi=self.phi, w=self.w)
         return cols
 
     def to_csv(self, path: str | Path) -> Path:

@@ -7,11 +7,16 @@ import numbers
 
 import numpy as np
 
-from mfsmc._validation import check_count, check_positive, check_real, check_vector
+from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_real, check_vector
+from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.tde import warn_if_unstable
+from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
-from mfsmc.simulation.kernels import compiled_kernel, python_kernel, run_kernel
+from mfsmc.sensors.sensor import Sensor, ideal_setup
+from mfsmc.simulation.kernels import Pieces, compiled_kernel, python_kernel, run_kernel
 from mfsmc.simulation.result import SimulationResult
 
 
@@ -34,6 +39,10 @@ def simulate(
     *,
     bound: float = 1e10,
     compiled: bool = True,
+    sensor: Sensor | None = None,
+    actuator: Actuator | None = None,
+    disturbance: Disturbance | None = None,
+    computation_delay: int = 0,
 ) -> SimulationResult:
     """Simulate the sampled closed loop and record every signal.
 
@@ -61,6 +70,16 @@ def simulate(
         this or turns non-finite.
     compiled : bool, optional
         False runs the pure-Python twin of the same loop (for checks).
+    sensor : Sensor, optional
+        How the controller reads the derivatives (default: exactly, every one).
+    actuator : Actuator, optional
+        Limits, rate limit and lag between the command and the plant, and which
+        input the law feeds back (default: the command, held).
+    disturbance : Disturbance, optional
+        An additive input d(t) on the highest derivative.
+    computation_delay : int, optional
+        Samples between computing an input and applying it: 1 applies the input
+        computed at t_k over [t_{k+1}, t_{k+2}).
 
     Returns
     -------
@@ -92,20 +111,41 @@ def simulate(
     if not 0.0 <= settle < t_final:
         raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
     bound = check_positive("bound", bound)
+    delay = check_nonnegative_int("computation_delay", computation_delay)
+    for name, obj, kind in (("sensor", sensor, Sensor), ("actuator", actuator, Actuator),
+                            ("disturbance", disturbance, Disturbance)):  # fmt: skip
+        if obj is not None and not isinstance(obj, kind):
+            raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
+    if isinstance(controller, ModelFreeSMC):
+        warn_if_unstable(plant.gain, controller.input_gain)
     n = plant.order
     samples = sample_count(t_final, ts)
     ref = reference.table(ts, samples, n)
     start = ref[0, :n].copy() if x0 is None else check_vector("x0", x0, n)
     _check_drift(plant, start)
 
+    meas0 = np.append(start, plant.f(0.0, start))
+    sens = ideal_setup(n) if sensor is None else sensor.resolve(n, ts, meas0)
+    noise = np.zeros((1, n + 1)) if sensor is None else sensor.noise(samples, sens.sigma)
+    if actuator is None:
+        actuate, pa, sa = ideal_parameters(delay)
+    else:
+        actuate, pa, sa = actuator.step, actuator.parameters(delay), actuator.memory(delay)
+    dist = np.zeros(0) if disturbance is None else disturbance.table(ts, samples, substeps)
+    pieces = Pieces(sens.sense, sens.estimate, actuate)
+
     X = np.empty((samples, n + 1))
     # One block for the scalar signals: large enough for transparent huge pages.
-    T, U, S, SD, PHI, W = np.empty((6, samples))
+    T, U, UC, S, SD, PHI, W = np.empty((7, samples))
     state = controller.initial_state()
-    args = (plant.param_array, plant.gain, controller.parameters.copy(), state, ref, start,
-            ts, substeps, bound, T, X, U, S, SD, PHI, W)  # fmt: skip
-    kernel = compiled_kernel(plant, controller) if compiled else python_kernel(plant, controller)
-    count, kernel = run_kernel(kernel, plant, controller, args)
+    args = (plant.param_array, plant.gain, controller.parameters.copy(), state, controller.coefficients, ref, start,
+            ts, substeps, bound, sens.ps, sens.ss.copy(), noise, sens.pe, sens.se.copy(), pa, sa, dist,
+            T, X, U, UC, S, SD, PHI, W)  # fmt: skip
+    if compiled:
+        kernel = compiled_kernel(plant, controller, pieces)
+    else:
+        kernel = python_kernel(plant, controller, pieces)
+    count, kernel = run_kernel(kernel, plant, controller, args, pieces)
 
     diverged = count < samples
     return SimulationResult(
@@ -113,6 +153,7 @@ def simulate(
         x=X[:count],
         x_d=ref[:count],
         u=U[:count],
+        u_commanded=UC[:count],
         s=S[:count],
         sdot=SD[:count],
         phi=PHI[:count],
@@ -124,7 +165,16 @@ def simulate(
         quasi_sliding_gain=controller.quasi_sliding_gain(W[:count]),
         diverged=diverged,
         t_diverged=count * ts if diverged else None,
-        info={"plant": plant.name, "controller": repr(controller), "substeps": substeps, "compiled": kernel.compiled},
+        info={
+            "plant": plant.name,
+            "controller": repr(controller),
+            "substeps": substeps,
+            "compiled": kernel.compiled,
+            "sensor": repr(sensor),
+            "actuator": repr(actuator),
+            "disturbance": repr(disturbance),
+            "computation_delay": delay,
+        },
     )
 
 
