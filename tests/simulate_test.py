@@ -43,7 +43,7 @@ def test_rk4_is_fourth_order() -> None:
 
 def test_sampling_semantics_of_the_first_samples_by_hand() -> None:
     # First-order plant ẋ = −a·x + b·u, one sample by hand (SPEC §2).
-    a, b, ts = 5.0, 2.0, 0.01
+    a, b, ts = 5.0, 1.5, 0.01
     plant = Plant(1, lambda t, x: -a * x[0], gain=b)
     ctrl = ModelFreeSMC(1, lam=20.0, eta=0.1, reaching_gain=20.0)
     r = simulate(plant, ctrl, Sine(), t_final=0.02, ts=ts, x0=(0.2,), settle=0.0)

@@ -18,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
+from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Sine
+from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.simulate import simulate
 
 STEPS = 300_000
@@ -48,6 +50,9 @@ class BenchReport:
     c_compiler: str | None
     x_final_python: float
     x_final_c: float | None
+    sensor_ns_per_step: float
+    actuator_ns_per_step: float
+    both_ns_per_step: float
 
     @property
     def speedup_over_python(self) -> float:
@@ -60,6 +65,12 @@ class BenchReport:
             c = getattr(self, f"c_{name}_ns_per_step")
             d[f"ratio_to_c_{name}"] = None if c is None else self.compiled_ns_per_step / c
         return d
+
+
+# The models whose cost the benchmark shows: noise on every channel with ẍ estimated through the
+# filtered difference, and an actuator with limits, a rate limit and a lag.
+BENCH_SENSOR = Sensor(noise_std=[1e-7, 1e-6, 0.0], seed=1, measured_up_to=1, estimator="filtered", cutoff=200.0)
+BENCH_ACTUATOR = Actuator(limits=(-10.0, 10.0), rate_limit=1e4, lag=1e-3)
 
 
 def _case(t_final: float) -> tuple[Plant, ModelFreeSMC, Sine, float]:
@@ -110,6 +121,15 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     first = time.perf_counter() - start
     compiled = _best(lambda: simulate(plant, ctrl, ref, t_final, TS), repeats)
     py = _best(lambda: simulate(plant, ctrl, ref, python_steps * TS, TS, settle=0.0, compiled=False), max(1, repeats // 3))
+    models = {
+        "sensor": {"sensor": BENCH_SENSOR},
+        "actuator": {"actuator": BENCH_ACTUATOR},
+        "both": {"sensor": BENCH_SENSOR, "actuator": BENCH_ACTUATOR},
+    }
+    cost = {}
+    for name, kw in models.items():
+        simulate(plant, ctrl, ref, t_final, TS, **kw)  # compile, or load from the cache
+        cost[name] = _best(lambda kw=kw: simulate(plant, ctrl, ref, t_final, TS, **kw), repeats) / STEPS * 1e9
     c_figures = run_c(repeats, compiler) if c else None
     return BenchReport(
         steps=STEPS,
@@ -124,6 +144,9 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         c_compiler=None if c_figures is None else c_figures[3],
         x_final_python=float(result.x[-1, 0]),
         x_final_c=None if c_figures is None else c_figures[2],
+        sensor_ns_per_step=cost["sensor"],
+        actuator_ns_per_step=cost["actuator"],
+        both_ns_per_step=cost["both"],
     )
 
 
@@ -151,4 +174,11 @@ def format_report(r: BenchReport) -> str:
         ]  # fmt: skip
     else:
         lines.append("  C loop: not run (--no-c, or no C compiler found)")
+    base = r.compiled_ns_per_step
+    lines += [
+        "  the cost of the realism models (same case, compiled):",
+        row("  + Sensor (noise, filtered estimate of ẍ)", r.sensor_ns_per_step, f"  ({r.sensor_ns_per_step / base:.2f}x)"),
+        row("  + Actuator (limits, rate limit, lag)", r.actuator_ns_per_step, f"  ({r.actuator_ns_per_step / base:.2f}x)"),
+        row("  + both", r.both_ns_per_step, f"  ({r.both_ns_per_step / base:.2f}x)"),
+    ]
     return "\n".join(lines)

@@ -46,6 +46,7 @@ def cli() -> None:
     \b
     mfsmc reproduce           run the thesis's ten cases, write ./mfsmc-report/
     mfsmc run FILE.toml       run one scenario file
+    mfsmc study NAME          gain | noise | sampling | delay | saturation
     mfsmc list                the shipped cases and built-in plants
     mfsmc bench               the speed benchmark
     """
@@ -103,14 +104,24 @@ def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: fl
     """Run one scenario file and print its metrics.
 
     \b
-    The file is TOML with four tables (see the README for every key):
+    The file is TOML (see the README for every key):
       [plant]       builtin = "mck-linear", params = {m = 2.0, c = 0.8, k = 2.0}
                     or function = "my_plants:drift", order = 3, gain = 1.0
       [reference]   kind = "sine" | "polynomial" | "smooth_step" and its parameters
       [controller]  law = "model_free" | "slotine", lam, eta, K, switching, phi,
                     reaching_gain, input_gain, u_limits
-      [simulation]  t_final, ts, substeps, settle, x0
-    A plant function "module:name" is imported from the current directory or PYTHONPATH.
+      [simulation]  t_final, ts, substeps, settle, x0, computation_delay
+    and optionally
+      [sensor]      noise_std, seed, bias, quantization, delay_samples,
+                    measured_up_to, estimator = "difference" | "filtered" | "levant",
+                    cutoff (Hz, filtered), L (levant)
+      [actuator]    limits, rate_limit, lag, feedback = "applied" | "commanded"
+      [disturbance] kind = "sine" (amplitude, frequency, phase) | "step" (amplitude,
+                    time) | "noise" (std, cutoff, seed) | "function" (function)
+      [variation]   runs, seed, params = {m = {dist = "uniform", low, high}, …}
+                    (dist: uniform | normal (mean, std) | loguniform; "gain" is b)
+    A function "module:name" is imported from the current directory or PYTHONPATH.
+    With [variation] the metrics' spread over the runs is printed too.
     """
     from mfsmc.scenarios import load_scenario
 
@@ -119,18 +130,26 @@ def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: fl
     case = load_scenario(scenario)
     result = case.run(t_final)
     metrics = result.metrics
+    variation = case.run_variation(t_final)
+    spread = None if variation is None else variation.spread()
     if out is not None:
-        _write_run(case.id, result, out, plot)
+        _write_run(case.id, result, out, plot, spread)
     if as_json:
-        click.echo(json.dumps({"scenario": case.id, "metrics": metrics}, allow_nan=False))
+        doc: dict[str, Any] = {"scenario": case.id, "metrics": metrics}
+        if spread is not None:
+            doc["variation"] = spread
+        click.echo(json.dumps(doc, allow_nan=False))
         return
     click.echo(f"{case.id}: {case.title}")
     click.echo(_metrics_table(metrics))
+    if spread is not None:
+        click.echo(f"variation: {spread['runs']} runs, {spread['diverged']} diverged")
+        click.echo(_spread_table(spread))
     if out is not None:
         click.echo(f"wrote {out}/")
 
 
-def _write_run(case_id: str, result: Any, out: Path, plot: bool) -> None:
+def _write_run(case_id: str, result: Any, out: Path, plot: bool, spread: dict[str, Any] | None) -> None:
     from mfsmc._atomic import atomic_directory
     from mfsmc.reporting.figures import write_figures
 
@@ -138,6 +157,8 @@ def _write_run(case_id: str, result: Any, out: Path, plot: bool) -> None:
         result.to_csv(tmp / "run.csv")
         result.to_npz(tmp / "run.npz")
         (tmp / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
+        if spread is not None:
+            (tmp / "variation.json").write_text(json.dumps(spread, indent=2, allow_nan=False) + "\n")
         if plot:
             list(write_figures(result, case_id, tmp / "figures"))
 
@@ -152,6 +173,49 @@ def _metrics_table(m: dict[str, Any]) -> str:
 
     width = max(len(k) for k in m)
     return "\n".join(f"  {k:<{width}}  {fmt(v)}" for k, v in m.items())
+
+
+def _spread_table(spread: dict[str, Any]) -> str:
+    lines = [f"  {'metric':<24} {'mean':>11} {'std':>11} {'p5':>11} {'p95':>11} {'max':>11}"]
+    for key, value in spread.items():
+        entries = value if isinstance(value, list) else [value]
+        for j, st in enumerate(entries):
+            if not isinstance(st, dict):
+                continue
+            name = f"{key}[{j}]" if isinstance(value, list) else key
+            lines.append(f"  {name:<24} " + " ".join(f"{st[c]:>11.4g}" for c in ("mean", "std", "p5", "p95", "max")))
+    return "\n".join(lines)
+
+
+@cli.command()
+@click.argument("name", type=click.Choice(["gain", "noise", "sampling", "delay", "saturation"]))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Directory for study.json and the figures (default ./mfsmc-studies/NAME).")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object {study, finding, data} on stdout.")
+@click.option("--quick", is_flag=True, help="Fewer points over shorter runs: a smoke check, not the study.")
+@user_errors
+def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
+    """Run one study of where the law breaks, on the thesis's mf-lin2 case.
+
+    \b
+    gain        tracking error and TV(u) against b/b̄, through the TDE limit at 2
+    noise       against the noise σ on ẋ, with ẍ estimated by each estimator
+    sampling    against the sample period Ts, with the log–log slope
+    delay       with and without one sample of computation delay
+    saturation  actuator limits, with the applied or the commanded input fed back
+
+    Writes OUT/study.json and OUT/*.png and prints the study's finding in one line.
+    """
+    from mfsmc.studies import run_study, write_study
+
+    result = run_study(name, quick=quick)
+    target = out if out is not None else Path("mfsmc-studies") / name
+    write_study(result, target)
+    if as_json:
+        click.echo(json.dumps(result.as_dict(), allow_nan=False))
+    else:
+        click.echo(f"{name}: {result.finding}")
+        click.echo(f"wrote {target}/")
 
 
 @cli.command(name="list")

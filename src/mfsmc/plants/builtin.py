@@ -58,7 +58,9 @@ class BuiltinPlant:
         if unknown:
             raise ValueError(f"unknown parameter(s) {sorted(unknown)} for plant {self.id!r}; allowed: {sorted(self.defaults)}")
         values = {**self.defaults, **{k: float(v) for k, v in params.items()}}
-        return Plant(self.order, self.drift, gain=self.gain(values), name=self.id, params=values)
+        plant = Plant(self.order, self.drift, gain=self.gain(values), name=self.id, params=values)
+        plant._rebuild = self.make
+        return plant
 
 
 def _unit(_: dict[str, float]) -> float:

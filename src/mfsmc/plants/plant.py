@@ -71,6 +71,7 @@ class Plant:
         self.takes_params = arity == 3
         self.name = name if name is not None else getattr(drift, "__name__", "plant")
         self._p = np.array(list(self.params.values()), dtype=np.float64)
+        self._rebuild: Callable[..., Plant] | None = None  # set by built-ins whose gain follows a parameter
 
     @property
     def param_array(self) -> np.ndarray:
@@ -87,10 +88,12 @@ class Plant:
         return self.f(t, x) + self.gain * u
 
     def with_params(self, **changes: float) -> Plant:
-        """A copy with some parameters changed (names must exist)."""
+        """A copy with some parameters changed (names must exist); a built-in's b follows (b = 1/m)."""
         unknown = set(changes) - set(self.params)
         if unknown:
             raise ValueError(f"unknown parameter(s) {sorted(unknown)} for plant {self.name!r}; it has {sorted(self.params)}")
+        if self._rebuild is not None:  # a built-in: b follows its parameters (b = 1/m)
+            return self._rebuild(**{**self.params, **changes})
         return Plant(self.order, self.drift, self.gain, self.name, {**self.params, **changes})
 
     def with_gain(self, gain: float) -> Plant:

@@ -14,9 +14,17 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.slotine import SlotineSMC, slotine_bound, slotine_fhat
+from mfsmc.disturbances.disturbance import (
+    BandLimitedNoise,
+    Disturbance,
+    FunctionDisturbance,
+    SineDisturbance,
+    StepDisturbance,
+)
 from mfsmc.plants.builtin import BUILTIN_PLANTS, builtin_plant
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Polynomial, Reference, Sine, SmoothStep
@@ -28,9 +36,12 @@ from mfsmc.scenarios.schema import (
     ScenarioFile,
     SineTable,
     SmoothStepTable,
+    VariationTable,
 )
+from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.result import SimulationResult
 from mfsmc.simulation.simulate import simulate
+from mfsmc.variation.montecarlo import Distribution, MonteCarloResult, monte_carlo
 
 
 class ScenarioError(ValueError):
@@ -58,15 +69,29 @@ class Scenario:
     x0: tuple[float, ...] | None
     published: PublishedTable | None
     spec: ScenarioFile
+    sensor: Sensor | None = None
+    actuator: Actuator | None = None
+    disturbance: Disturbance | None = None
+    computation_delay: int = 0
+    variation: VariationTable | None = None
 
-    def run(self, t_final: float | None = None) -> SimulationResult:
-        """Simulate the scenario, optionally over a shorter horizon (settle shrinks to fit)."""
+    def run(self, t_final: float | None = None, plant: Plant | None = None) -> SimulationResult:
+        """Simulate the scenario, optionally over a shorter horizon (settle shrinks to fit) or another plant."""
         horizon = self.t_final if t_final is None else t_final
         settle = min(self.settle, horizon / 2) if t_final is not None else self.settle
         return simulate(
-            self.plant, self.controller, self.reference, horizon, self.ts,
-            x0=self.x0, substeps=self.substeps, settle=settle,
+            self.plant if plant is None else plant, self.controller, self.reference, horizon, self.ts,
+            x0=self.x0, substeps=self.substeps, settle=settle, sensor=self.sensor, actuator=self.actuator,
+            disturbance=self.disturbance, computation_delay=self.computation_delay,
         )  # fmt: skip
+
+    def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
+        """The ``[variation]`` Monte Carlo runs (None when the scenario has none)."""
+        v = self.variation
+        if v is None:
+            return None
+        dists = {name: Distribution(**d.model_dump()) for name, d in v.params.items()}
+        return monte_carlo(self.plant, lambda p: self.run(t_final, plant=p), dists, v.runs, v.seed)
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:
@@ -96,16 +121,29 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
     data = dict(data)
     if isinstance(data.get("reference"), dict):
         data["reference"] = {"kind": "sine", **data["reference"]}
+    if isinstance(data.get("disturbance"), dict) and "kind" not in data["disturbance"]:
+        raise ScenarioError(source, "disturbance.kind", "missing (required): 'sine', 'step', 'noise' or 'function'")
     try:
         spec = ScenarioFile.model_validate(data)
     except ValidationError as err:
         first = err.errors()[0]
-        where = ".".join(str(part) for part in first["loc"] if part not in {"sine", "polynomial", "smooth_step"})
+        tags = {"sine", "polynomial", "smooth_step", "step", "noise", "function"}
+        where = ".".join(str(part) for part in first["loc"] if part not in tags)
         raise ScenarioError(source, where, _describe(first)) from None
     plant = _build("plant", source, lambda: _plant(spec.plant, source))
     controller = _build("controller", source, lambda: _controller(spec.controller, plant.order, source))
     reference = _build("reference", source, lambda: _reference(spec.reference))
     sim = spec.simulation
+    sensor = None if spec.sensor is None else _build("sensor", source, lambda: Sensor(**spec.sensor.model_dump()))
+    actuator = None
+    if spec.actuator is not None:
+        a = spec.actuator
+        limits = None if a.limits is None else (a.limits[0], a.limits[1])
+        actuator = _build("actuator", source, lambda: Actuator(limits, a.rate_limit, a.lag, a.feedback))
+    disturbance = None if spec.disturbance is None else _build(
+        "disturbance", source, lambda: _disturbance(spec.disturbance, source))  # fmt: skip
+    if spec.variation is not None:
+        _build("variation", source, lambda: _check_variation(spec.variation, plant))
     if sim.x0 is not None and len(sim.x0) != plant.order:
         raise ScenarioError(source, "simulation.x0", f"must hold {plant.order} values (x … x^(n-1)), got {len(sim.x0)}")
     if sim.t_final < sim.ts:
@@ -126,6 +164,11 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
         x0=None if sim.x0 is None else tuple(sim.x0),
         published=spec.published,
         spec=spec,
+        sensor=sensor,
+        actuator=actuator,
+        disturbance=disturbance,
+        computation_delay=sim.computation_delay,
+        variation=spec.variation,
     )
 
 
@@ -136,7 +179,7 @@ def _describe(error: Mapping[str, Any]) -> str:
     if kind == "missing":
         return "missing (required)"
     if kind == "union_tag_invalid":
-        return f"kind must be one of 'sine', 'polynomial', 'smooth_step', got {error['input'].get('kind')!r}"
+        return f"kind {error['input'].get('kind')!r} is not one of {error['ctx']['expected_tags']}"
     return f"{msg[0].lower()}{msg[1:]}, got {error['input']!r}"
 
 
@@ -215,6 +258,28 @@ def _controller(t: ControllerTable, order: int, source: str) -> SampledLaw:
         raise ScenarioError(source, "controller", "law = 'slotine' needs model = 'slotine-li', or fhat and bound")
     return SlotineSMC(order, fhat, bound, t.lam, t.eta, switching=t.switching, phi=t.phi,
                       input_gain=t.input_gain, u_limits=limits)  # fmt: skip
+
+
+def _disturbance(t: Any, source: str) -> Disturbance:
+    if t.kind == "sine":
+        return SineDisturbance(t.amplitude, t.frequency, t.phase)
+    if t.kind == "step":
+        return StepDisturbance(t.amplitude, t.time)
+    if t.kind == "noise":
+        return BandLimitedNoise(t.std, t.cutoff, t.seed)
+    return FunctionDisturbance(import_function(t.function, source, "disturbance.function"))
+
+
+def _check_variation(v: VariationTable, plant: Plant) -> None:
+    unknown = set(v.params) - set(plant.params) - {"gain"}
+    if unknown:
+        raise ValueError(f"params names unknown parameter(s) {sorted(unknown)}; plant {plant.name!r} has "
+                         f"{sorted(plant.params)} and gain")  # fmt: skip
+    for name, d in v.params.items():
+        try:
+            Distribution(**d.model_dump())
+        except ValueError as err:
+            raise ValueError(f"params.{name}: {err}") from None
 
 
 def _reference(t: SineTable | PolynomialTable | SmoothStepTable) -> Reference:

@@ -10,7 +10,13 @@ to run::
     [controller]   # law = "model_free" | "slotine", lam, eta, K, switching, phi,
                    # reaching_gain, input_gain, u_limits; slotine: model = "slotine-li"
                    # or fhat = "module:name", bound = "module:name"
-    [simulation]   # t_final, ts, substeps, settle, x0
+    [simulation]   # t_final, ts, substeps, settle, x0, computation_delay
+    [sensor]       # noise_std, seed, bias, quantization, delay_samples, measured_up_to,
+                   # estimator = "difference" | "filtered" (cutoff) | "levant" (L)
+    [actuator]     # limits, rate_limit, lag, feedback = "applied" | "commanded"
+    [disturbance]  # kind = "sine" (amplitude, frequency, phase), "step" (amplitude, time),
+                   # "noise" (std, cutoff, seed) or "function" (function = "module:name")
+    [variation]    # runs, seed, params = {name = {dist = "uniform", low, high}, …}
 
 The shipped thesis cases add a ``[published]`` table with the thesis's values.
 """
@@ -90,13 +96,98 @@ class ControllerTable(_Table):
 
 
 class SimulationTable(_Table):
-    """``[simulation]``: horizon, sample period and integration."""
+    """``[simulation]``: horizon, sample period, integration and computation delay."""
 
     t_final: Positive
     ts: Positive
     substeps: Annotated[int, Field(ge=1)] = 1
     settle: Annotated[float, Field(ge=0)] = 1.0
     x0: list[float] | None = None
+    computation_delay: Annotated[int, Field(ge=0)] = 0
+
+
+NonNegative = Annotated[float, Field(ge=0)]
+PerChannel = NonNegative | list[NonNegative]
+
+
+class SensorTable(_Table):
+    """``[sensor]``: noise, bias, quantisation, delay; which derivatives are measured and how the rest are estimated."""
+
+    noise_std: PerChannel = 0.0
+    seed: Annotated[int, Field(ge=0)] = 0
+    bias: float | list[float] = 0.0
+    quantization: PerChannel = 0.0
+    delay_samples: Annotated[int, Field(ge=0)] = 0
+    measured_up_to: Annotated[int, Field(ge=0)] | None = None
+    estimator: Literal["difference", "filtered", "levant"] | None = None
+    cutoff: Positive | None = None
+    L: Positive | None = None
+
+
+class ActuatorTable(_Table):
+    """``[actuator]``: limits, rate limit, first-order lag, and which input the law feeds back."""
+
+    limits: Pair | None = None
+    rate_limit: Positive | None = None
+    lag: NonNegative = 0.0
+    feedback: Literal["applied", "commanded"] = "applied"
+
+
+class SineDisturbanceTable(_Table):
+    """``[disturbance]`` with ``kind = "sine"``: amplitude·sin(2π·frequency·t + phase)."""
+
+    kind: Literal["sine"]
+    amplitude: Number
+    frequency: Positive
+    phase: Number = 0.0
+
+
+class StepDisturbanceTable(_Table):
+    """``[disturbance]`` with ``kind = "step"``: amplitude from ``time`` on."""
+
+    kind: Literal["step"]
+    amplitude: Number
+    time: NonNegative = 0.0
+
+
+class NoiseDisturbanceTable(_Table):
+    """``[disturbance]`` with ``kind = "noise"``: band-limited Gaussian noise."""
+
+    kind: Literal["noise"]
+    std: NonNegative
+    cutoff: Positive
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class FunctionDisturbanceTable(_Table):
+    """``[disturbance]`` with ``kind = "function"``: a user function d(t), ``module:name``."""
+
+    kind: Literal["function"]
+    function: str
+
+
+DisturbanceTable = Annotated[
+    SineDisturbanceTable | StepDisturbanceTable | NoiseDisturbanceTable | FunctionDisturbanceTable,
+    Field(discriminator="kind"),
+]
+
+
+class DistributionTable(_Table):
+    """One parameter's distribution: uniform (low, high), normal (mean, std) or loguniform (low, high)."""
+
+    dist: Literal["uniform", "normal", "loguniform"]
+    low: float | None = None
+    high: float | None = None
+    mean: float | None = None
+    std: NonNegative | None = None
+
+
+class VariationTable(_Table):
+    """``[variation]``: N seeded runs with plant parameters (and ``gain``) drawn from distributions."""
+
+    runs: Annotated[int, Field(ge=1, le=100_000)]
+    seed: Annotated[int, Field(ge=0)] = 0
+    params: dict[str, DistributionTable]
 
 
 class PublishedTable(_Table):
@@ -119,4 +210,8 @@ class ScenarioFile(_Table):
     reference: ReferenceTable = Field(default_factory=SineTable)
     controller: ControllerTable
     simulation: SimulationTable
+    sensor: SensorTable | None = None
+    actuator: ActuatorTable | None = None
+    disturbance: DisturbanceTable | None = None
+    variation: VariationTable | None = None
     published: PublishedTable | None = None

@@ -232,11 +232,13 @@ class Sensor:
         )
 
     def noise(self, samples: int, sigma: np.ndarray) -> np.ndarray:
-        """The noise table (samples, n+1), σ_j·z with z standard normal from ``seed``."""
-        if not np.any(sigma > 0):
-            return np.zeros((samples, sigma.shape[0]))
-        rng = self.seed if isinstance(self.seed, np.random.Generator) else np.random.default_rng(int(self.seed))
-        return rng.standard_normal((samples, sigma.shape[0])) * sigma
+        """The noise table (samples, n+1): σ_j·z with z standard normal from ``seed``, drawn for the noisy channels."""
+        table = np.zeros((samples, sigma.shape[0]))
+        noisy = sigma > 0
+        if noisy.any():
+            rng = self.seed if isinstance(self.seed, np.random.Generator) else np.random.default_rng(int(self.seed))
+            table[:, noisy] = rng.standard_normal((samples, int(noisy.sum()))) * sigma[noisy]
+        return table
 
 
 @dataclass(frozen=True)

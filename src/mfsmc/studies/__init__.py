@@ -1,0 +1,5 @@
+"""Studies of where the law breaks: input gain, noise, sampling, delay, saturation (SPEC §4)."""
+
+from mfsmc.studies.studies import STUDIES, StudyResult, run_study, write_study
+
+__all__ = ["STUDIES", "StudyResult", "run_study", "write_study"]
