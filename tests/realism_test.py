@@ -14,7 +14,6 @@ from mfsmc import (
     ConstantInput,
     FunctionDisturbance,
     ModelFreeSMC,
-    Plant,
     Sensor,
     Sine,
     SineDisturbance,

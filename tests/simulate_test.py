@@ -78,7 +78,7 @@ def test_compiled_and_pure_python_loops_agree() -> None:
     ]:
         fast = simulate(plant, ctrl, Sine(), 0.3, 1e-3, x0=[0.1] * plant.order, substeps=2, settle=0.0)
         slow = simulate(plant, ctrl, Sine(), 0.3, 1e-3, x0=[0.1] * plant.order, substeps=2, settle=0.0, compiled=False)
-        assert not fast.info["compiled"] is False and slow.info["compiled"] is False
+        assert fast.info["compiled"] is True and slow.info["compiled"] is False
         np.testing.assert_allclose(fast.x, slow.x, rtol=1e-12, atol=1e-13)
         np.testing.assert_allclose(fast.u, slow.u, rtol=1e-12, atol=1e-12)
 

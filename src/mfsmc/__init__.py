@@ -18,7 +18,16 @@ __version__ = "0.1.0"
 
 from mfsmc._jit import PerformanceWarning
 from mfsmc.actuators import Actuator
-from mfsmc.controllers import BoundaryLayer, ConstantInput, LawTerms, ModelFreeSMC, Saturation, Sign, SlotineSMC, slotine_li_example
+from mfsmc.controllers import (
+    BoundaryLayer,
+    ConstantInput,
+    LawTerms,
+    ModelFreeSMC,
+    Saturation,
+    Sign,
+    SlotineSMC,
+    slotine_li_example,
+)
 from mfsmc.controllers.tde import TDEMargin, TDEStabilityWarning, tde_margin
 from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (

@@ -36,8 +36,8 @@ from numba.core.registry import CPUDispatcher
 
 from mfsmc import __version__
 from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, pure_python, python_function, stack_empty
-from mfsmc.controllers.base import SampledLaw
 from mfsmc.actuators.steps import ideal_actuate
+from mfsmc.controllers.base import SampledLaw
 from mfsmc.plants.plant import Plant
 from mfsmc.sensors.steps import ideal_sense, no_estimate
 
