@@ -47,6 +47,7 @@ def cli() -> None:
     mfsmc reproduce           run the thesis's ten cases, write ./mfsmc-report/
     mfsmc run FILE.toml       run one scenario file
     mfsmc study NAME          gain | noise | sampling | delay | saturation
+    mfsmc sweep FILE.toml     a parameter sweep and its boundary map
     mfsmc list                the shipped cases and built-in plants
     mfsmc bench               the speed benchmark
     """
@@ -216,6 +217,46 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
     else:
         click.echo(f"{name}: {result.finding}")
         click.echo(f"wrote {target}/")
+
+
+@cli.command()
+@click.argument("sweep_file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output directory: checkpoints, sweep.nc, boundary_map.png (default ./mfsmc-sweep-NAME).")  # fmt: skip
+@click.option("--jobs", type=click.IntRange(1, 256), default=1, show_default=True, help="Worker processes.")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print one JSON object {cells, diverged, wall_s, throughput, …} on stdout.")  # fmt: skip
+@user_errors
+def sweep(sweep_file: Path, out: Path | None, jobs: int, as_json: bool) -> None:
+    """Run a parameter sweep and map where the loop breaks.
+
+    \b
+    The sweep file is TOML:
+      scenario = "base.toml"             a scenario file (relative to the sweep file) or a thesis case id
+      [axes]                             any scenario key, dotted
+      "controller.lam" = [5.0, 10.0, 20.0]
+      "plant.gain" = {start = 0.1, stop = 3.0, num = 30}      (log = true: geometric)
+      [sampling]                         optional: method = "grid" | "random" | "latin_hypercube",
+                                         samples = N, seed = 0
+      [run]                              optional: chunk = 16 (cells per checkpoint)
+
+    Each chunk of cells is checkpointed in OUT/chunks/ as it finishes: run the same command
+    again after an interruption and it continues where it stopped; once complete it does
+    nothing and says so. OUT/sweep.nc holds one variable per metric, one dimension per axis.
+    """
+    from mfsmc.sweeps import load_sweep, run_sweep
+
+    spec = load_sweep(sweep_file)
+    target = out if out is not None else Path(f"mfsmc-sweep-{sweep_file.stem}")
+    with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar:
+        outcome = run_sweep(sweep_file, target, jobs=jobs, progress=bar.update)
+    if as_json:
+        click.echo(json.dumps(outcome.as_dict(), allow_nan=False))
+    elif outcome.already_done:
+        click.echo(f"{target}: complete, nothing to do ({outcome.cells} cells, {outcome.diverged} diverged)")
+    else:
+        click.echo(f"{target}: {outcome.cells} cells, {outcome.diverged} diverged; {outcome.computed_chunks} chunks "
+                   f"in {outcome.wall_s:.1f} s, {outcome.throughput / 1e6:.1f} M trajectory-steps/s")  # fmt: skip
 
 
 @cli.command(name="list")

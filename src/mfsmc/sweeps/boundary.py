@@ -1,0 +1,93 @@
+"""The boundary map: where the loop is stable, where it diverges, and its error in between."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+
+
+def boundary_map(ds: Any, path: Path) -> Path:
+    """Draw log10 max |x − x_d| over the first two axes, diverged cells in red; faceted over a third.
+
+    A sampled sweep is drawn as a scatter over its first two axes.
+    """
+    axes = json.loads(ds.attrs["axes"])
+    dims = [a.replace(".", "__") for a in axes]
+    err = ds["max_abs_error"].isel(derivative=0)
+    div = ds["diverged"]
+    fig = Figure(figsize=(7.0, 5.0), dpi=100)
+    FigureCanvasAgg(fig)
+    if ds.attrs["method"] != "grid":
+        ax = fig.add_subplot()
+        x = ds[dims[0]].values
+        y = ds[dims[1]].values if len(dims) > 1 else np.zeros_like(x)
+        ok = div.values == 0
+        sc = ax.scatter(x[ok], y[ok], c=np.log10(err.values[ok]), s=14, cmap="viridis")
+        ax.scatter(x[~ok], y[~ok], c="red", marker="x", s=18, label="diverged")
+        fig.colorbar(sc, ax=ax, label="log10 max |x − x_d|")
+        ax.set_xlabel(axes[0])
+        ax.set_ylabel(axes[1] if len(axes) > 1 else "")
+        ax.legend(loc="upper right")
+    else:
+        facets = [None] if len(dims) < 3 else list(range(ds.sizes[dims[2]]))
+        cols = min(3, len(facets))
+        rows = math.ceil(len(facets) / cols)
+        fig.set_size_inches(5.0 * cols + 1.0, 4.0 * rows)
+        for f, facet in enumerate(facets):
+            ax = fig.add_subplot(rows, cols, f + 1)
+            e, d = err, div
+            if facet is not None:
+                e, d = e.isel({dims[2]: facet}), d.isel({dims[2]: facet})
+            extra = [dim for dim in e.dims if dim not in dims[:2]]
+            if extra:  # a fourth axis and more: the worst case over them
+                e, d = e.max(extra), d.max(extra)
+            x = ds[dims[0]].values
+            if len(dims) == 1:
+                e, d = e.expand_dims("_y"), d.expand_dims("_y")
+                y = np.array([0.0])
+                grid_e, grid_d = e.values, d.values
+            else:
+                y = ds[dims[1]].values
+                grid_e, grid_d = e.transpose(dims[1], dims[0]).values, d.transpose(dims[1], dims[0]).values
+            with np.errstate(divide="ignore"):
+                log_e = np.where(grid_d == 0, np.log10(grid_e), np.nan)
+            mesh = ax.pcolormesh(_edges(x), _edges(y), log_e, cmap="viridis", shading="flat")
+            ax.pcolormesh(_edges(x), _edges(y), np.where(grid_d == 1, 1.0, np.nan), cmap=ListedColormap(["#d62728"]),
+                          shading="flat")  # fmt: skip
+            fig.colorbar(mesh, ax=ax, label="log10 max |x − x_d|")
+            ax.set_xlabel(axes[0])
+            ax.set_ylabel(axes[1] if len(axes) > 1 else "")
+            if _is_log(x):
+                ax.set_xscale("log")
+            if len(y) > 1 and _is_log(y):
+                ax.set_yscale("log")
+            if facet is not None:
+                ax.set_title(f"{axes[2]} = {ds[dims[2]].values[facet]:g}", fontsize=9)
+        fig.suptitle(f"Boundary map of {ds.attrs['base_scenario']}: red = diverged", fontsize=11)
+    fig.savefig(path)
+    return path
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    if _is_log(v):
+        lv = np.log(v)
+        mid = (lv[1:] + lv[:-1]) / 2
+        return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def _is_log(v: np.ndarray) -> bool:
+    if len(v) < 3 or np.any(v <= 0):
+        return False
+    ratios = v[1:] / v[:-1]
+    return bool(np.allclose(ratios, ratios[0]) and not np.allclose(np.diff(v), np.diff(v)[0]))

@@ -1,0 +1,159 @@
+"""Sweeps: cells equal single runs, an interrupted sweep resumes to the identical dataset, bad files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import mfsmc
+from mfsmc.cli.main import cli
+from mfsmc.sweeps import SweepError, load_sweep, open_sweep, run_sweep
+
+BASE = """
+[plant]
+builtin = "mck-linear"
+[controller]
+lam = 20.0
+eta = 0.1
+[simulation]
+t_final = 1.0
+ts = 1e-3
+settle = 0.5
+"""
+
+GRID = """
+scenario = "base.toml"
+[axes]
+"controller.lam" = [10.0, 20.0, 40.0]
+"plant.gain" = {start = 0.5, stop = 2.5, num = 5}
+[run]
+chunk = 4
+"""
+
+
+def _files(tmp: Path, sweep: str = GRID) -> Path:
+    (tmp / "base.toml").write_text(BASE)
+    (tmp / "sweep.toml").write_text(sweep)
+    return tmp / "sweep.toml"
+
+
+def test_a_small_sweeps_cells_equal_single_runs(tmp_path: Path) -> None:
+    path = _files(tmp_path)
+    outcome = run_sweep(path, tmp_path / "out")
+    ds = open_sweep(tmp_path / "out")
+    assert outcome.cells == 15 and ds["max_abs_error"].shape == (3, 5, 3)
+    assert (tmp_path / "out" / "boundary_map.png").exists()
+    for lam in (10.0, 40.0):
+        for gain in (0.5, 2.5):
+            ctrl = mfsmc.ModelFreeSMC(2, lam, 0.1)
+            with pytest.warns(mfsmc.TDEStabilityWarning) if gain > 2 else _nothing():
+                r = mfsmc.simulate(mfsmc.mck_linear().with_gain(gain), ctrl, mfsmc.Sine(), 1.0, 1e-3, settle=0.5)
+            cell = ds.sel(controller__lam=lam, plant__gain=gain)
+            assert bool(cell["diverged"]) == r.diverged
+            if not r.diverged:
+                np.testing.assert_array_equal(cell["max_abs_error"].values, r.metrics["max_abs_error"])
+                assert float(cell["u_total_variation"]) == r.metrics["u_total_variation"]
+            else:
+                assert float(cell["t_diverged"]) == r.t_diverged
+    assert outcome.diverged == int(ds["diverged"].sum()) > 0  # b/b̄ = 2.5 diverges
+
+
+class _nothing:
+    def __enter__(self) -> None: ...
+    def __exit__(self, *a: object) -> None: ...
+
+
+def test_running_a_complete_sweep_again_does_nothing(tmp_path: Path) -> None:
+    path = _files(tmp_path)
+    run_sweep(path, tmp_path / "out")
+    before = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "out" / "chunks").iterdir()}
+    again = run_sweep(path, tmp_path / "out")
+    assert again.already_done and again.computed_chunks == 0
+    assert before == {p.name: p.stat().st_mtime_ns for p in (tmp_path / "out" / "chunks").iterdir()}
+
+
+def test_an_interrupted_sweep_resumes_to_the_identical_dataset(tmp_path: Path) -> None:
+    slow = GRID.replace('[10.0, 20.0, 40.0]', '[5.0, 10.0, 20.0, 40.0]').replace("num = 5", "num = 8").replace("chunk = 4", "chunk = 2")
+    path = _files(tmp_path, slow)
+    (tmp_path / "base.toml").write_text(BASE.replace("t_final = 1.0", "t_final = 3.0").replace("ts = 1e-3", "ts = 1e-4"))
+    out = tmp_path / "killed"
+    env = {**os.environ}
+    proc = subprocess.Popen([sys.executable, "-m", "mfsmc", "sweep", str(path), "--out", str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    chunk_dir = out / "chunks"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        done = list(chunk_dir.glob("chunk-*.json")) if chunk_dir.exists() else []
+        if len(done) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    survived = {p.name: p.stat().st_mtime_ns for p in chunk_dir.glob("chunk-*.json")}
+    assert 3 <= len(survived) < 16 and not (out / "sweep.nc").exists()  # killed mid-run
+    resumed = run_sweep(path, out)
+    assert resumed.computed_chunks == 16 - len(survived)  # none lost, none twice
+    assert survived == {n: t for n, t in ((p.name, p.stat().st_mtime_ns) for p in chunk_dir.glob("chunk-*.json")) if n in survived}
+    run_sweep(path, tmp_path / "fresh")
+    a, b = open_sweep(out), open_sweep(tmp_path / "fresh")
+    assert a.equals(b)
+
+
+def test_latin_hypercube_sampling(tmp_path: Path) -> None:
+    path = _files(tmp_path, """
+scenario = "base.toml"
+[axes]
+"controller.lam" = {start = 5.0, stop = 40.0}
+"plant.gain" = {start = 0.2, stop = 1.0}
+[sampling]
+method = "latin_hypercube"
+samples = 6
+seed = 3
+""")
+    sweep = load_sweep(path)
+    lam = sweep.axes["controller.lam"]
+    assert sorted(np.floor((lam - 5.0) / 35.0 * 6).astype(int).tolist()) == [0, 1, 2, 3, 4, 5]  # one per stratum
+    run_sweep(path, tmp_path / "o")
+    ds = open_sweep(tmp_path / "o")
+    assert ds.sizes["point"] == 6 and np.allclose(ds["controller__lam"].values, lam)
+
+
+@pytest.mark.parametrize(
+    ("sweep", "message"),
+    [
+        (GRID.replace('"controller.lam"', '"controller.gamma"'), "axes.controller.gamma: = 10 gives a bad scenario: controller.gamma: unknown key"),
+        (GRID.replace("[10.0, 20.0, 40.0]", "[-1.0, 20.0]"), "axes.controller.lam: = -1 gives a bad scenario: controller.lam: input should be greater than 0"),
+        (GRID.replace("num = 5", 'num = "five"'), "axes.plant.gain"),
+        (GRID.replace('scenario = "base.toml"', 'scenario = "missing.toml"'), "scenario: no scenario file"),
+        (GRID + "\n[extra]\nx = 1\n", "extra: unknown key"),
+        (GRID.replace("[run]", "[run\n"), "TOML syntax error"),
+        (GRID.replace("[run]\nchunk = 4", "[sampling]\nmethod = \"random\""), "sampling.samples: missing"),
+    ],
+)
+def test_bad_sweep_files_get_one_line_and_exit_2(sweep: str, message: str, tmp_path: Path) -> None:
+    path = _files(tmp_path, sweep)
+    with pytest.raises(SweepError):
+        load_sweep(path)
+    proc = subprocess.run([sys.executable, "-m", "mfsmc", "sweep", str(path), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2 and proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], lines
+    assert not (tmp_path / "o").exists()
+
+
+def test_sweep_command_json(tmp_path: Path) -> None:
+    path = _files(tmp_path)
+    result = CliRunner().invoke(cli, ["sweep", str(path), "--out", str(tmp_path / "o"), "--json", "--jobs", "2"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
+    assert doc["cells"] == 15 and doc["diverged"] >= 1 and doc["wall_s"] > 0 and doc["throughput"] > 0
