@@ -157,3 +157,25 @@ def test_sweep_command_json(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     doc = json.loads(result.stdout)
     assert doc["cells"] == 15 and doc["diverged"] >= 1 and doc["wall_s"] > 0 and doc["throughput"] > 0
+
+
+def test_a_local_dask_cluster_gives_the_local_result(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    from mfsmc.sweeps import run_sweep_on_dask
+
+    path = _files(tmp_path)
+    on_dask = run_sweep_on_dask(path, tmp_path / "dask", local_workers=2)
+    run_sweep(path, tmp_path / "local")
+    assert on_dask.cells == 15 and on_dask.computed_chunks == 4
+    assert open_sweep(tmp_path / "dask").equals(open_sweep(tmp_path / "local"))
+
+
+@pytest.mark.parametrize("name", ["gain-ts", "lam-k"])
+def test_the_shipped_sweeps_load(name: str) -> None:
+    from mfsmc.sweeps import shipped_sweep
+
+    path = shipped_sweep(name)
+    assert path is not None
+    sweep = load_sweep(path)
+    assert sweep.cells in (250, 182) and sweep.gridded
+    assert sweep.scenario(sweep.cells - 1).t_final == 10.0

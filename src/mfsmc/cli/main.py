@@ -224,11 +224,19 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output directory: checkpoints, sweep.nc, boundary_map.png (default ./mfsmc-sweep-NAME).")  # fmt: skip
 @click.option("--jobs", type=click.IntRange(1, 256), default=1, show_default=True, help="Worker processes.")
+@click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
+              help="Run the chunks on a distributed.LocalCluster of N worker processes on loopback.")  # fmt: skip
+@click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
+              help="Run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://10.0.0.5:8786).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object {cells, diverged, wall_s, throughput, …} on stdout.")  # fmt: skip
 @user_errors
-def sweep(sweep_file: Path, out: Path | None, jobs: int, as_json: bool) -> None:
+def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None, dask_address: str | None,
+          as_json: bool) -> None:  # fmt: skip
     """Run a parameter sweep and map where the loop breaks.
+
+    SWEEP_FILE is a sweep file, or a shipped sweep: gain-ts (b/b̄ against Ts) or lam-k
+    (λ against K).
 
     \b
     The sweep file is TOML:
@@ -243,13 +251,22 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, as_json: bool) -> None:
     Each chunk of cells is checkpointed in OUT/chunks/ as it finishes: run the same command
     again after an interruption and it continues where it stopped; once complete it does
     nothing and says so. OUT/sweep.nc holds one variable per metric, one dimension per axis.
+    With --dask-local N or --dask ADDRESS the chunks are Dask tasks (the dask extra), with
+    the same checkpoints.
     """
-    from mfsmc.sweeps import load_sweep, run_sweep
+    from mfsmc.sweeps import load_sweep, run_sweep, run_sweep_on_dask, shipped_sweep
 
+    if not sweep_file.exists() and shipped_sweep(str(sweep_file)) is not None:
+        sweep_file = shipped_sweep(str(sweep_file))  # type: ignore[assignment]
+    if dask_local is not None and dask_address is not None:
+        raise UserError("give --dask-local or --dask, not both")
     spec = load_sweep(sweep_file)
     target = out if out is not None else Path(f"mfsmc-sweep-{sweep_file.stem}")
     with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar:
-        outcome = run_sweep(sweep_file, target, jobs=jobs, progress=bar.update)
+        if dask_local is not None or dask_address is not None:
+            outcome = run_sweep_on_dask(sweep_file, target, dask_address, dask_local, progress=bar.update)
+        else:
+            outcome = run_sweep(sweep_file, target, jobs=jobs, progress=bar.update)
     if as_json:
         click.echo(json.dumps(outcome.as_dict(), allow_nan=False))
     elif outcome.already_done:

@@ -232,6 +232,33 @@ def open_sweep(path: str | os.PathLike[str]) -> Any:
     return _open(p / "sweep.nc" if p.is_dir() else p)
 
 
+def run_sweep_on_dask(
+    path: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    address: str | None = None,
+    local_workers: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> SweepOutcome:
+    """:func:`run_sweep` with the chunks as Dask tasks: on a running scheduler at ``address``,
+    or on a ``distributed.LocalCluster`` of ``local_workers`` processes on loopback.
+
+    The checkpoints are the same files, so a sweep started on Dask resumes locally and vice versa.
+    Needs the ``dask`` extra: ``pip install "mfsmc[dask]"``.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError('Dask is not installed: pip install "mfsmc[dask]"') from None
+    if (address is None) == (local_workers is None):
+        raise ValueError("give either a scheduler address or a number of local workers")
+    if local_workers is not None:
+        with LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+            return run_sweep(path, out, pool=client.get_executor(), progress=progress)
+    with Client(address) as client:
+        return run_sweep(path, out, pool=client.get_executor(), progress=progress)
+
+
 def steps_per_cell(sweep: Sweep) -> int:
     """Trajectory steps of the base scenario's cells (for progress estimates)."""
     sim = sweep.base["simulation"]

@@ -216,3 +216,14 @@ def load_sweep(path: str | os.PathLike[str]) -> Sweep:
             except ValueError as err:
                 raise SweepError(source, f"axes.{name}", str(err)) from None
     return sweep
+
+
+SHIPPED = ("gain-ts", "lam-k")
+
+
+def shipped_sweep(name: str) -> Path | None:
+    """The path of a sweep shipped with the package (``gain-ts``, ``lam-k``), or None."""
+    stem = name.removesuffix(".toml")
+    if stem not in SHIPPED:
+        return None
+    return Path(str(resources.files("mfsmc.sweeps").joinpath("shipped", f"{stem}.toml")))
