@@ -61,7 +61,11 @@ def test_a_small_sweeps_cells_equal_single_runs(tmp_path: Path) -> None:
             assert bool(cell["diverged"]) == r.diverged
             if not r.diverged:
                 np.testing.assert_array_equal(cell["max_abs_error"].values, r.metrics["max_abs_error"])
-                assert float(cell["u_total_variation"]) == r.metrics["u_total_variation"]
+                np.testing.assert_array_equal(cell["max_abs_error_all"].values, r.metrics["max_abs_error_all"])
+                assert float(cell["u_max"]) == r.metrics["u_max"]
+                assert float(cell["u_total_variation"]) == pytest.approx(r.metrics["u_total_variation"], rel=1e-12)
+                np.testing.assert_allclose(cell["rms_error"].values, r.metrics["rms_error"], rtol=1e-12)
+                assert float(cell["sliding_condition"]) == r.metrics["sliding_condition"]
             else:
                 assert float(cell["t_diverged"]) == r.t_diverged
     assert outcome.diverged == int(ds["diverged"].sum()) > 0  # b/b̄ = 2.5 diverges

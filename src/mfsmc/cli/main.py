@@ -300,7 +300,9 @@ def list_() -> None:
 @click.option("--no-c", is_flag=True, help="Skip building and timing the C yardstick.")
 @click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the yardstick (default gcc, else cc).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
-def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool) -> None:
+@click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
+              help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case).")  # fmt: skip
+def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, sweep_cells: int | None) -> None:
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
     Prints ns per step for mfsmc.simulate (compiled, plant written as a plain Python
@@ -311,6 +313,19 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     """
     from mfsmc.bench import benchmark, format_report
 
+    if sweep_cells is not None:
+        import subprocess
+
+        out = subprocess.run([sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells)], check=True,
+                             capture_output=True, text=True).stdout  # fmt: skip
+        figures = json.loads(out.strip().splitlines()[-1])
+        if as_json:
+            click.echo(json.dumps(figures))
+        else:
+            click.echo(f"batched sweep loop, mf-lin2-sign, {figures['cells']:,} cells × {figures['steps']:,} steps: "
+                       f"{figures['wall_s']:.2f} s, {figures['trajectory_steps_per_s'] / 1e6:.0f} M trajectory-steps/s, "
+                       f"peak memory {figures['peak_rss_mb']:.0f} MB (first call {figures['first_call_s']:.1f} s)")  # fmt: skip
+        return
     report = benchmark(repeats=repeats, python_steps=python_steps, c=not no_c, compiler=cc)
     click.echo(json.dumps(report.as_dict()) if as_json else format_report(report))
 

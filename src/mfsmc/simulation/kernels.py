@@ -37,6 +37,7 @@ from numba.core.registry import CPUDispatcher
 from mfsmc import __version__
 from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, pure_python, python_function, stack_empty
 from mfsmc.actuators.steps import ideal_actuate
+from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.plants.plant import Plant
 from mfsmc.sensors.steps import ideal_sense, no_estimate
@@ -149,15 +150,15 @@ def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> 
     )
 
 
-def _load_copy(key: str) -> ModuleType:
+def _load_copy(key: str, template: Path = _TEMPLATE, prefix: str = "mfsmc_loop") -> ModuleType:
     with _LOCK:
         if key in _MODULES:
             return _MODULES[key]
-        name = f"mfsmc_loop_{key}"
+        name = f"{prefix}_{key}"
         path = cache_dir() / f"{name}.py"
         if not path.exists():
             # Written once, atomically: Numba's cache trusts the file's time stamp.
-            source = _TEMPLATE.read_text(encoding="utf-8") + f"\n# kernel {key}\n"
+            source = template.read_text(encoding="utf-8") + f"\n# kernel {key}\n"
             fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
             with os.fdopen(fd, "w", encoding="utf-8") as fh:
                 fh.write(source)
@@ -222,6 +223,30 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
         return loop(*args)
 
     return Kernel(run, compiled=True, key=key)
+
+
+_BATCH_TEMPLATE = Path(__file__).with_name("_batch.py")
+BLOCK = 8
+
+
+def batch_kernel(plant: Plant, controller: SampledLaw) -> Callable[..., None]:
+    """The compiled batched loop for cells sharing this plant's drift and this law's kind."""
+    pc = controller.parameters.shape[0]
+    pp = max(1, plant.param_array.shape[0])
+    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp)
+    module = _load_copy(key, _BATCH_TEMPLATE, "mfsmc_batch")
+    if module.drift is None:
+        module.drift = _drift3(plant)
+        module.control = controller.compiled_step
+        module.ORDER = plant.order
+        module.BLOCK = BLOCK
+        module.BLOCK_X = BLOCK * plant.order
+        module.BLOCK_S = BLOCK * law.STATE_SIZE
+        module.PC = pc
+        module.BLOCK_P = BLOCK * pc
+        module.PP = pp
+        module.BLOCK_PP = BLOCK * pp
+    return module.batch_loop  # type: ignore[no-any-return]
 
 
 def run_kernel(

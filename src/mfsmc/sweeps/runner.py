@@ -26,7 +26,9 @@ from typing import Any
 import numpy as np
 
 from mfsmc._jit import fingerprint
+from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
+from mfsmc.simulation.batch import fingerprint_of_drift, simulate_batch
 from mfsmc.simulation.simulate import sample_count
 from mfsmc.sweeps.spec import Sweep, load_sweep
 
@@ -75,19 +77,46 @@ def _write_atomic(path: Path, text: str) -> None:
 
 
 def run_chunk(sweep_path: str, out: str, index: int) -> tuple[int, int]:
-    """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps)."""
+    """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps).
+
+    Cells that share a plant drift, a model-free law's kind, a reference and a time grid, with no
+    sensor, actuator, disturbance or delay, run together in the batched loop, which streams the
+    metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
+    """
     sweep = load_sweep(sweep_path)
     cells = chunks(sweep)[index]
-    rows = []
+    metrics: dict[int, dict[str, Any]] = {}
     steps = 0
+    groups: dict[tuple[Any, ...], list[tuple[int, Any]]] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TDEStabilityWarning)  # a sweep crosses the limit on purpose: the map shows it
         for cell in cells:
-            result = sweep.scenario(cell).run()
-            rows.append({"cell": cell, "metrics": result.metrics})
-            steps += len(result.t) - 1
+            scenario = sweep.scenario(cell)
+            key = _batch_key(scenario)
+            if key is None:
+                result = scenario.run()
+                metrics[cell] = result.metrics
+                steps += len(result.t) - 1
+            else:
+                groups.setdefault(key, []).append((cell, scenario))
+        for members in groups.values():
+            sc = members[0][1]
+            batch = simulate_batch([m[1].plant for m in members], [m[1].controller for m in members], sc.reference,
+                                   sc.t_final, sc.ts, [m[1].x0 for m in members], sc.substeps, sc.settle)  # fmt: skip
+            for (cell, _), m in zip(members, batch, strict=True):
+                metrics[cell] = m
+                steps += max(m["samples"] - 1, 0)
+    rows = [{"cell": cell, "metrics": metrics[cell]} for cell in cells]
     _write_atomic(_chunk_path(Path(out), index), json.dumps({"chunk": index, "rows": rows}, allow_nan=False))
     return index, steps
+
+
+def _batch_key(sc: Any) -> tuple[Any, ...] | None:
+    """What cells must share to run in one batch, or None when a cell cannot be batched."""
+    if not isinstance(sc.controller, ModelFreeSMC) or sc.sensor or sc.actuator or sc.disturbance or sc.computation_delay:
+        return None
+    return (fingerprint_of_drift(sc.plant), sc.plant.param_array.shape[0], repr(sc.reference), sc.t_final, sc.ts,
+            sc.substeps, sc.settle)  # fmt: skip
 
 
 def _prepare(sweep: Sweep, out: Path) -> None:

@@ -1,0 +1,61 @@
+"""The batched loop: every cell's metrics equal simulate's for that cell alone."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import mfsmc
+from mfsmc.simulation.batch import simulate_batch
+
+
+def _same(single: dict, batched: dict) -> None:
+    assert set(single) == set(batched)
+    for key, value in single.items():
+        other = batched[key]
+        if isinstance(value, list):
+            if key in ("rms_error", "iae") and None not in value:
+                np.testing.assert_allclose(other, value, rtol=1e-12)
+            else:
+                assert other == value, key  # maxima and minima: the very same numbers
+        elif key == "u_total_variation":
+            assert other == pytest.approx(value, rel=1e-12)
+        else:
+            assert other == value, key
+
+
+def test_cells_of_every_kind_equal_single_runs() -> None:
+    laws = [
+        mfsmc.ModelFreeSMC(2, 10.0, 0.1),
+        mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"),
+        mfsmc.ModelFreeSMC(2, 30.0, 0.2, K=0.5, switching="sat", phi=0.01, reaching_gain=3.0, u_limits=(-3.0, 3.0)),
+        mfsmc.ModelFreeSMC(2, 20.0, 0.1, input_gain=2.0),
+        mfsmc.ModelFreeSMC(2, 20.0, 0.1),
+    ]
+    plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(), mfsmc.mck_nonlinear(c=2.0),
+              mfsmc.mck_nonlinear(m=1.0), mfsmc.mck_nonlinear().with_gain(5.0)]  # fmt: skip
+    x0 = [None, (0.1, 1.0), None, None, None]
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 2.0, 1e-4, x0=x0, settle=0.5, substeps=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+        singles = [mfsmc.simulate(p, c, mfsmc.Sine(), 2.0, 1e-4, x0=x, settle=0.5, substeps=2).metrics
+                   for p, c, x in zip(plants, laws, x0, strict=True)]  # fmt: skip
+    assert singles[-1]["diverged"]  # the last cell diverges (b/b̄ = 5), the others do not
+    for single, b in zip(singles, batched, strict=True):
+        _same(single, b)
+
+
+def test_first_order_cells_and_more_cells_than_a_block() -> None:
+    laws = [mfsmc.ModelFreeSMC(1, float(lam), 0.1, reaching_gain=float(lam)) for lam in np.linspace(5, 40, 11)]
+    plants = [mfsmc.first_order_nonlinear(a=a) for a in np.linspace(1, 6, 11)]
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, settle=0.2)
+    for p, c, b in zip(plants, laws, batched, strict=True):
+        _same(mfsmc.simulate(p, c, mfsmc.Sine(), 1.0, 1e-4, settle=0.2).metrics, b)
+
+
+def test_batch_rejects_mixed_plants() -> None:
+    with pytest.raises(ValueError, match=r"plants\[1\] must share the first plant's drift and order"):
+        simulate_batch([mfsmc.mck_linear(), mfsmc.mck_nonlinear()], [mfsmc.ModelFreeSMC(2, 20.0, 0.1)] * 2,
+                       mfsmc.Sine(), 0.1, 1e-3, settle=0.0)  # fmt: skip
