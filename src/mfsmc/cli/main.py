@@ -227,7 +227,7 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
 @click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
               help="Run the chunks on a distributed.LocalCluster of N worker processes on loopback.")  # fmt: skip
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
-              help="Run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://10.0.0.5:8786).")  # fmt: skip
+              help="Run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://scheduler-host:8786).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object {cells, diverged, wall_s, throughput, …} on stdout.")  # fmt: skip
 @user_errors
