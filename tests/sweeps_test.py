@@ -86,30 +86,26 @@ def test_running_a_complete_sweep_again_does_nothing(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_sweep_resumes_to_the_identical_dataset(tmp_path: Path) -> None:
-    slow = GRID.replace('[10.0, 20.0, 40.0]', '[5.0, 10.0, 20.0, 40.0]').replace("num = 5", "num = 8").replace("chunk = 4", "chunk = 2")
-    path = _files(tmp_path, slow)
-    (tmp_path / "base.toml").write_text(BASE.replace("t_final = 1.0", "t_final = 3.0").replace("ts = 1e-3", "ts = 1e-4"))
+    # 40 one-cell chunks of 100,000 steps: long enough to be killed part-way, whatever the machine.
+    many = GRID.replace("[10.0, 20.0, 40.0]", "[5.0, 10.0, 20.0, 40.0]").replace("num = 5", "num = 10")
+    path = _files(tmp_path, many.replace("chunk = 4", "chunk = 1"))
+    (tmp_path / "base.toml").write_text(BASE.replace("t_final = 1.0", "t_final = 10.0").replace("ts = 1e-3", "ts = 1e-4"))
     out = tmp_path / "killed"
-    env = {**os.environ}
-    proc = subprocess.Popen([sys.executable, "-m", "mfsmc", "sweep", str(path), "--out", str(out)], env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "mfsmc", "sweep", str(path), "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     chunk_dir = out / "chunks"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        done = list(chunk_dir.glob("chunk-*.json")) if chunk_dir.exists() else []
-        if len(done) >= 3:
-            break
-        time.sleep(0.05)
+    while time.monotonic() < deadline and len(list(chunk_dir.glob("chunk-*.json")) if chunk_dir.exists() else []) < 3:
+        time.sleep(0.01)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     survived = {p.name: p.stat().st_mtime_ns for p in chunk_dir.glob("chunk-*.json")}
-    assert 3 <= len(survived) < 16 and not (out / "sweep.nc").exists()  # killed mid-run
+    assert 3 <= len(survived) < 40 and not (out / "sweep.nc").exists()  # killed mid-run
     resumed = run_sweep(path, out)
-    assert resumed.computed_chunks == 16 - len(survived)  # none lost, none twice
-    assert survived == {n: t for n, t in ((p.name, p.stat().st_mtime_ns) for p in chunk_dir.glob("chunk-*.json")) if n in survived}
+    assert resumed.computed_chunks == 40 - len(survived)  # none lost, none computed twice
+    assert all((chunk_dir / name).stat().st_mtime_ns == t for name, t in survived.items())
     run_sweep(path, tmp_path / "fresh")
-    a, b = open_sweep(out), open_sweep(tmp_path / "fresh")
-    assert a.equals(b)
+    assert open_sweep(out).equals(open_sweep(tmp_path / "fresh"))
 
 
 def test_latin_hypercube_sampling(tmp_path: Path) -> None:
