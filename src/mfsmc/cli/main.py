@@ -264,9 +264,9 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
     target = out if out is not None else Path(f"mfsmc-sweep-{sweep_file.stem}")
     with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar:
         if dask_local is not None or dask_address is not None:
-            outcome = run_sweep_on_dask(sweep_file, target, dask_address, dask_local, progress=bar.update)
+            outcome = run_sweep_on_dask(spec, target, dask_address, dask_local, progress=bar.update)
         else:
-            outcome = run_sweep(sweep_file, target, jobs=jobs, progress=bar.update)
+            outcome = run_sweep(spec, target, jobs=jobs, progress=bar.update)
     if as_json:
         click.echo(json.dumps(outcome.as_dict(), allow_nan=False))
     elif outcome.already_done:

@@ -136,17 +136,18 @@ def sat(y: float) -> float:
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def surface(p: np.ndarray, meas: np.ndarray, ref: np.ndarray, n: int) -> tuple[float, float]:
+def surface(coef: np.ndarray, at: int, meas: np.ndarray, ref: np.ndarray, n: int) -> tuple[float, float]:
     """s and ṡ from the measured and desired derivatives (eq. 41).
 
     ``s = Σ_{i=0}^{n-1} C(n-1,i) λ^i x̃^(n-1-i)`` and
     ``ṡ = Σ_{i=0}^{n-1} C(n-1,i) λ^i x̃^(n-i)``, with ``x̃^(j) = meas[j] − ref[j]``
-    and the coefficients C(n-1,i) λ^i read from ``p[P_COEF + i]``.
+    and the coefficients C(n-1,i) λ^i read from ``coef[at + i]`` (a law's parameter
+    array at ``P_COEF``, or :func:`surface_coefficients` itself at 0).
     """
     s = 0.0
     sdot = 0.0
     for i in range(n):
-        c = p[P_COEF + i]
+        c = coef[at + i]
         s += c * (meas[n - 1 - i] - ref[n - 1 - i])
         sdot += c * (meas[n - i] - ref[n - i])
     return s, sdot
@@ -220,7 +221,7 @@ def model_free_step(
     The u_{k-1} used is the input actually applied, after the actuator limits.
     """
     n = int(p[P_ORDER])
-    s, sdot = surface(p, meas, ref, n)  # eq. 41
+    s, sdot = surface(p, P_COEF, meas, ref, n)  # eq. 41
     phi = state[S_PHI_NEXT]
     w, phidot, phi_next = switching_term(p[P_MODE], s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
     u_cmd = state[S_UPREV] - (sdot + p[P_KS] * s + w) * p[P_INV_BBAR]  # eq. 43

@@ -46,7 +46,7 @@ def make_slotine_step(fhat: Model, bound: Model) -> Callable[..., float]:
     @numba.njit(error_model="numpy")
     def slotine_step(p, state, meas, ref, t, dt):  # type: ignore[no-untyped-def]
         n = int(p[law.P_ORDER])
-        s, sdot = surface(p, meas, ref, n)  # eq. 41
+        s, sdot = surface(p, law.P_COEF, meas, ref, n)  # eq. 41
         x = meas[:n]
         eta = p[law.P_ETA]
         k = bound_c(t, x) + eta  # eq. 33: k = F + η

@@ -41,7 +41,7 @@ from mfsmc.scenarios.schema import (
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.result import SimulationResult
 from mfsmc.simulation.simulate import simulate
-from mfsmc.variation.montecarlo import Distribution, MonteCarloResult, monte_carlo
+from mfsmc.variation.montecarlo import Distribution, MonteCarloResult, check_parameter_names, monte_carlo
 
 
 class ScenarioError(ValueError):
@@ -271,10 +271,7 @@ def _disturbance(t: Any, source: str) -> Disturbance:
 
 
 def _check_variation(v: VariationTable, plant: Plant) -> None:
-    unknown = set(v.params) - set(plant.params) - {"gain"}
-    if unknown:
-        raise ValueError(f"params names unknown parameter(s) {sorted(unknown)}; plant {plant.name!r} has "
-                         f"{sorted(plant.params)} and gain")  # fmt: skip
+    check_parameter_names(plant, v.params, "params")
     for name, d in v.params.items():
         try:
             Distribution(**d.model_dump())

@@ -9,10 +9,11 @@ blocks of ``BLOCK`` in lockstep; blocks run in parallel threads.
 
 Like ``_loop.py`` it is copied per drift and law into the kernel cache, with
 ``drift``, ``control``, ``ORDER`` and the block sizes bound before compiling.
-Its per-cell arithmetic is the same, operation for operation, as
-``_loop.py``'s, so each cell's metrics equal those of ``simulate`` for it.
+It calls the same law, the same surface (``law.surface``) and the same RK4
+interval (``_rk4.rk4_interval``) as ``_loop.py``, so each cell's metrics equal
+those of ``simulate`` for it.
 
-Output columns per cell (``O_*``): diverged, the sample it diverged at, then
+Output columns per cell: diverged, the sample it diverged at, then
 per derivative order j = 0 … n: max |x̃^(j)| after settling, over the whole
 run, Σ x̃², Σ |x̃| after settling, min and max x̃ after settling; then max |u|,
 Σ|Δu|, the samples where the sliding condition held, the samples after
@@ -22,7 +23,8 @@ settling, the samples recorded.
 import numba
 
 from mfsmc._jit import stack_empty
-from mfsmc.controllers.law import S_PHI, S_UPREV, STATE_SIZE
+from mfsmc.controllers.law import S_PHI, S_UPREV, STATE_SIZE, surface
+from mfsmc.simulation._rk4 import rk4_interval
 
 drift = None  # drift(t, x, p) -> f
 control = None  # control(p, state, meas, ref, t, dt) -> u
@@ -37,7 +39,7 @@ BLOCK_PP = 8  # BLOCK · PP
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def batch_loop(P_plant, B, P_ctrl, memory, coef, ref, X0, ts, substeps, bound, k_settle, band, eta, is_sign, OUT):  # noqa: PLR0913
+def batch_loop(P_plant, B, P_ctrl, memory, coef, ref, X0, ts, substeps, bound, k_settle, band, eta, is_sign, dist, OUT):  # noqa: PLR0913
     n = ORDER
     cells = X0.shape[0]
     samples = ref.shape[0]
@@ -55,7 +57,7 @@ def batch_loop(P_plant, B, P_ctrl, memory, coef, ref, X0, ts, substeps, bound, k
         k1 = stack_empty(ORDER, 0)
         k2 = stack_empty(ORDER, 0)
         k3 = stack_empty(ORDER, 0)
-        k4 = stack_empty(ORDER, 0)
+        k4 = stack_empty(ORDER, 0)  # stage vectors, reused cell after cell
         meas = stack_empty(ORDER, 1)
         ref_k = stack_empty(ORDER, 1)
         for j in range(width):
@@ -99,12 +101,8 @@ def batch_loop(P_plant, B, P_ctrl, memory, coef, ref, X0, ts, substeps, bound, k
                     OUT[c, 0] = 1.0
                     OUT[c, 1] = k
                     continue
-                s = 0.0
-                sd = coef[c, 0] * (hd - ref_k[n])
-                for i in range(n):
-                    s += coef[c, i] * (xs[n - 1 - i] - ref_k[n - 1 - i])
-                    if i > 0:
-                        sd += coef[c, i] * (xs[n - i] - ref_k[n - i])
+                meas[n] = hd
+                s, sd = surface(coef[c], 0, meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)
                 # streamed metrics (columns: see the module docstring)
                 base = 2
                 for i in range(n + 1):
@@ -139,29 +137,5 @@ def batch_loop(P_plant, B, P_ctrl, memory, coef, ref, X0, ts, substeps, bound, k
                 OUT[c, tail + 4] += 1.0
                 if k == samples - 1:
                     continue
-                um = u
-                for m in range(substeps):
-                    tm = t + m * h
-                    fa = f0 if m == 0 else drift(tm, xs, p_plant)
-                    for i in range(n - 1):
-                        k1[i] = xs[i + 1]
-                    k1[n - 1] = fa + b * um + 0.0
-                    for i in range(n):
-                        xt[i] = xs[i] + 0.5 * h * k1[i]
-                    for i in range(n - 1):
-                        k2[i] = xt[i + 1]
-                    k2[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * u + 0.0
-                    for i in range(n):
-                        xt[i] = xs[i] + 0.5 * h * k2[i]
-                    for i in range(n - 1):
-                        k3[i] = xt[i + 1]
-                    k3[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * u + 0.0
-                    for i in range(n):
-                        xt[i] = xs[i] + h * k3[i]
-                    for i in range(n - 1):
-                        k4[i] = xt[i + 1]
-                    k4[n - 1] = drift(tm + h, xt, p_plant) + b * u + 0.0
-                    for i in range(n):
-                        xs[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-                    um = u
+                rk4_interval(drift, xs, p_plant, t, h, substeps, n, b, u, u, 0.0, 0.0, dist, 0, f0, xt, k1, k2, k3, k4)
                 u_out[j] = u

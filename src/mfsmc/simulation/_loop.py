@@ -37,7 +37,8 @@ import numba
 
 from mfsmc._jit import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
-from mfsmc.controllers.law import S_PHI, S_UPREV, S_W, STATE_SIZE
+from mfsmc.controllers.law import S_PHI, S_UPREV, S_W, STATE_SIZE, surface
+from mfsmc.simulation._rk4 import rk4_interval
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
@@ -98,12 +99,8 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         if not ok:
             memory[:] = state
             return k
-        s = 0.0
-        sd = coef[0] * (hd - ref_k[n])
-        for i in range(n):
-            s += coef[i] * (x[n - 1 - i] - ref_k[n - 1 - i])  # s = Σ C(n-1,i) λ^i x̃^(n-1-i)
-            if i > 0:
-                sd += coef[i] * (x[n - i] - ref_k[n - i])  # ṡ during the interval
+        true_meas[n] = hd
+        s, sd = surface(coef, 0, true_meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)
         T[k] = t
         for i in range(n):
             X[k, i] = x[i]
@@ -117,37 +114,7 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         if k == samples - 1:
             break
         # Classic RK4 over the sample interval; input and disturbance at each stage time.
-        um = u0
-        for m in range(substeps):
-            tm = t + m * h
-            j = 2 * (k * substeps + m)
-            da = dist[j] if has_dist else 0.0
-            dh = dist[j + 1] if has_dist else 0.0
-            de = dist[j + 2] if has_dist else 0.0
-            uh = c + (um - c) * e_half
-            ue = c + (um - c) * e_full
-            fa = f0 if m == 0 else drift(tm, x, p_plant)
-            for i in range(n - 1):
-                k1[i] = x[i + 1]
-            k1[n - 1] = fa + b * um + da
-            for i in range(n):
-                xt[i] = x[i] + 0.5 * h * k1[i]
-            for i in range(n - 1):
-                k2[i] = xt[i + 1]
-            k2[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
-            for i in range(n):
-                xt[i] = x[i] + 0.5 * h * k2[i]
-            for i in range(n - 1):
-                k3[i] = xt[i + 1]
-            k3[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
-            for i in range(n):
-                xt[i] = x[i] + h * k3[i]
-            for i in range(n - 1):
-                k4[i] = xt[i + 1]
-            k4[n - 1] = drift(tm + h, xt, p_plant) + b * ue + de
-            for i in range(n):
-                x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            um = ue
-        u_out = um
+        u_out = rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist,
+                             2 * substeps * k, f0, xt, k1, k2, k3, k4)  # fmt: skip
     memory[:] = state
     return samples

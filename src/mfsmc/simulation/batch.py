@@ -102,7 +102,7 @@ def simulate_batch(
         OUT[:, 2 + 6 * j + 5] = -np.inf  # running max
     loop = batch_kernel(first, controllers[0])
     loop(P_plant, B, P_ctrl, memory, coef, ref, starts, ts, substeps, check_positive("bound", bound),
-         k_settle, band, eta, is_sign, OUT)  # fmt: skip
+         k_settle, band, eta, is_sign, np.zeros(0), OUT)  # fmt: skip
     out = [_metrics(OUT[i], n, ts) for i in range(cells)]
     for m, c, bw in zip(out, controllers, band, strict=True):
         m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None

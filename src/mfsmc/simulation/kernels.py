@@ -120,7 +120,8 @@ def _python_drift3(plant: Plant) -> Callable[..., float]:
 def _numerics_source_hash() -> str:
     """A hash of the sources compiled into a loop: Numba does not notice when an inlined callee changes."""
     root = Path(__file__).resolve().parents[1]
-    files = [root / "_jit.py", *sorted((root / "controllers").glob("*.py")), *sorted((root / "simulation").glob("*.py"))]
+    folders = ("controllers", "simulation", "sensors", "actuators")  # everything a loop copy inlines
+    files = [root / "_jit.py", *(p for folder in folders for p in sorted((root / folder).glob("*.py")))]
     return fingerprint(*(p.read_bytes() for p in files))
 
 
@@ -183,6 +184,9 @@ def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, 
     namespace["actuate"] = pure_python(pieces.actuate)
     namespace["ORDER"] = plant.order
     namespace["stack_empty"] = PYTHON_TWINS[id(stack_empty)]
+    for name, value in list(namespace.items()):  # the template's compiled helpers (surface, RK4) in Python too
+        if isinstance(value, CPUDispatcher) and name != "closed_loop":
+            namespace[name] = pure_python(value)
     loop = namespace["closed_loop"].py_func
 
     def run(*args: Any) -> int:

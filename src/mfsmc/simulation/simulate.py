@@ -7,6 +7,7 @@ import numbers
 
 import numpy as np
 
+from mfsmc._jit import python_function
 from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_real, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
@@ -122,9 +123,7 @@ def simulate(
     samples = sample_count(t_final, ts)
     ref = reference.table(ts, samples, n)
     start = ref[0, :n].copy() if x0 is None else check_vector("x0", x0, n)
-    _check_drift(plant, start)
-
-    meas0 = np.append(start, plant.f(0.0, start))
+    meas0 = np.append(start, _check_drift(plant, start))  # x(0) … x^(n-1)(0) and f(0, x(0))
     sens = ideal_setup(n) if sensor is None else sensor.resolve(n, ts, meas0)
     noise = np.zeros((1, n + 1)) if sensor is None else sensor.noise(samples, sens.sigma)
     if actuator is None:
@@ -139,7 +138,7 @@ def simulate(
     T, U, UC, S, SD, PHI, W = np.empty((7, samples))
     state = controller.initial_state()
     args = (plant.param_array, plant.gain, controller.parameters.copy(), state, controller.coefficients, ref, start,
-            ts, substeps, bound, sens.ps, sens.ss.copy(), noise, sens.pe, sens.se.copy(), pa, sa, dist,
+            ts, substeps, bound, sens.ps, sens.ss, noise, sens.pe, sens.se, pa, sa, dist,
             T, X, U, UC, S, SD, PHI, W)  # fmt: skip
     if compiled:
         kernel = compiled_kernel(plant, controller, pieces)
@@ -178,17 +177,18 @@ def simulate(
     )
 
 
-def _check_drift(plant: Plant, x0: np.ndarray) -> None:
-    """Evaluate the drift once in Python: it must return one real number."""
+def _check_drift(plant: Plant, x0: np.ndarray) -> float:
+    """Evaluate the drift once in Python at x0: it must return one real number, which is returned."""
     value = _raw_drift(plant, x0)
     if isinstance(value, np.ndarray) and value.shape == ():
         value = value.item()
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"drift of plant {plant.name!r} must return a real number, got {type(value).__name__}: {value!r}")
+    return float(value)
 
 
 def _raw_drift(plant: Plant, x0: np.ndarray) -> object:
-    fn = getattr(plant.drift, "py_func", plant.drift)
+    fn = python_function(plant.drift)
     x = x0.copy()
     with np.errstate(all="ignore"):
         return fn(0.0, x, plant.param_array) if plant.takes_params else fn(0.0, x)

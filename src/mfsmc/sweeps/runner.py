@@ -29,7 +29,6 @@ from mfsmc._jit import fingerprint
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.simulation.batch import fingerprint_of_drift, simulate_batch
-from mfsmc.simulation.simulate import sample_count
 from mfsmc.sweeps.spec import Sweep, load_sweep
 
 SCALARS = ("u_max", "u_total_variation", "sliding_condition", "sliding_violations", "t_diverged")
@@ -76,14 +75,13 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def run_chunk(sweep_path: str, out: str, index: int) -> tuple[int, int]:
+def run_chunk(sweep: Sweep, out: str, index: int) -> tuple[int, int]:
     """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps).
 
     Cells that share a plant drift, a model-free law's kind, a reference and a time grid, with no
     sensor, actuator, disturbance or delay, run together in the batched loop, which streams the
     metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
     """
-    sweep = load_sweep(sweep_path)
     cells = chunks(sweep)[index]
     metrics: dict[int, dict[str, Any]] = {}
     steps = 0
@@ -132,7 +130,7 @@ def _prepare(sweep: Sweep, out: Path) -> None:
 
 
 def run_sweep(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Sweep,
     out: str | os.PathLike[str],
     jobs: int = 1,
     pool: Executor | None = None,
@@ -142,8 +140,8 @@ def run_sweep(
 
     Parameters
     ----------
-    path : path
-        The sweep file.
+    path : path or Sweep
+        The sweep file, or the sweep already loaded from it.
     out : path
         The output directory: checkpoints, ``sweep.nc``, ``boundary_map.png``.
     jobs : int
@@ -153,7 +151,7 @@ def run_sweep(
     progress : callable, optional
         Called with the number of cells each finished chunk held.
     """
-    sweep = load_sweep(path)
+    sweep = path if isinstance(path, Sweep) else load_sweep(path)
     out = Path(out)
     dataset_path = out / "sweep.nc"
     _prepare(sweep, out)
@@ -164,7 +162,7 @@ def run_sweep(
         return SweepOutcome(sweep.cells, int(ds["diverged"].sum()), 0.0, 0.0, 0, True, dataset_path)
     start = time.perf_counter()
     steps = 0
-    for index, chunk_steps in _execute(str(path), str(out), todo, jobs, pool):
+    for index, chunk_steps in _execute(sweep, str(out), todo, jobs, pool):
         steps += chunk_steps
         if progress is not None:
             progress(len(all_chunks[index]))
@@ -178,15 +176,16 @@ def run_sweep(
                         len(todo), False, dataset_path)  # fmt: skip
 
 
-def _execute(path: str, out: str, todo: list[int], jobs: int, pool: Executor | None) -> Iterator[tuple[int, int]]:
+def _execute(sweep: Sweep, out: str, todo: list[int], jobs: int, pool: Executor | None) -> Iterator[tuple[int, int]]:
+    # The loaded sweep travels to the workers (it pickles): no chunk reads and checks the file again.
     if pool is None and jobs <= 1:
         for index in todo:
-            yield run_chunk(path, out, index)
+            yield run_chunk(sweep, out, index)
         return
     own = pool is None
     executor = pool or ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
     try:
-        futures = [executor.submit(run_chunk, path, out, index) for index in todo]
+        futures = [executor.submit(run_chunk, sweep, out, index) for index in todo]
         for done in as_completed(futures):
             yield done.result()
     finally:
@@ -262,7 +261,7 @@ def open_sweep(path: str | os.PathLike[str]) -> Any:
 
 
 def run_sweep_on_dask(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Sweep,
     out: str | os.PathLike[str],
     address: str | None = None,
     local_workers: int | None = None,
@@ -286,9 +285,3 @@ def run_sweep_on_dask(
             return run_sweep(path, out, pool=client.get_executor(), progress=progress)
     with Client(address) as client:
         return run_sweep(path, out, pool=client.get_executor(), progress=progress)
-
-
-def steps_per_cell(sweep: Sweep) -> int:
-    """Trajectory steps of the base scenario's cells (for progress estimates)."""
-    sim = sweep.base["simulation"]
-    return sample_count(float(sim["t_final"]), float(sim["ts"])) - 1

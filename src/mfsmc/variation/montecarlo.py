@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -93,6 +93,14 @@ def _stats(values: list[Any]) -> dict[str, float | int] | None:
             "median": float(p50), "p95": float(p95), "max": float(data.max()), "count": int(data.size)}  # fmt: skip
 
 
+def check_parameter_names(plant: Plant, names: Iterable[str], what: str) -> None:
+    """A ValueError unless every name is one of the plant's parameters or ``gain``."""
+    unknown = set(names) - set(plant.params) - {"gain"}
+    if unknown:
+        raise ValueError(f"{what} names unknown parameter(s) {sorted(unknown)}; plant {plant.name!r} has "
+                         f"{sorted(plant.params)} and gain")  # fmt: skip
+
+
 def monte_carlo(
     plant: Plant,
     run: Callable[[Plant], SimulationResult],
@@ -116,10 +124,7 @@ def monte_carlo(
         The draws' seed: the same seed, the same plants.
     """
     runs = check_count("runs", runs)
-    unknown = set(distributions) - set(plant.params) - {"gain"}
-    if unknown:
-        raise ValueError(f"variation names unknown parameter(s) {sorted(unknown)}; plant {plant.name!r} has "
-                         f"{sorted(plant.params)} and gain")  # fmt: skip
+    check_parameter_names(plant, distributions, "variation")
     rng = np.random.default_rng(seed)
     draws = {name: dist.draw(rng, runs) for name, dist in distributions.items()}
     metrics = []

@@ -1,0 +1,48 @@
+"""Classic RK4 over one sample interval, shared by the closed-loop templates."""
+
+import numba
+
+
+@numba.njit(inline="always", error_model="numpy")
+def rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist, j0, f0, xt, k1, k2, k3, k4):  # noqa: PLR0913
+    """Advance x over [t, t + substeps·h] in ``substeps`` RK4 steps; returns the input at the end.
+
+    The plant is the chain of integrators x^(i)' = x^(i+1), x^(n)' = f(t, x) + b·u + d,
+    with the input starting at u0 and relaxing towards c (u = c + (u0 − c)·e^{−τ}, with
+    e_half and e_full its decay over h/2 and h; 0 for a held input), and the disturbance
+    read from ``dist`` on the half-step grid from index j0 (an empty ``dist``: none).
+    ``f0`` is f at the start, already known. The stage vectors are the caller's.
+    """
+    has_dist = dist.shape[0] > 0
+    um = u0
+    for m in range(substeps):
+        tm = t + m * h
+        j = j0 + 2 * m
+        da = dist[j] if has_dist else 0.0
+        dh = dist[j + 1] if has_dist else 0.0
+        de = dist[j + 2] if has_dist else 0.0
+        uh = c + (um - c) * e_half
+        ue = c + (um - c) * e_full
+        fa = f0 if m == 0 else drift(tm, x, p_plant)
+        for i in range(n - 1):
+            k1[i] = x[i + 1]
+        k1[n - 1] = fa + b * um + da
+        for i in range(n):
+            xt[i] = x[i] + 0.5 * h * k1[i]
+        for i in range(n - 1):
+            k2[i] = xt[i + 1]
+        k2[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
+        for i in range(n):
+            xt[i] = x[i] + 0.5 * h * k2[i]
+        for i in range(n - 1):
+            k3[i] = xt[i + 1]
+        k3[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
+        for i in range(n):
+            xt[i] = x[i] + h * k3[i]
+        for i in range(n - 1):
+            k4[i] = xt[i + 1]
+        k4[n - 1] = drift(tm + h, xt, p_plant) + b * ue + de
+        for i in range(n):
+            x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        um = ue
+    return um
