@@ -219,11 +219,28 @@ def model_free_step(
     .. math:: u_k = u_{k-1} - \\frac{1}{\\bar b}\\,[\\dot s + k_s s + w(s)]
 
     The u_{k-1} used is the input actually applied, after the actuator limits.
+    The arithmetic is :func:`model_free_law`'s, with n and the switching
+    function read from ``p``.
     """
-    n = int(p[P_ORDER])
+    return model_free_law(p, state, meas, ref, dt, int(p[P_ORDER]), p[P_MODE])
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def model_free_law(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, n: int, mode: float
+) -> float:
+    """The model-free law (eq. 40–56) for plant order ``n`` and switching function ``mode``.
+
+    The body of :func:`model_free_step`, with the order and the switching
+    code as arguments rather than read from ``p``: a caller that passes
+    compile-time constants (the batched loop) gets the surface unrolled and
+    the other switching functions compiled away, so the compiler can run many
+    cells in one vector instruction. ``p[P_ORDER]`` and ``p[P_MODE]`` must agree
+    with ``n`` and ``mode``.
+    """
     s, sdot = surface(p, P_COEF, meas, ref, n)  # eq. 41
     phi = state[S_PHI_NEXT]
-    w, phidot, phi_next = switching_term(p[P_MODE], s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
+    w, phidot, phi_next = switching_term(mode, s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
     u_cmd = state[S_UPREV] - (sdot + p[P_KS] * s + w) * p[P_INV_BBAR]  # eq. 43
     u = apply_limits(u_cmd, p[P_ULO], p[P_UHI])
     state[S_UPREV] = u

@@ -21,28 +21,38 @@ def rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full,
         da = dist[j] if has_dist else 0.0
         dh = dist[j + 1] if has_dist else 0.0
         de = dist[j + 2] if has_dist else 0.0
-        uh = c + (um - c) * e_half
-        ue = c + (um - c) * e_full
         fa = f0 if m == 0 else drift(tm, x, p_plant)
-        for i in range(n - 1):
-            k1[i] = x[i + 1]
-        k1[n - 1] = fa + b * um + da
-        for i in range(n):
-            xt[i] = x[i] + 0.5 * h * k1[i]
-        for i in range(n - 1):
-            k2[i] = xt[i + 1]
-        k2[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
-        for i in range(n):
-            xt[i] = x[i] + 0.5 * h * k2[i]
-        for i in range(n - 1):
-            k3[i] = xt[i + 1]
-        k3[n - 1] = drift(tm + 0.5 * h, xt, p_plant) + b * uh + dh
-        for i in range(n):
-            xt[i] = x[i] + h * k3[i]
-        for i in range(n - 1):
-            k4[i] = xt[i + 1]
-        k4[n - 1] = drift(tm + h, xt, p_plant) + b * ue + de
-        for i in range(n):
-            x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        um = ue
+        um = rk4_step(drift, x, p_plant, tm, h, n, b, um, c, e_half, e_full, da, dh, de, fa, xt, k1, k2, k3, k4)
     return um
+
+
+@numba.njit(inline="always", error_model="numpy")
+def rk4_step(drift, x, p_plant, t, h, n, b, u0, c, e_half, e_full, da, dh, de, fa, xt, k1, k2, k3, k4):  # noqa: PLR0913
+    """One classic RK4 step of length h from t; returns the input at t + h.
+
+    As :func:`rk4_interval` for one step, with the disturbance at t, t + h/2 and
+    t + h given (``da``, ``dh``, ``de``) and ``fa`` = f(t, x) already known.
+    """
+    uh = c + (u0 - c) * e_half
+    ue = c + (u0 - c) * e_full
+    for i in range(n - 1):
+        k1[i] = x[i + 1]
+    k1[n - 1] = fa + b * u0 + da
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k1[i]
+    for i in range(n - 1):
+        k2[i] = xt[i + 1]
+    k2[n - 1] = drift(t + 0.5 * h, xt, p_plant) + b * uh + dh
+    for i in range(n):
+        xt[i] = x[i] + 0.5 * h * k2[i]
+    for i in range(n - 1):
+        k3[i] = xt[i + 1]
+    k3[n - 1] = drift(t + 0.5 * h, xt, p_plant) + b * uh + dh
+    for i in range(n):
+        xt[i] = x[i] + h * k3[i]
+    for i in range(n - 1):
+        k4[i] = xt[i + 1]
+    k4[n - 1] = drift(t + h, xt, p_plant) + b * ue + de
+    for i in range(n):
+        x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return ue
