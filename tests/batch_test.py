@@ -59,3 +59,29 @@ def test_batch_rejects_mixed_plants() -> None:
     with pytest.raises(ValueError, match=r"plants\[1\] must share the first plant's drift and order"):
         simulate_batch([mfsmc.mck_linear(), mfsmc.mck_nonlinear()], [mfsmc.ModelFreeSMC(2, 20.0, 0.1)] * 2,
                        mfsmc.Sine(), 0.1, 1e-3, settle=0.0)  # fmt: skip
+
+
+def test_cells_diverging_at_different_samples_across_blocks() -> None:
+    # 70 cells: a full block of 64 and a partial one. b/b̄ from 1.5 to 4 crosses the TDE limit (2),
+    # so cells diverge at many different samples, some before settling, in both blocks.
+    gains = np.linspace(1.5, 4.0, 70)
+    plants = [mfsmc.mck_linear().with_gain(g) for g in gains]
+    laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1)] * len(gains)
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.0012, bound=1e3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+        singles = [mfsmc.simulate(p, laws[0], mfsmc.Sine(), 0.2, 1e-4, settle=0.0012, bound=1e3).metrics for p in plants]
+    times = [s["t_diverged"] for s in singles if s["diverged"]]
+    assert not singles[0]["diverged"] and singles[-1]["diverged"]
+    assert len(set(times)) > 10 and min(times) < 0.0012 < max(times)
+    assert singles[-1]["max_abs_error"] == [None, None, None]  # diverged before settling
+    for single, b in zip(singles, batched, strict=True):
+        _same(single, b)
+
+
+def test_threads_do_not_change_the_numbers() -> None:
+    laws = [mfsmc.ModelFreeSMC(2, float(lam), 0.1) for lam in np.geomspace(2.0, 200.0, 150)]
+    plants = [mfsmc.mck_linear()] * len(laws)
+    one = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.05, threads=1)
+    three = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.05, threads=3)
+    assert one == three

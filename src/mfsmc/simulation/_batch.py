@@ -2,140 +2,191 @@
 
 The same sampled loop as ``_loop.py`` with the ideal sensor and actuator, run
 for many cells (plant parameters, gains, laws' parameters, initial states)
-that share a plant drift, a reference and a time grid. Nothing is recorded:
-each cell keeps running maxima, minima and sums of its errors and input, so
-memory grows with the number of cells, not with cells × steps. Cells run in
-blocks of ``BLOCK`` in lockstep; blocks run in parallel threads.
+that share a plant drift, a reference, a time grid and a switching function.
+Nothing is recorded: each cell keeps running maxima, minima and sums of its
+errors and input, so memory grows with the number of cells, not with
+cells × steps.
 
-Like ``_loop.py`` it is copied per drift and law into the kernel cache, with
-``drift``, ``control``, ``ORDER`` and the block sizes bound before compiling.
-It calls the same law, the same surface (``law.surface``) and the same RK4
-interval (``_rk4.rk4_interval``) as ``_loop.py``, so each cell's metrics equal
-those of ``simulate`` for it.
+Layout, for speed. Cells run in blocks of ``BLOCK``; the loop releases the
+GIL, and the caller runs slices of the cells on threads. Within a block every per-cell quantity (state, the law's parameters and the
+memory it carries, metrics) is stored structure-of-arrays on the stack, item
+i of cell j at ``i·BLOCK + j``, and the loop over the cells of a block is the
+innermost loop: per sample, one pass samples, runs the law, streams the
+metrics and takes the first RK4 step for every cell; further RK4 steps of the
+interval (``substeps`` > 1) take one pass each. A cell's values are gathered
+into small stack vectors, the law, the drift and the RK4 step run on them,
+and the results are scattered back. With the order n, the switching function
+and the sizes compile-time constants, the compiler keeps those vectors in
+registers and runs four cells per AVX2 instruction. Nothing in the pass
+branches on a cell: a diverged cell keeps being computed but its metrics stop
+changing (selects, not stores under a condition), and a block stops when all
+its cells have diverged. The lanes of a last, partial block repeat its last
+cell.
 
-Output columns per cell: diverged, the sample it diverged at, then
-per derivative order j = 0 … n: max |x̃^(j)| after settling, over the whole
-run, Σ x̃², Σ |x̃| after settling, min and max x̃ after settling; then max |u|,
-Σ|Δu|, the samples where the sliding condition held, the samples after
-settling, the samples recorded.
+Like ``_loop.py`` it is copied per drift, switching function and sizes into
+the kernel cache, with ``drift``, ``ORDER``, ``MODE`` and the sizes bound
+before compiling. It calls the same law (``law.model_free_law``, the body of
+``law.model_free_step``), the same surface (``law.surface``) and the same RK4
+step (``_rk4.rk4_step``) as ``_loop.py``, on the same numbers in the same
+order, so each cell's metrics equal those of ``simulate`` for it.
+
+Output columns per cell (``OUT[c]``, see ``metric_columns``): the samples
+recorded (fewer than the samples of the run: it diverged at the next one);
+per derivative order j = 0 … n: max |x̃^(j)| before settling, then after
+settling Σ x̃², Σ |x̃|, min x̃ and max x̃; then max |u|, Σ|Δu| and the samples
+where the sliding condition held.
 """
+
+import math
 
 import numba
 
 from mfsmc._jit import stack_empty
-from mfsmc.controllers.law import S_PHI, S_UPREV, STATE_SIZE, surface
-from mfsmc.simulation._rk4 import rk4_interval
+from mfsmc.controllers.law import P_COEF, P_ETA, S_PHI, S_PHI_NEXT, S_UPREV, SIGN, STATE_SIZE, model_free_law, surface
+from mfsmc.simulation._rk4 import rk4_step
 
+# Bound in each copy before its first call (the values here are placeholders).
 drift = None  # drift(t, x, p) -> f
-control = None  # control(p, state, meas, ref, t, dt) -> u
-ORDER = 1
-BLOCK = 8  # cells in lockstep
-BLOCK_X = 8  # BLOCK · ORDER
-BLOCK_S = 64  # BLOCK · STATE_SIZE
+ORDER = 1  # plant order n
+MODE = 0  # switching function code of every cell (law.SIGN, SAT or BOUNDARY_LAYER)
+BLOCK = 64  # cells per block
 PC = 11  # parameters of the law per cell
-BLOCK_P = 88  # BLOCK · PC
 PP = 1  # parameters of the plant per cell (at least 1)
-BLOCK_PP = 8  # BLOCK · PP
+NCOL = 14  # output columns, metric_columns(ORDER)
+# Sizes of the block arrays, products of the above.
+BLOCK_X = 64  # BLOCK · ORDER
+BLOCK_P = 704  # BLOCK · PC
+BLOCK_PP = 64  # BLOCK · PP
+BLOCK_M = 896  # BLOCK · NCOL
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def batch_loop(P_plant, B, P_ctrl, memory, coef, ref, X0, ts, substeps, bound, k_settle, band, eta, is_sign, dist, OUT):  # noqa: PLR0913
-    n = ORDER
+def metric_columns(order: int) -> int:
+    """The number of output columns per cell for plant order n."""
+    return 1 + 5 * (order + 1) + 3
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, OUT):  # noqa: PLR0913, PLR0915
+    """Run every cell; ``OUT`` (cells × NCOL, initialised by the caller) receives the metrics.
+
+    ``phi0`` is each law's initial ``S_PHI_NEXT`` (the only memory the law
+    carries from one sample to the next besides u_{k-1}), ``band`` the sign
+    law's quasi-sliding band 2·K·Ts per cell.
+    """
     cells = X0.shape[0]
     samples = ref.shape[0]
     blocks = (cells + BLOCK - 1) // BLOCK
-    for blk in numba.prange(blocks):
+    for blk in range(blocks):
         c0 = blk * BLOCK
-        width = min(BLOCK, cells - c0)
-        x = stack_empty(BLOCK_X, 0)
-        st = stack_empty(BLOCK_S, 0)
-        pc = stack_empty(BLOCK_P, 0)
-        pp = stack_empty(BLOCK_PP, 0)
-        u_out = stack_empty(BLOCK, 0)
-        alive = stack_empty(BLOCK, 0)
+        # The block, structure-of-arrays: item i of cell j at i·BLOCK + j.
+        X = stack_empty(BLOCK_X, 0)
+        PB = stack_empty(BLOCK_P, 0)
+        PPB = stack_empty(BLOCK_PP, 0)
+        M = stack_empty(BLOCK_M, 0)
+        BB = stack_empty(BLOCK, 0)
+        BAND = stack_empty(BLOCK, 0)
+        PHI = stack_empty(BLOCK, 0)  # S_PHI_NEXT of each law
+        UO = stack_empty(BLOCK, 0)  # the input acting since the last sample
+        # One cell's values, gathered for the law, the drift and the RK4 step.
+        xs = stack_empty(ORDER, 0)
+        p = stack_empty(PC, 0)
+        pp = stack_empty(PP, 0)
+        st = stack_empty(STATE_SIZE, 0)
+        meas = stack_empty(ORDER, 1)
+        ref_k = stack_empty(ORDER, 1)
         xt = stack_empty(ORDER, 0)
         k1 = stack_empty(ORDER, 0)
         k2 = stack_empty(ORDER, 0)
         k3 = stack_empty(ORDER, 0)
-        k4 = stack_empty(ORDER, 0)  # stage vectors, reused cell after cell
-        meas = stack_empty(ORDER, 1)
-        ref_k = stack_empty(ORDER, 1)
-        for j in range(width):
-            c = c0 + j
-            for i in range(n):
-                x[j * n + i] = X0[c, i]
-            for i in range(STATE_SIZE):
-                st[j * STATE_SIZE + i] = memory[c, i]
+        k4 = stack_empty(ORDER, 0)
+        for j in range(BLOCK):
+            c = min(c0 + j, cells - 1)  # a partial block repeats its last cell
+            for i in range(ORDER):
+                X[i * BLOCK + j] = X0[c, i]
             for i in range(PC):
-                pc[j * PC + i] = P_ctrl[c, i]
+                PB[i * BLOCK + j] = P_ctrl[c, i]
             for i in range(PP):
-                pp[j * PP + i] = P_plant[c, i]
-            u_out[j] = 0.0
-            alive[j] = 1.0
+                PPB[i * BLOCK + j] = P_plant[c, i]
+            for i in range(NCOL):
+                M[i * BLOCK + j] = OUT[c, i]
+            BB[j] = B[c]
+            BAND[j] = band[c]
+            PHI[j] = phi0[c]
+            UO[j] = 0.0  # u_{-1} = 0
+        for i in range(STATE_SIZE):
+            st[i] = 0.0
         h = ts / substeps
         for k in range(samples):
             t = k * ts
-            for i in range(n + 1):
+            for i in range(ORDER + 1):
                 ref_k[i] = ref[k, i]
             after = k >= k_settle
-            for j in range(width):
-                if alive[j] == 0.0:
-                    continue
-                c = c0 + j
-                b = B[c]
-                xs = x[j * n : j * n + n]
-                state = st[j * STATE_SIZE : j * STATE_SIZE + STATE_SIZE]
-                p_plant = pp[j * PP : j * PP + PP]
-                f0 = drift(t, xs, p_plant)
-                for i in range(n):
+            alive = 0
+            for j in range(BLOCK):
+                for i in range(ORDER):
+                    xs[i] = X[i * BLOCK + j]
+                for i in range(PC):
+                    p[i] = PB[i * BLOCK + j]
+                for i in range(PP):
+                    pp[i] = PPB[i * BLOCK + j]
+                b = BB[j]
+                u_prev = UO[j]
+                # 1. the sample, and the law (as in _loop.py)
+                f0 = drift(t, xs, pp)
+                for i in range(ORDER):
                     meas[i] = xs[i]
-                meas[n] = f0 + b * u_out[j] + 0.0
-                state[S_UPREV] = u_out[j]
-                u = control(pc[j * PC : j * PC + PC], state, meas, ref_k, t, ts)
-                hd = f0 + b * u + 0.0
-                ok = abs(hd) <= bound and abs(u) <= bound
-                for i in range(n):
-                    ok = ok and abs(xs[i]) <= bound
-                if not ok:
-                    alive[j] = 0.0
-                    OUT[c, 0] = 1.0
-                    OUT[c, 1] = k
-                    continue
-                meas[n] = hd
-                s, sd = surface(coef[c], 0, meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)
-                # streamed metrics (columns: see the module docstring)
-                base = 2
-                for i in range(n + 1):
-                    e = (xs[i] if i < n else hd) - ref_k[i]
+                meas[ORDER] = f0 + b * u_prev + 0.0
+                st[S_UPREV] = u_prev
+                st[S_PHI_NEXT] = PHI[j]
+                u = model_free_law(p, st, meas, ref_k, ts, ORDER, MODE)
+                PHI[j] = st[S_PHI_NEXT]
+                UO[j] = u
+                hd = f0 + b * u + 0.0  # x^(n) at t_k⁺
+                ok = (abs(hd) <= bound) & (abs(u) <= bound)
+                for i in range(ORDER):
+                    ok = ok & (abs(xs[i]) <= bound)
+                live = (M[j] == k) & ok  # recorded: every sample so far was, and this one is in bound
+                alive += live
+                M[j] += 1.0 if live else 0.0
+                # 2. the metrics (columns: see the module docstring)
+                meas[ORDER] = hd
+                s, sd = surface(p, P_COEF, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
+                rec = live & after
+                for i in range(ORDER + 1):
+                    e = meas[i] - ref_k[i]
                     a = abs(e)
-                    col = base + 6 * i
-                    if a > OUT[c, col + 1]:
-                        OUT[c, col + 1] = a
-                    if after:
-                        if a > OUT[c, col]:
-                            OUT[c, col] = a
-                        OUT[c, col + 2] += e * e
-                        OUT[c, col + 3] += a
-                        if e < OUT[c, col + 4]:
-                            OUT[c, col + 4] = e
-                        if e > OUT[c, col + 5]:
-                            OUT[c, col + 5] = e
-                tail = base + 6 * (n + 1)
-                au = abs(u)
-                if au > OUT[c, tail]:
-                    OUT[c, tail] = au
-                if k > 0:
-                    OUT[c, tail + 1] += abs(u - u_out[j])
-                if is_sign[c] > 0.0:
-                    held = abs(s) <= band[c] or s * sd <= -eta[c] * abs(s)
+                    col = (1 + 5 * i) * BLOCK + j
+                    M[col] = max(M[col], a if live & (not after) else 0.0)
+                    M[col + BLOCK] += e * e if rec else 0.0
+                    M[col + 2 * BLOCK] += a if rec else 0.0
+                    M[col + 3 * BLOCK] = min(M[col + 3 * BLOCK], e if rec else math.inf)
+                    M[col + 4 * BLOCK] = max(M[col + 4 * BLOCK], e if rec else -math.inf)
+                col = (NCOL - 3) * BLOCK + j
+                M[col] = max(M[col], abs(u) if live else 0.0)
+                M[col + BLOCK] += abs(u - u_prev) if live & (k > 0) else 0.0
+                if MODE == SIGN:
+                    held = (abs(s) <= BAND[j]) | (s * sd <= -p[P_ETA] * abs(s))
                 else:
-                    held = abs(s) <= state[S_PHI]  # |s| ≤ φ
-                if held:
-                    OUT[c, tail + 2] += 1.0
-                if after:
-                    OUT[c, tail + 3] += 1.0
-                OUT[c, tail + 4] += 1.0
-                if k == samples - 1:
-                    continue
-                rk4_interval(drift, xs, p_plant, t, h, substeps, n, b, u, u, 0.0, 0.0, dist, 0, f0, xt, k1, k2, k3, k4)
-                u_out[j] = u
+                    held = abs(s) <= st[S_PHI]  # |s| ≤ φ
+                M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
+                # 3. the first RK4 step of the interval (after the last sample too: never read)
+                rk4_step(drift, xs, pp, t, h, ORDER, b, u, u, 0.0, 0.0, 0.0, 0.0, 0.0, f0, xt, k1, k2, k3, k4)
+                for i in range(ORDER):
+                    X[i * BLOCK + j] = xs[i]
+            if alive == 0:
+                break
+            for m in range(1, substeps):  # the other RK4 steps of the interval
+                tm = t + m * h
+                for j in range(BLOCK):
+                    for i in range(ORDER):
+                        xs[i] = X[i * BLOCK + j]
+                    for i in range(PP):
+                        pp[i] = PPB[i * BLOCK + j]
+                    u = UO[j]
+                    fa = drift(tm, xs, pp)
+                    rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, u, 0.0, 0.0, 0.0, 0.0, 0.0, fa, xt, k1, k2, k3, k4)
+                    for i in range(ORDER):
+                        X[i * BLOCK + j] = xs[i]
+        for j in range(min(BLOCK, cells - c0)):
+            for i in range(NCOL):
+                OUT[c0 + j, i] = M[i * BLOCK + j]

@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
 
 from mfsmc._jit import fingerprint, python_function
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
+from mfsmc.controllers import law
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
-from mfsmc.simulation.kernels import batch_kernel
+from mfsmc.simulation._batch import metric_columns
+from mfsmc.simulation.kernels import BLOCK, batch_kernel
 from mfsmc.simulation.simulate import sample_count
 
 
@@ -32,6 +37,7 @@ def simulate_batch(
     settle: float = 1.0,
     *,
     bound: float = 1e10,
+    threads: int | None = None,
 ) -> list[dict[str, Any]]:
     """Run many cells at once and return each one's :attr:`~mfsmc.SimulationResult.metrics`.
 
@@ -51,6 +57,8 @@ def simulate_batch(
         As for :func:`mfsmc.simulate`.
     x0 : sequence, optional
         One initial state per cell (None: matched to the reference).
+    threads : int, optional
+        Threads to run the cells on (default: every CPU this process may use).
 
     Examples
     --------
@@ -89,48 +97,80 @@ def simulate_batch(
         P_plant[i, : p.param_array.shape[0]] = p.param_array
     B = np.array([p.gain for p in plants])
     P_ctrl = np.stack([c.parameters for c in controllers])
-    memory = np.stack([c.initial_state() for c in controllers])
-    coef = np.stack([c.coefficients for c in controllers])
+    phi0 = np.array([c.initial_state()[law.S_PHI_NEXT] for c in controllers])
     band = np.array([2.0 * c.quasi_sliding_gain(np.zeros(0)) * ts for c in controllers])
-    eta = np.array([c.eta for c in controllers])
-    is_sign = np.array([1.0 if c.switching.name == "sign" else 0.0 for c in controllers])
     k_settle = int(np.argmax(np.arange(samples) * ts >= settle - 1e-9 * ts))
-    width = 2 + 6 * (n + 1) + 5
-    OUT = np.zeros((cells, width))
+    bound = check_positive("bound", bound)
+    OUT = np.zeros((cells, metric_columns(n)))
     for j in range(n + 1):
-        OUT[:, 2 + 6 * j + 4] = np.inf  # running min of x̃^(j)
-        OUT[:, 2 + 6 * j + 5] = -np.inf  # running max
-    loop = batch_kernel(first, controllers[0])
-    loop(P_plant, B, P_ctrl, memory, coef, ref, starts, ts, substeps, check_positive("bound", bound),
-         k_settle, band, eta, is_sign, np.zeros(0), OUT)  # fmt: skip
-    out = [_metrics(OUT[i], n, ts) for i in range(cells)]
+        OUT[:, 1 + 5 * j + 3] = np.inf  # running min of x̃^(j)
+        OUT[:, 1 + 5 * j + 4] = -np.inf  # running max
+    threads = available_cpus() if threads is None else check_count("threads", threads)
+    modes = P_ctrl[:, law.P_MODE]
+    for mode in np.unique(modes):  # one kernel per switching function
+        rows = np.flatnonzero(modes == mode)
+        loop = batch_kernel(first, controllers[rows[0]])
+        args = (P_plant[rows], B[rows], P_ctrl[rows], phi0[rows], starts[rows], band[rows], OUT[rows])
+        _run_on_threads(lambda a: loop(a[0], a[1], a[2], a[3], ref, a[4], ts, substeps, bound, k_settle, a[5], a[6]),
+                        args, threads)  # fmt: skip
+        OUT[rows] = args[-1]
+    out = [_metrics(OUT[i], n, ts, samples, k_settle) for i in range(cells)]
     for m, c, bw in zip(out, controllers, band, strict=True):
         m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None
     return out
 
 
-def _metrics(row: np.ndarray, n: int, ts: float) -> dict[str, Any]:
-    tail = 2 + 6 * (n + 1)
-    count = int(row[tail + 4])
-    after = int(row[tail + 3])
-    diverged = bool(row[0])
+def available_cpus() -> int:
+    """The CPUs this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
-    def per(col: int, fn: Any) -> list[float | None]:
-        return [None if after == 0 else float(fn(row[2 + 6 * j + col])) for j in range(n + 1)]
 
+def _run_on_threads(run: Callable[[tuple[np.ndarray, ...]], None], arrays: tuple[np.ndarray, ...], threads: int) -> None:
+    """Call ``run`` on row slices of ``arrays`` (whole blocks of cells), on up to ``threads`` threads.
+
+    The loop releases the GIL, so the slices run in parallel. A few slices per
+    thread even out blocks that stop early because all their cells diverged.
+    """
+    cells = arrays[0].shape[0]
+    blocks = -(-cells // BLOCK)
+    pieces = min(blocks, 4 * threads) if threads > 1 else 1
+    edges = [BLOCK * (blocks * i // pieces) for i in range(pieces)] + [cells]
+    slices = [tuple(a[lo:hi] for a in arrays) for lo, hi in itertools.pairwise(edges)]
+    if pieces == 1:
+        run(slices[0])
+        return
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for _ in pool.map(run, slices):  # re-raises a slice's error
+            pass
+
+
+def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int) -> dict[str, Any]:
+    """A cell's metrics from its output columns (layout: ``_batch.py``), as ``compute_metrics`` gives them."""
+    count = int(row[0])
+    after = max(0, count - k_settle)
+    tail = 1 + 5 * (n + 1)
+
+    def col(j: int, i: int) -> float:
+        return float(row[1 + 5 * j + i])
+
+    def per(fn: Any) -> list[float | None]:
+        return [None if after == 0 else float(fn(j)) for j in range(n + 1)]
+
+    max_after = per(lambda j: max(-col(j, 3), col(j, 4)))  # max |x̃| = max(−min x̃, max x̃)
     m: dict[str, Any] = {
-        "max_abs_error": per(0, float),
-        "max_abs_error_all": [float(row[2 + 6 * j + 1]) if count else None for j in range(n + 1)],
-        "error_min": per(4, float),
-        "error_max": per(5, float),
-        "rms_error": per(2, lambda v: np.sqrt(v / after)),
-        "iae": per(3, lambda v: v * ts),
+        "max_abs_error": max_after,
+        "max_abs_error_all": [max(col(j, 0), max_after[j] or 0.0) if count else None for j in range(n + 1)],
+        "error_min": per(lambda j: col(j, 3)),
+        "error_max": per(lambda j: col(j, 4)),
+        "rms_error": per(lambda j: np.sqrt(col(j, 1) / after)),
+        "iae": per(lambda j: col(j, 2) * ts),
         "u_max": float(row[tail]) if count else None,
         "u_total_variation": float(row[tail + 1]),
         "sliding_condition": float(row[tail + 2] / count) if count else None,
         "sliding_violations": int(count - row[tail + 2]),
     }
+    diverged = count < samples
     m["samples"] = count
     m["diverged"] = diverged
-    m["t_diverged"] = int(row[1]) * ts if diverged else None
+    m["t_diverged"] = count * ts if diverged else None
     return m

@@ -230,26 +230,27 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
 
 
 _BATCH_TEMPLATE = Path(__file__).with_name("_batch.py")
-BLOCK = 8
+BLOCK = 64  # cells per block of the batched loop: many vector instructions' worth, and the block fits in L1
 
 
 def batch_kernel(plant: Plant, controller: SampledLaw) -> Callable[..., None]:
-    """The compiled batched loop for cells sharing this plant's drift and this law's kind."""
+    """The compiled batched loop for cells sharing this plant's drift and this law's kind and switching.
+
+    The switching function (``law.P_MODE``) is compiled in, so cells with
+    different switching functions need different kernels.
+    """
     pc = controller.parameters.shape[0]
     pp = max(1, plant.param_array.shape[0])
-    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp)
+    mode = int(controller.parameters[law.P_MODE])
+    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, mode)
     module = _load_copy(key, _BATCH_TEMPLATE, "mfsmc_batch")
     if module.drift is None:
+        ncol = module.metric_columns(plant.order)
+        sizes = {"ORDER": plant.order, "MODE": mode, "BLOCK": BLOCK, "PC": pc, "PP": pp, "NCOL": ncol,
+                 "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp, "BLOCK_M": BLOCK * ncol}  # fmt: skip
+        for name, value in sizes.items():
+            setattr(module, name, value)
         module.drift = _drift3(plant)
-        module.control = controller.compiled_step
-        module.ORDER = plant.order
-        module.BLOCK = BLOCK
-        module.BLOCK_X = BLOCK * plant.order
-        module.BLOCK_S = BLOCK * law.STATE_SIZE
-        module.PC = pc
-        module.BLOCK_P = BLOCK * pc
-        module.PP = pp
-        module.BLOCK_PP = BLOCK * pp
     return module.batch_loop  # type: ignore[no-any-return]
 
 

@@ -75,12 +75,14 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def run_chunk(sweep: Sweep, out: str, index: int) -> tuple[int, int]:
+def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) -> tuple[int, int]:
     """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps).
 
     Cells that share a plant drift, a model-free law's kind, a reference and a time grid, with no
     sensor, actuator, disturbance or delay, run together in the batched loop, which streams the
     metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
+    The batched loop runs on ``threads`` threads (default: every CPU; 1 inside a worker pool,
+    whose workers already fill the CPUs).
     """
     cells = chunks(sweep)[index]
     metrics: dict[int, dict[str, Any]] = {}
@@ -100,7 +102,8 @@ def run_chunk(sweep: Sweep, out: str, index: int) -> tuple[int, int]:
         for members in groups.values():
             sc = members[0][1]
             batch = simulate_batch([m[1].plant for m in members], [m[1].controller for m in members], sc.reference,
-                                   sc.t_final, sc.ts, [m[1].x0 for m in members], sc.substeps, sc.settle)  # fmt: skip
+                                   sc.t_final, sc.ts, [m[1].x0 for m in members], sc.substeps, sc.settle,
+                                   threads=threads)  # fmt: skip
             for (cell, _), m in zip(members, batch, strict=True):
                 metrics[cell] = m
                 steps += max(m["samples"] - 1, 0)
@@ -185,7 +188,7 @@ def _execute(sweep: Sweep, out: str, todo: list[int], jobs: int, pool: Executor 
     own = pool is None
     executor = pool or ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
     try:
-        futures = [executor.submit(run_chunk, sweep, out, index) for index in todo]
+        futures = [executor.submit(run_chunk, sweep, out, index, 1) for index in todo]
         for done in as_completed(futures):
             yield done.result()
     finally:
