@@ -1,44 +1,84 @@
 """The sweep benchmark: 1,024 cells × 300,000 steps of mf-lin2-sign in the batched loop.
 
-Run as ``python -m mfsmc.bench.sweep [CELLS]`` (``mfsmc bench --sweep`` runs it in a
-child process, so that the peak memory it reports is the sweep's own). Prints one
-JSON object: cells, steps, wall_s (best of 2), first_call_s, trajectory_steps_per_s,
-peak_rss_mb.
+Run as ``python -m mfsmc.bench.sweep [CELLS] [--no-c]`` (``mfsmc bench --sweep`` runs it in
+a child process, so that the peak memory it reports is the sweep's own). Prints one JSON
+object: cells, steps, threads, wall_s (best of 2), first_call_s, trajectory_steps_per_s,
+peak_rss_mb, and for the same work in C (``mf_lin2_sign_sweep.c``, built here with gcc)
+c_wall_s, c_trajectory_steps_per_s and c_compiler, with check values of the middle cell
+from both (max |x̃| after settling and Σ|Δu|).
 """
 
 from __future__ import annotations
 
 import json
 import resource
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.builtin import mck_linear
 from mfsmc.references.reference import Sine
-from mfsmc.simulation.batch import simulate_batch
+from mfsmc.simulation.batch import available_cpus, simulate_batch
 
 STEPS = 300_000
 TS = 1e-4
+C_FLAGS = ("-O3", "-march=native", "-fopenmp-simd", "-pthread")
 
 
-def run(cells: int = 1024) -> dict[str, float]:
+def run(cells: int = 1024, c: bool = True) -> dict[str, Any]:
+    """Time the batched loop on ``cells`` cells (and the C yardstick when ``c``); the JSON figures."""
     laws = [ModelFreeSMC(2, float(lam), 0.1) for lam in np.geomspace(2.0, 200.0, cells)]
     plants = [mck_linear()] * cells
+    threads = available_cpus()
     start = time.perf_counter()
     simulate_batch(plants[:8], laws[:8], Sine(), 0.01, TS, settle=0.0)  # compile, or load from the cache
     first = time.perf_counter() - start
     best = float("inf")
     for _ in range(2):
         start = time.perf_counter()
-        simulate_batch(plants, laws, Sine(), STEPS * TS, TS)
+        metrics = simulate_batch(plants, laws, Sine(), STEPS * TS, TS, threads=threads)
         best = min(best, time.perf_counter() - start)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"cells": cells, "steps": STEPS, "wall_s": best, "first_call_s": first,
-            "trajectory_steps_per_s": cells * STEPS / best, "peak_rss_mb": peak}  # fmt: skip
+    middle = metrics[cells // 2]
+    out: dict[str, Any] = {
+        "cells": cells, "steps": STEPS, "threads": threads, "wall_s": best, "first_call_s": first,
+        "trajectory_steps_per_s": cells * STEPS / best, "peak_rss_mb": peak,
+        "check": [middle["max_abs_error"][0], middle["u_total_variation"]],
+    }  # fmt: skip
+    c_figures = run_c(cells, threads) if c else None
+    if c_figures is not None:
+        wall, check, compiler = c_figures
+        out |= {"c_wall_s": wall, "c_trajectory_steps_per_s": cells * STEPS / wall, "c_compiler": compiler,
+                "c_check": check}  # fmt: skip
+    return out
+
+
+def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = 2) -> tuple[float, list[float], str] | None:
+    """Build the C yardstick and run it on the same cells; None when no C compiler is found.
+
+    Returns the best wall time, the check values of the middle cell and the compiler used.
+    """
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        return None
+    source = resources.files("mfsmc.bench").joinpath("mf_lin2_sign_sweep.c")
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "mf_lin2_sign_sweep"
+        with resources.as_file(source) as src:
+            subprocess.run([cc, *C_FLAGS, "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
+        wall, *check = subprocess.run([str(exe), str(cells), str(steps), str(threads), str(repeats)], check=True,
+                                      capture_output=True, text=True).stdout.split()  # fmt: skip
+    return float(wall), [float(v) for v in check], f"{Path(cc).name} {' '.join(C_FLAGS)}"
 
 
 if __name__ == "__main__":
-    print(json.dumps(run(int(sys.argv[1]) if len(sys.argv) > 1 else 1024)))
+    args = [a for a in sys.argv[1:] if a != "--no-c"]
+    print(json.dumps(run(int(args[0]) if args else 1024, c="--no-c" not in sys.argv[1:])))

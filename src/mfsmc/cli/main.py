@@ -301,7 +301,8 @@ def list_() -> None:
 @click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the yardstick (default gcc, else cc).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
 @click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
-              help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case).")  # fmt: skip
+              help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case), "
+                   "and the same work in C.")  # fmt: skip
 def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, sweep_cells: int | None) -> None:
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
@@ -311,20 +312,18 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     returning its results must) and into reused ones. The first call, which compiles or
     loads the loop from the disk cache, is reported apart.
     """
-    from mfsmc.bench import benchmark, format_report
+    from mfsmc.bench import benchmark, format_report, format_sweep_report
 
     if sweep_cells is not None:
         import subprocess
 
-        out = subprocess.run([sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells)], check=True,
-                             capture_output=True, text=True).stdout  # fmt: skip
+        command = [sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells), *(["--no-c"] if no_c else [])]
+        out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
         figures = json.loads(out.strip().splitlines()[-1])
         if as_json:
             click.echo(json.dumps(figures))
         else:
-            click.echo(f"batched sweep loop, mf-lin2-sign, {figures['cells']:,} cells × {figures['steps']:,} steps: "
-                       f"{figures['wall_s']:.2f} s, {figures['trajectory_steps_per_s'] / 1e6:.0f} M trajectory-steps/s, "
-                       f"peak memory {figures['peak_rss_mb']:.0f} MB (first call {figures['first_call_s']:.1f} s)")  # fmt: skip
+            click.echo(format_sweep_report(figures))
         return
     report = benchmark(repeats=repeats, python_steps=python_steps, c=not no_c, compiler=cc)
     click.echo(json.dumps(report.as_dict()) if as_json else format_report(report))
