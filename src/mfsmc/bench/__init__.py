@@ -15,6 +15,7 @@ import time
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -184,25 +185,22 @@ def format_report(r: BenchReport) -> str:
     return "\n".join(lines)
 
 
-def format_sweep_report(f: dict[str, object]) -> str:
+def format_sweep_report(f: dict[str, Any]) -> str:
     """The sweep benchmark (``python -m mfsmc.bench.sweep``'s figures) as a few lines."""
-    cells, steps, threads = f["cells"], f["steps"], f["threads"]
-    rate = float(f["trajectory_steps_per_s"])  # type: ignore[arg-type]
-    lines = [
-        f"batched sweep loop, mf-lin2-sign, {cells:,} cells × {steps:,} steps, every metric streamed, "
-        f"{threads} threads; best of 2",
-        f"  {'first call (compile, or load from the disk cache)':<44} {float(f['first_call_s']):9.2f} s",  # type: ignore[arg-type]
-        f"  {'mfsmc.simulate_batch':<44} {float(f['wall_s']):9.2f} s {rate / 1e6:7.0f} M trajectory-steps/s"  # type: ignore[arg-type]
-        f"  peak memory {float(f['peak_rss_mb']):.0f} MB",  # type: ignore[arg-type]
-    ]
+    rate = f["trajectory_steps_per_s"]
+    head = (f"batched sweep loop, mf-lin2-sign, {f['cells']:,} cells × {f['steps']:,} steps, "
+            f"every metric streamed, {f['threads']} threads; best of 2")  # fmt: skip
+    ours = (f"  {'mfsmc.simulate_batch':<44} {f['wall_s']:9.2f} s {rate / 1e6:7.0f} M trajectory-steps/s"
+            f"  peak memory {f['peak_rss_mb']:.0f} MB")  # fmt: skip
+    lines = [head, f"  {'first call (compile, or load from the disk cache)':<44} {f['first_call_s']:9.2f} s", ours]
     if "c_wall_s" in f:
-        c_rate = float(f["c_trajectory_steps_per_s"])  # type: ignore[arg-type]
+        c_rate = f["c_trajectory_steps_per_s"]
         lines += [
-            f"  {'same work in C (bench/mf_lin2_sign_sweep.c)':<44} {float(f['c_wall_s']):9.2f} s "  # type: ignore[arg-type]
+            f"  {'same work in C (bench/mf_lin2_sign_sweep.c)':<44} {f['c_wall_s']:9.2f} s "
             f"{c_rate / 1e6:7.0f} M trajectory-steps/s  (mfsmc / C = {rate / c_rate:.2f})",
             f"    built with {f['c_compiler']}",
             f"  check, middle cell (max |x̃| after settling, Σ|Δu|): mfsmc {f['check']}, C {f['c_check']}",
-        ]
+        ]  # fmt: skip
     else:
         lines.append("  C loop: not run (--no-c, or no C compiler found)")
     return "\n".join(lines)

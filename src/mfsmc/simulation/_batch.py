@@ -66,7 +66,7 @@ def metric_columns(order: int) -> int:
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, OUT):  # noqa: PLR0913, PLR0915
+def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, OUT):
     """Run every cell; ``OUT`` (cells × NCOL, initialised by the caller) receives the metrics.
 
     ``phi0`` is each law's initial ``S_PHI_NEXT`` (the only memory the law

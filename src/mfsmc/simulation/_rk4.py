@@ -4,7 +4,7 @@ import numba
 
 
 @numba.njit(inline="always", error_model="numpy")
-def rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist, j0, f0, xt, k1, k2, k3, k4):  # noqa: PLR0913
+def rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist, j0, f0, xt, k1, k2, k3, k4):
     """Advance x over [t, t + substeps·h] in ``substeps`` RK4 steps; returns the input at the end.
 
     The plant is the chain of integrators x^(i)' = x^(i+1), x^(n)' = f(t, x) + b·u + d,
@@ -27,7 +27,7 @@ def rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full,
 
 
 @numba.njit(inline="always", error_model="numpy")
-def rk4_step(drift, x, p_plant, t, h, n, b, u0, c, e_half, e_full, da, dh, de, fa, xt, k1, k2, k3, k4):  # noqa: PLR0913
+def rk4_step(drift, x, p_plant, t, h, n, b, u0, c, e_half, e_full, da, dh, de, fa, xt, k1, k2, k3, k4):
     """One classic RK4 step of length h from t; returns the input at t + h.
 
     As :func:`rk4_interval` for one step, with the disturbance at t, t + h/2 and

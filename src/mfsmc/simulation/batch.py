@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -110,10 +109,14 @@ def simulate_batch(
     for mode in np.unique(modes):  # one kernel per switching function
         rows = np.flatnonzero(modes == mode)
         loop = batch_kernel(first, controllers[rows[0]])
-        args = (P_plant[rows], B[rows], P_ctrl[rows], phi0[rows], starts[rows], band[rows], OUT[rows])
-        _run_on_threads(lambda a: loop(a[0], a[1], a[2], a[3], ref, a[4], ts, substeps, bound, k_settle, a[5], a[6]),
-                        args, threads)  # fmt: skip
-        OUT[rows] = args[-1]
+        pl, b, pc, phi, x, bw, part = P_plant[rows], B[rows], P_ctrl[rows], phi0[rows], starts[rows], band[rows], OUT[rows]
+
+        def run(lo: int, hi: int) -> None:
+            loop(pl[lo:hi], b[lo:hi], pc[lo:hi], phi[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
+                 bw[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
+
+        _run_on_threads(run, len(rows), threads)
+        OUT[rows] = part
     out = [_metrics(OUT[i], n, ts, samples, k_settle) for i in range(cells)]
     for m, c, bw in zip(out, controllers, band, strict=True):
         m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None
@@ -125,22 +128,20 @@ def available_cpus() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _run_on_threads(run: Callable[[tuple[np.ndarray, ...]], None], arrays: tuple[np.ndarray, ...], threads: int) -> None:
-    """Call ``run`` on row slices of ``arrays`` (whole blocks of cells), on up to ``threads`` threads.
+def _run_on_threads(run: Callable[[int, int], None], cells: int, threads: int) -> None:
+    """Call ``run(lo, hi)`` on spans of whole blocks of cells covering ``range(cells)``, on ``threads`` threads.
 
-    The loop releases the GIL, so the slices run in parallel. A few slices per
+    The loop releases the GIL, so the spans run in parallel. A few spans per
     thread even out blocks that stop early because all their cells diverged.
     """
-    cells = arrays[0].shape[0]
     blocks = -(-cells // BLOCK)
-    pieces = min(blocks, 4 * threads) if threads > 1 else 1
-    edges = [BLOCK * (blocks * i // pieces) for i in range(pieces)] + [cells]
-    slices = [tuple(a[lo:hi] for a in arrays) for lo, hi in itertools.pairwise(edges)]
-    if pieces == 1:
-        run(slices[0])
+    spans = min(blocks, 4 * threads) if threads > 1 else 1
+    edges = [BLOCK * (blocks * i // spans) for i in range(spans)] + [cells]
+    if spans == 1:
+        run(0, cells)
         return
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        for _ in pool.map(run, slices):  # re-raises a slice's error
+        for _ in pool.map(run, edges[:-1], edges[1:]):  # re-raises a span's error
             pass
 
 
