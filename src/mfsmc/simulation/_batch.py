@@ -40,6 +40,7 @@ where the sliding condition held.
 import math
 
 import numba
+import numpy as np
 
 from mfsmc._jit import stack_empty
 from mfsmc.controllers.law import P_COEF, P_ETA, S_PHI, S_PHI_NEXT, S_UPREV, SIGN, STATE_SIZE, model_free_law, surface
@@ -152,17 +153,19 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 meas[ORDER] = hd
                 s, sd = surface(p, P_COEF, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
                 rec = live & after
+                # np.fmax/np.fmin, not max/min: those lower to a compare and a store of either
+                # value, which LLVM turns into a masked store (slow); these store unconditionally.
                 for i in range(ORDER + 1):
                     e = meas[i] - ref_k[i]
                     a = abs(e)
                     col = (1 + 5 * i) * BLOCK + j
-                    M[col] = max(M[col], a if live & (not after) else 0.0)
+                    M[col] = np.fmax(M[col], a if live & (not after) else 0.0)
                     M[col + BLOCK] += e * e if rec else 0.0
                     M[col + 2 * BLOCK] += a if rec else 0.0
-                    M[col + 3 * BLOCK] = min(M[col + 3 * BLOCK], e if rec else math.inf)
-                    M[col + 4 * BLOCK] = max(M[col + 4 * BLOCK], e if rec else -math.inf)
+                    M[col + 3 * BLOCK] = np.fmin(M[col + 3 * BLOCK], e if rec else math.inf)
+                    M[col + 4 * BLOCK] = np.fmax(M[col + 4 * BLOCK], e if rec else -math.inf)
                 col = (NCOL - 3) * BLOCK + j
-                M[col] = max(M[col], abs(u) if live else 0.0)
+                M[col] = np.fmax(M[col], abs(u) if live else 0.0)
                 M[col + BLOCK] += abs(u - u_prev) if live & (k > 0) else 0.0
                 if MODE == SIGN:
                     held = (abs(s) <= BAND[j]) | (s * sd <= -p[P_ETA] * abs(s))
