@@ -117,3 +117,21 @@ def test_compiled_and_pure_python_law_agree() -> None:
 def test_surface_coefficients_are_binomial() -> None:
     np.testing.assert_array_equal(law.surface_coefficients(4, 2.0), [1.0, 6.0, 12.0, 8.0])
     np.testing.assert_array_equal(law.surface_coefficients(1, 7.0), [1.0])
+
+
+@pytest.mark.parametrize("switching", ["sign", "sat", "boundary_layer"])
+def test_the_law_carries_only_u_prev_and_the_next_layer_width(switching: str) -> None:
+    # The batched loop keeps only S_UPREV and S_PHI_NEXT of each law's memory between samples.
+    rng = np.random.default_rng(11)
+    ctrl = ModelFreeSMC(2, lam=20.0, eta=0.1, K=0.3, switching=switching, phi=0.01 if switching == "sat" else None)
+    p = ctrl.parameters
+    kept, full = ctrl.initial_state(), ctrl.initial_state()
+    for _ in range(50):
+        meas, ref = rng.normal(size=3), rng.normal(size=3)
+        scrambled = rng.normal(size=law.STATE_SIZE)  # what the batched loop does not keep
+        scrambled[[law.S_UPREV, law.S_PHI_NEXT]] = kept[[law.S_UPREV, law.S_PHI_NEXT]]
+        u_kept = law.model_free_step(p, scrambled, meas, ref, 0.0, 1e-3)
+        u_full = law.model_free_step(p, full, meas, ref, 0.0, 1e-3)
+        assert u_kept == u_full
+        np.testing.assert_array_equal(scrambled, full)
+        kept = scrambled

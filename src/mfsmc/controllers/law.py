@@ -45,7 +45,8 @@ P_COEF = 10  # n coefficients C(n-1, i)·λ^i, i = 0 … n-1
 # Parameter layout of the constant input (open loop).
 P_U_CONST = 0
 
-# Memory layout shared by every law in the package.
+# Memory layout shared by every law in the package. The model-free law reads only
+# S_UPREV and S_PHI_NEXT; it writes the others as its record of the sample.
 S_UPREV = 0  # u_{k-1}: the input actually applied at the last sample
 S_PHI_NEXT = 1  # φ to use at the next sample
 S_S = 2  # s at the last sample

@@ -8,10 +8,10 @@ errors and input, so memory grows with the number of cells, not with
 cells × steps.
 
 Layout, for speed. Cells run in blocks of ``BLOCK``; the loop releases the
-GIL, and the caller runs slices of the cells on threads. Within a block every per-cell quantity (state, the law's parameters and the
-memory it carries, metrics) is stored structure-of-arrays on the stack, item
-i of cell j at ``i·BLOCK + j``, and the loop over the cells of a block is the
-innermost loop: per sample, one pass samples, runs the law, streams the
+GIL, and the caller runs spans of blocks on threads. Within a block every
+per-cell quantity (state, the law's parameters and the memory it carries,
+metrics) is stored structure-of-arrays on the stack, item i of cell j at
+``i·BLOCK + j``, and the loop over the cells of a block is the innermost loop: per sample, one pass samples, runs the law, streams the
 metrics and takes the first RK4 step for every cell; further RK4 steps of the
 interval (``substeps`` > 1) take one pass each. A cell's values are gathered
 into small stack vectors, the law, the drift and the RK4 step run on them,
