@@ -20,8 +20,7 @@ and the sizes compile-time constants, the compiler keeps those vectors in
 registers and runs four cells per AVX2 instruction. Nothing in the pass
 branches on a cell: a diverged cell keeps being computed but its metrics stop
 changing (selects, not stores under a condition), and a block stops when all
-its cells have diverged. The lanes of a last, partial block repeat its last
-cell.
+its cells have diverged.
 
 Like ``_loop.py`` it is copied per drift, switching function and sizes into
 the kernel cache, with ``drift``, ``ORDER``, ``MODE`` and the sizes bound
@@ -100,8 +99,9 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
         k2 = stack_empty(ORDER, 0)
         k3 = stack_empty(ORDER, 0)
         k4 = stack_empty(ORDER, 0)
-        for j in range(BLOCK):
-            c = min(c0 + j, cells - 1)  # a partial block repeats its last cell
+        lanes = min(BLOCK, cells - c0)  # the cells of this block
+        for j in range(lanes):
+            c = c0 + j
             for i in range(ORDER):
                 X[i * BLOCK + j] = X0[c, i]
             for i in range(PC):
@@ -123,7 +123,7 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 ref_k[i] = ref[k, i]
             after = k >= k_settle
             alive = 0
-            for j in range(BLOCK):
+            for j in range(lanes):
                 for i in range(ORDER):
                     xs[i] = X[i * BLOCK + j]
                 for i in range(PC):
@@ -180,7 +180,7 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 break
             for m in range(1, substeps):  # the other RK4 steps of the interval
                 tm = t + m * h
-                for j in range(BLOCK):
+                for j in range(lanes):
                     for i in range(ORDER):
                         xs[i] = X[i * BLOCK + j]
                     for i in range(PP):
@@ -190,6 +190,6 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                     rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, u, 0.0, 0.0, 0.0, 0.0, 0.0, fa, xt, k1, k2, k3, k4)
                     for i in range(ORDER):
                         X[i * BLOCK + j] = xs[i]
-        for j in range(min(BLOCK, cells - c0)):
+        for j in range(lanes):
             for i in range(NCOL):
                 OUT[c0 + j, i] = M[i * BLOCK + j]

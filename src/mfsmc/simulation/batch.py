@@ -16,8 +16,10 @@ from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
-from mfsmc.simulation.kernels import BLOCK, batch_kernel
+from mfsmc.simulation.kernels import batch_kernel
 from mfsmc.simulation.simulate import sample_count
+
+VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
 
 
 def fingerprint_of_drift(plant: Plant) -> str:
@@ -129,14 +131,15 @@ def available_cpus() -> int:
 
 
 def _run_on_threads(run: Callable[[int, int], None], cells: int, threads: int) -> None:
-    """Call ``run(lo, hi)`` on spans of whole blocks of cells covering ``range(cells)``, on ``threads`` threads.
+    """Call ``run(lo, hi)`` on spans covering ``range(cells)``, on up to ``threads`` threads.
 
-    The loop releases the GIL, so the spans run in parallel. A few spans per
-    thread even out blocks that stop early because all their cells diverged.
+    The loop releases the GIL, so the spans run in parallel. Spans start at
+    whole vectors of cells; a few spans per thread even out blocks that stop
+    early because all their cells diverged.
     """
-    blocks = -(-cells // BLOCK)
-    spans = min(blocks, 4 * threads) if threads > 1 else 1
-    edges = [BLOCK * (blocks * i // spans) for i in range(spans)] + [cells]
+    vectors = -(-cells // VECTOR)
+    spans = min(vectors, 4 * threads) if threads > 1 else 1
+    edges = [VECTOR * (vectors * i // spans) for i in range(spans)] + [cells]
     if spans == 1:
         run(0, cells)
         return
