@@ -85,3 +85,20 @@ def test_threads_do_not_change_the_numbers() -> None:
     one = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.05, threads=1)
     three = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.05, threads=3)
     assert one == three
+
+
+def test_a_shared_disturbance_acts_on_every_cell_as_in_simulate() -> None:
+    push = mfsmc.SineDisturbance(amplitude=3.0, frequency=2.0)
+    laws = [mfsmc.ModelFreeSMC(2, float(lam), 0.1, switching=sw) for lam in (5.0, 20.0, 80.0) for sw in ("sign", "boundary_layer")]
+    plants = [mfsmc.mck_nonlinear()] * len(laws)
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=3, disturbance=push)
+    calm = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=3)
+    for p, c, b, quiet in zip(plants, laws, batched, calm, strict=True):
+        _same(mfsmc.simulate(p, c, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=3, disturbance=push).metrics, b)
+        assert b["u_max"] > quiet["u_max"] + 1.0  # the law pushes back (b·u ≈ −d)
+
+
+def test_batch_rejects_a_disturbance_of_the_wrong_type() -> None:
+    with pytest.raises(TypeError, match="disturbance must be a Disturbance"):
+        simulate_batch([mfsmc.mck_linear()], [mfsmc.ModelFreeSMC(2, 20.0, 0.1)], mfsmc.Sine(), 0.1, 1e-3,
+                       settle=0.0, disturbance=lambda t: 0.0)  # fmt: skip

@@ -70,6 +70,29 @@ def test_a_small_sweeps_cells_equal_single_runs(tmp_path: Path) -> None:
     assert outcome.diverged == int(ds["diverged"].sum()) > 0  # b/b̄ = 2.5 diverges
 
 
+def test_cells_with_a_disturbance_run_batched_and_equal_single_runs(tmp_path: Path) -> None:
+    from mfsmc.sweeps.runner import _batch_key
+
+    base = BASE + '[disturbance]\nkind = "sine"\namplitude = 1.0\nfrequency = 3.0\n'
+    (tmp_path / "base.toml").write_text(base)
+    (tmp_path / "sweep.toml").write_text(
+        'scenario = "base.toml"\n[axes]\n"disturbance.amplitude" = [0.0, 5.0]\n"controller.lam" = [10.0, 40.0]\n'
+    )
+    sweep = load_sweep(tmp_path / "sweep.toml")
+    keys = {_batch_key(sweep.scenario(i)) for i in range(sweep.cells)}
+    assert None not in keys and len(keys) == 2  # batched, one group per disturbance
+    run_sweep(sweep, tmp_path / "out")
+    ds = open_sweep(tmp_path / "out")
+    for amplitude in (0.0, 5.0):
+        for lam in (10.0, 40.0):
+            push = mfsmc.SineDisturbance(amplitude=amplitude, frequency=3.0)
+            r = mfsmc.simulate(mfsmc.mck_linear(), mfsmc.ModelFreeSMC(2, lam, 0.1), mfsmc.Sine(), 1.0, 1e-3,
+                               settle=0.5, disturbance=push)  # fmt: skip
+            cell = ds.sel(disturbance__amplitude=amplitude, controller__lam=lam)
+            np.testing.assert_array_equal(cell["max_abs_error"].values, r.metrics["max_abs_error"])
+            assert float(cell["u_max"]) == r.metrics["u_max"]
+
+
 class _nothing:
     def __enter__(self) -> None: ...
     def __exit__(self, *a: object) -> None: ...

@@ -2,7 +2,8 @@
 
 The same sampled loop as ``_loop.py`` with the ideal sensor and actuator, run
 for many cells (plant parameters, gains, laws' parameters, initial states)
-that share a plant drift, a reference, a time grid and a switching function.
+that share a plant drift, a reference, a disturbance, a time grid and a
+switching function.
 Nothing is recorded: each cell keeps running maxima, minima and sums of its
 errors and input, so memory grows with the number of cells, not with
 cells × steps.
@@ -66,16 +67,18 @@ def metric_columns(order: int) -> int:
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, OUT):
+def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, dist, OUT):
     """Run every cell; ``OUT`` (cells × NCOL, initialised by the caller) receives the metrics.
 
     ``phi0`` is each law's initial ``S_PHI_NEXT`` (the only memory the law
     carries from one sample to the next besides u_{k-1}), ``band`` the sign
-    law's quasi-sliding band 2·K·Ts per cell.
+    law's quasi-sliding band 2·K·Ts per cell, ``dist`` the disturbance every
+    cell shares on the half-step grid (as in ``_loop.py``; empty: none).
     """
     cells = X0.shape[0]
     samples = ref.shape[0]
     blocks = (cells + BLOCK - 1) // BLOCK
+    has_dist = dist.shape[0] > 0
     for blk in range(blocks):
         c0 = blk * BLOCK
         # The block, structure-of-arrays: item i of cell j at i·BLOCK + j.
@@ -123,6 +126,10 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 ref_k[i] = ref[k, i]
             after = k >= k_settle
             alive = 0
+            j0 = 2 * substeps * k  # the disturbance at t_k, t_k + h/2, t_k + h (none past the last sample)
+            d0 = dist[j0] if has_dist else 0.0
+            dh = dist[j0 + 1] if has_dist and k < samples - 1 else 0.0
+            de = dist[j0 + 2] if has_dist and k < samples - 1 else 0.0
             for j in range(lanes):
                 for i in range(ORDER):
                     xs[i] = X[i * BLOCK + j]
@@ -136,13 +143,13 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 f0 = drift(t, xs, pp)
                 for i in range(ORDER):
                     meas[i] = xs[i]
-                meas[ORDER] = f0 + b * u_prev + 0.0
+                meas[ORDER] = f0 + b * u_prev + d0
                 st[S_UPREV] = u_prev
                 st[S_PHI_NEXT] = PHI[j]
                 u = model_free_law(p, st, meas, ref_k, ts, ORDER, MODE)
                 PHI[j] = st[S_PHI_NEXT]
                 UO[j] = u
-                hd = f0 + b * u + 0.0  # x^(n) at t_k⁺
+                hd = f0 + b * u + d0  # x^(n) at t_k⁺
                 ok = (abs(hd) <= bound) & (abs(u) <= bound)
                 for i in range(ORDER):
                     ok = ok & (abs(xs[i]) <= bound)
@@ -173,13 +180,17 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                     held = abs(s) <= st[S_PHI]  # |s| ≤ φ
                 M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
                 # 3. the first RK4 step of the interval (after the last sample too: never read)
-                rk4_step(drift, xs, pp, t, h, ORDER, b, u, u, 0.0, 0.0, 0.0, 0.0, 0.0, f0, xt, k1, k2, k3, k4)
+                rk4_step(drift, xs, pp, t, h, ORDER, b, u, u, 0.0, 0.0, d0, dh, de, f0, xt, k1, k2, k3, k4)
                 for i in range(ORDER):
                     X[i * BLOCK + j] = xs[i]
-            if alive == 0:
+            if alive == 0 or k == samples - 1:
                 break
             for m in range(1, substeps):  # the other RK4 steps of the interval
                 tm = t + m * h
+                jm = j0 + 2 * m
+                da = dist[jm] if has_dist else 0.0
+                dh = dist[jm + 1] if has_dist else 0.0
+                de = dist[jm + 2] if has_dist else 0.0
                 for j in range(lanes):
                     for i in range(ORDER):
                         xs[i] = X[i * BLOCK + j]
@@ -187,7 +198,7 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                         pp[i] = PPB[i * BLOCK + j]
                     u = UO[j]
                     fa = drift(tm, xs, pp)
-                    rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, u, 0.0, 0.0, 0.0, 0.0, 0.0, fa, xt, k1, k2, k3, k4)
+                    rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, u, 0.0, 0.0, da, dh, de, fa, xt, k1, k2, k3, k4)
                     for i in range(ORDER):
                         X[i * BLOCK + j] = xs[i]
         for j in range(lanes):

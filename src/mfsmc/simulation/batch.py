@@ -13,6 +13,7 @@ from mfsmc._jit import fingerprint, python_function
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
 from mfsmc.controllers import law
 from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
@@ -37,13 +38,14 @@ def simulate_batch(
     substeps: int = 1,
     settle: float = 1.0,
     *,
+    disturbance: Disturbance | None = None,
     bound: float = 1e10,
     threads: int | None = None,
 ) -> list[dict[str, Any]]:
     """Run many cells at once and return each one's :attr:`~mfsmc.SimulationResult.metrics`.
 
     The cells share the plant's drift function and order, the reference, the
-    time grid and the settling time; each has its own plant parameters and
+    disturbance, the time grid and the settling time; each has its own plant parameters and
     gain, its own model-free law (any parameters, any switching) and initial
     state. The loop keeps no trajectory: it streams the metrics, so memory
     grows with the cells, not with cells × steps. Each cell's metrics equal
@@ -58,6 +60,8 @@ def simulate_batch(
         As for :func:`mfsmc.simulate`.
     x0 : sequence, optional
         One initial state per cell (None: matched to the reference).
+    disturbance : Disturbance, optional
+        The additive input d(t) on the highest derivative, the same for every cell.
     threads : int, optional
         Threads to run the cells on (default: every CPU this process may use).
 
@@ -86,8 +90,11 @@ def simulate_batch(
     settle = check_real("settle", settle)
     if not 0.0 <= settle < t_final:
         raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        raise TypeError(f"disturbance must be a Disturbance, got {type(disturbance).__name__}")
     samples = sample_count(t_final, ts)
     ref = reference.table(ts, samples, n)
+    dist = np.zeros(0) if disturbance is None else disturbance.table(ts, samples, substeps)
     starts = np.empty((cells, n))
     for i in range(cells):
         given = None if x0 is None else x0[i]
@@ -115,7 +122,7 @@ def simulate_batch(
 
         def run(lo: int, hi: int) -> None:
             loop(pl[lo:hi], b[lo:hi], pc[lo:hi], phi[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
-                 bw[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
+                 bw[lo:hi], dist, part[lo:hi])  # fmt: skip  # noqa: B023
 
         _run_on_threads(run, len(rows), threads)
         OUT[rows] = part

@@ -78,8 +78,8 @@ def _write_atomic(path: Path, text: str) -> None:
 def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) -> tuple[int, int]:
     """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps).
 
-    Cells that share a plant drift, a model-free law's kind, a reference and a time grid, with no
-    sensor, actuator, disturbance or delay, run together in the batched loop, which streams the
+    Cells that share a plant drift, a model-free law's kind, a reference, a disturbance and a time
+    grid, with no sensor, actuator or delay, run together in the batched loop, which streams the
     metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
     The batched loop runs on ``threads`` threads (default: every CPU; 1 inside a worker pool,
     whose workers already fill the CPUs).
@@ -103,7 +103,7 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
             sc = members[0][1]
             batch = simulate_batch([m[1].plant for m in members], [m[1].controller for m in members], sc.reference,
                                    sc.t_final, sc.ts, [m[1].x0 for m in members], sc.substeps, sc.settle,
-                                   threads=threads)  # fmt: skip
+                                   disturbance=sc.disturbance, threads=threads)  # fmt: skip
             for (cell, _), m in zip(members, batch, strict=True):
                 metrics[cell] = m
                 steps += max(m["samples"] - 1, 0)
@@ -114,10 +114,12 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
 
 def _batch_key(sc: Any) -> tuple[Any, ...] | None:
     """What cells must share to run in one batch, or None when a cell cannot be batched."""
-    if not isinstance(sc.controller, ModelFreeSMC) or sc.sensor or sc.actuator or sc.disturbance or sc.computation_delay:
+    if not isinstance(sc.controller, ModelFreeSMC) or sc.sensor or sc.actuator or sc.computation_delay:
         return None
+    d = sc.disturbance
+    disturbance = None if d is None else fingerprint(type(d).__qualname__, tuple(sorted(vars(d).items())))
     return (fingerprint_of_drift(sc.plant), sc.plant.param_array.shape[0], repr(sc.reference), sc.t_final, sc.ts,
-            sc.substeps, sc.settle)  # fmt: skip
+            sc.substeps, sc.settle, disturbance)  # fmt: skip
 
 
 def _prepare(sweep: Sweep, out: Path) -> None:
