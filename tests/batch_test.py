@@ -102,3 +102,15 @@ def test_batch_rejects_a_disturbance_of_the_wrong_type() -> None:
     with pytest.raises(TypeError, match="disturbance must be a Disturbance"):
         simulate_batch([mfsmc.mck_linear()], [mfsmc.ModelFreeSMC(2, 20.0, 0.1)], mfsmc.Sine(), 0.1, 1e-3,
                        settle=0.0, disturbance=lambda t: 0.0)  # fmt: skip
+
+
+def _third_order(t: float, x: np.ndarray, p: np.ndarray) -> float:
+    return -p[0] * x[2] - 3.0 * x[1] - x[0] + 0.5 * np.sin(x[0])
+
+
+def test_third_order_user_plant_cells_equal_single_runs() -> None:
+    plants = [mfsmc.Plant(3, _third_order, gain=g, params={"a": a}, name="third") for g, a in ((1.0, 2.0), (1.5, 1.0), (0.8, 3.0))]
+    laws = [mfsmc.ModelFreeSMC(3, 10.0, 0.2, K=0.4, switching="sat", phi=0.05)] * 3
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.5, 1e-4, settle=0.1)
+    for p, c, b in zip(plants, laws, batched, strict=True):
+        _same(mfsmc.simulate(p, c, mfsmc.Sine(), 0.5, 1e-4, settle=0.1).metrics, b)
