@@ -37,7 +37,8 @@ def test_cells_of_every_kind_equal_single_runs() -> None:
     plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(), mfsmc.mck_nonlinear(c=2.0),
               mfsmc.mck_nonlinear(m=1.0), mfsmc.mck_nonlinear().with_gain(5.0)]  # fmt: skip
     x0 = [None, (0.1, 1.0), None, None, None]
-    batched = simulate_batch(plants, laws, mfsmc.Sine(), 2.0, 1e-4, x0=x0, settle=0.5, substeps=2)
+    with pytest.warns(mfsmc.TDEStabilityWarning, match=r"1 of 5 cells have b/b̄ outside \(0, 2\) \(5 to 5\)"):
+        batched = simulate_batch(plants, laws, mfsmc.Sine(), 2.0, 1e-4, x0=x0, settle=0.5, substeps=2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
         singles = [mfsmc.simulate(p, c, mfsmc.Sine(), 2.0, 1e-4, x0=x, settle=0.5, substeps=2).metrics
@@ -67,7 +68,8 @@ def test_cells_diverging_at_different_samples_across_blocks() -> None:
     gains = np.linspace(1.5, 4.0, 70)
     plants = [mfsmc.mck_linear().with_gain(g) for g in gains]
     laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1)] * len(gains)
-    batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.0012, bound=1e3)
+    with pytest.warns(mfsmc.TDEStabilityWarning):
+        batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.0012, bound=1e3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
         singles = [mfsmc.simulate(p, laws[0], mfsmc.Sine(), 0.2, 1e-4, settle=0.0012, bound=1e3).metrics for p in plants]

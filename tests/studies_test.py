@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -142,3 +143,21 @@ def test_run_prints_the_variation_spread(tmp_path: Path) -> None:
     assert doc["variation"]["runs"] == 4 and doc["variation"]["max_abs_error"][0]["count"] == 4
     table = CliRunner().invoke(cli, ["run", str(path)])
     assert "variation: 4 runs, 0 diverged" in table.stdout and "max_abs_error[0]" in table.stdout
+
+
+def test_a_batchable_variation_runs_batched_with_the_one_by_one_numbers() -> None:
+    text = (BASE + '[disturbance]\nkind = "sine"\namplitude = 0.5\nfrequency = 2.0\n'
+            '[variation]\nruns = 12\nseed = 5\n'
+            'params = {m = {dist = "uniform", low = 1.0, high = 3.0}, gain = {dist = "uniform", low = 0.3, high = 3.0}}\n')
+    sc = parse_scenario(tomllib.loads(text))
+    assert sc.batchable
+    with pytest.warns(mfsmc.TDEStabilityWarning, match="5 of 12 cells"):
+        batched = sc.run_variation()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)  # one per unstable draw
+        one_by_one = monte_carlo(sc.plant, lambda p: sc.run(plant=p),
+                                 {k: Distribution(**d.model_dump()) for k, d in sc.variation.params.items()}, 12, seed=5)
+    assert batched is not None
+    assert 0 < sum(m["diverged"] for m in one_by_one.metrics) < 12  # b/b̄ up to 3 crosses the TDE limit 2
+    for b, s in zip(batched.metrics, one_by_one.metrics, strict=True):
+        assert b["diverged"] == s["diverged"] and b["max_abs_error"] == s["max_abs_error"] and b["u_max"] == s["u_max"]

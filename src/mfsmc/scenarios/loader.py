@@ -39,6 +39,7 @@ from mfsmc.scenarios.schema import (
     VariationTable,
 )
 from mfsmc.sensors.sensor import Sensor
+from mfsmc.simulation.batch import simulate_batch
 from mfsmc.simulation.result import SimulationResult
 from mfsmc.simulation.simulate import simulate
 from mfsmc.variation.montecarlo import Distribution, MonteCarloResult, check_parameter_names, monte_carlo
@@ -85,13 +86,32 @@ class Scenario:
             disturbance=self.disturbance, computation_delay=self.computation_delay,
         )  # fmt: skip
 
+    @property
+    def batchable(self) -> bool:
+        """Whether the scenario can run in the batched loop: a model-free law, no sensor, actuator or delay."""
+        return isinstance(self.controller, ModelFreeSMC) and not (self.sensor or self.actuator or self.computation_delay)
+
     def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
-        """The ``[variation]`` Monte Carlo runs (None when the scenario has none)."""
+        """The ``[variation]`` Monte Carlo runs (None when the scenario has none).
+
+        A batchable scenario runs all its draws at once in the batched loop,
+        which gives each the metrics ``simulate`` would.
+        """
         v = self.variation
         if v is None:
             return None
         dists = {name: Distribution(**d.model_dump()) for name, d in v.params.items()}
-        return monte_carlo(self.plant, lambda p: self.run(t_final, plant=p), dists, v.runs, v.seed)
+        run_all = None
+        if self.batchable:
+            horizon = self.t_final if t_final is None else t_final
+            settle = min(self.settle, horizon / 2) if t_final is not None else self.settle
+            controller = self.controller
+
+            def run_all(plants: list[Plant]) -> list[dict[str, Any]]:
+                return simulate_batch(plants, [controller] * len(plants), self.reference, horizon, self.ts,  # type: ignore[list-item]
+                                      [self.x0] * len(plants), self.substeps, settle, disturbance=self.disturbance)  # fmt: skip
+
+        return monte_carlo(self.plant, lambda p: self.run(t_final, plant=p), dists, v.runs, v.seed, run_all=run_all)
 
 
 def load_scenario(path: str | os.PathLike[str]) -> Scenario:

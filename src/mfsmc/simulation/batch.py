@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -13,6 +14,7 @@ from mfsmc._jit import fingerprint, python_function
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
 from mfsmc.controllers import law
 from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
@@ -84,6 +86,7 @@ def simulate_batch(
         if fingerprint_of_drift(p) != key or p.order != first.order or c.order != first.order:
             raise ValueError(f"plants[{i}] must share the first plant's drift and order ({first.name!r}, {first.order})")
     n = first.order
+    _warn_if_unstable(plants, controllers)
     ts = check_positive("ts", ts)
     t_final = check_positive("t_final", t_final)
     substeps = check_count("substeps", substeps)
@@ -130,6 +133,19 @@ def simulate_batch(
     for m, c, bw in zip(out, controllers, band, strict=True):
         m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None
     return out
+
+
+def _warn_if_unstable(plants: Sequence[Plant], controllers: Sequence[ModelFreeSMC]) -> None:
+    """One warning for all the cells whose b/b̄ is outside (0, 2), as simulate gives one per run."""
+    ratios = np.array([p.gain / c.input_gain for p, c in zip(plants, controllers, strict=True)])
+    bad = ratios[(ratios <= 0.0) | (ratios >= 2.0)]
+    if bad.size:
+        warnings.warn(
+            f"{bad.size} of {ratios.size} cells have b/b̄ outside (0, 2) ({bad.min():.3g} to {bad.max():.3g}), "
+            "where time-delay estimation is stable: expect them to diverge whatever K is",
+            TDEStabilityWarning,
+            stacklevel=3,
+        )
 
 
 def available_cpus() -> int:

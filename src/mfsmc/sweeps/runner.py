@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 
 from mfsmc._jit import fingerprint
-from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.simulation.batch import fingerprint_of_drift, simulate_batch
 from mfsmc.sweeps.spec import Sweep, load_sweep
@@ -114,7 +113,7 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
 
 def _batch_key(sc: Any) -> tuple[Any, ...] | None:
     """What cells must share to run in one batch, or None when a cell cannot be batched."""
-    if not isinstance(sc.controller, ModelFreeSMC) or sc.sensor or sc.actuator or sc.computation_delay:
+    if not sc.batchable:
         return None
     d = sc.disturbance
     disturbance = None if d is None else fingerprint(type(d).__qualname__, tuple(sorted(vars(d).items())))

@@ -107,6 +107,8 @@ def monte_carlo(
     distributions: Mapping[str, Distribution],
     runs: int,
     seed: int = 0,
+    *,
+    run_all: Callable[[list[Plant]], list[dict[str, Any]]] | None = None,
 ) -> MonteCarloResult:
     """Run ``run(plant_i)`` for ``runs`` plants with parameters drawn from ``distributions``.
 
@@ -122,16 +124,20 @@ def monte_carlo(
         N ≥ 1.
     seed : int
         The draws' seed: the same seed, the same plants.
+    run_all : callable, optional
+        Instead of ``run``: the metrics of all the drawn plants at once (e.g. by
+        :func:`mfsmc.simulation.batch.simulate_batch`), in their order.
     """
     runs = check_count("runs", runs)
     check_parameter_names(plant, distributions, "variation")
     rng = np.random.default_rng(seed)
     draws = {name: dist.draw(rng, runs) for name, dist in distributions.items()}
-    metrics = []
+    plants = []
     for i in range(runs):
         params = {k: float(v[i]) for k, v in draws.items() if k != "gain"}
         p = plant.with_params(**params) if params else plant
         if "gain" in draws:
             p = p.with_gain(float(draws["gain"][i]))
-        metrics.append(run(p).metrics)
+        plants.append(p)
+    metrics = run_all(plants) if run_all is not None else [run(p).metrics for p in plants]
     return MonteCarloResult(draws, metrics)
