@@ -116,3 +116,25 @@ def test_third_order_user_plant_cells_equal_single_runs() -> None:
     batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.5, 1e-4, settle=0.1)
     for p, c, b in zip(plants, laws, batched, strict=True):
         _same(mfsmc.simulate(p, c, mfsmc.Sine(), 0.5, 1e-4, settle=0.1).metrics, b)
+
+
+class _Springs:
+    k = {"spring": 2.0}
+
+
+def _uncompilable(t: float, x: np.ndarray) -> float:
+    return -_Springs.k["spring"] * x[0]  # a Python dict: Numba cannot type it
+
+
+def _spring(t: float, x: np.ndarray) -> float:
+    return -2.0 * x[0]
+
+
+def test_a_drift_numba_cannot_compile_still_runs_with_a_warning() -> None:
+    plants = [mfsmc.Plant(1, _uncompilable, gain=g) for g in (0.8, 1.2)]
+    laws = [mfsmc.ModelFreeSMC(1, 20.0, 0.1, reaching_gain=20.0)] * 2
+    with pytest.warns(mfsmc.PerformanceWarning, match="pure Python"):
+        batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.05, 1e-4, settle=0.01)
+    fast = [mfsmc.Plant(1, _spring, gain=g) for g in (0.8, 1.2)]  # the same plant, compiled
+    for slow, quick in zip(batched, simulate_batch(fast, laws, mfsmc.Sine(), 0.05, 1e-4, settle=0.01), strict=True):
+        np.testing.assert_allclose(slow["max_abs_error"], quick["max_abs_error"], rtol=1e-9)

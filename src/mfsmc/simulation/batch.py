@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from mfsmc._jit import fingerprint, python_function
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
@@ -20,7 +21,7 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.kernels import batch_kernel
-from mfsmc.simulation.simulate import sample_count
+from mfsmc.simulation.simulate import sample_count, simulate
 
 VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
 
@@ -127,7 +128,13 @@ def simulate_batch(
             loop(pl[lo:hi], b[lo:hi], pc[lo:hi], phi[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
                  bw[lo:hi], dist, part[lo:hi])  # fmt: skip  # noqa: B023
 
-        _run_on_threads(run, len(rows), threads)
+        try:
+            _run_on_threads(run, len(rows), threads)
+        except NumbaError:  # a drift Numba cannot compile: simulate runs it in Python, and says so
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
+                return [simulate(p, c, reference, t_final, ts, starts[i], substeps, settle, disturbance=disturbance,
+                                 bound=bound).metrics for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
         OUT[rows] = part
     out = [_metrics(OUT[i], n, ts, samples, k_settle) for i in range(cells)]
     for m, c, bw in zip(out, controllers, band, strict=True):
