@@ -3,25 +3,25 @@
 The same sampled loop as ``_loop.py`` with the ideal sensor and actuator, run
 for many cells (plant parameters, gains, laws' parameters, initial states)
 that share a plant drift, a reference, a disturbance, a time grid and a
-switching function.
-Nothing is recorded: each cell keeps running maxima, minima and sums of its
-errors and input, so memory grows with the number of cells, not with
-cells × steps.
+switching function. Nothing is recorded: each cell keeps running maxima,
+minima and sums of its errors and input, so memory grows with the number of
+cells, not with cells × steps.
 
 Layout, for speed. Cells run in blocks of ``BLOCK``; the loop releases the
-GIL, and the caller runs spans of blocks on threads. Within a block every
+GIL, and the caller runs spans of cells on threads. Within a block every
 per-cell quantity (state, the law's parameters and the memory it carries,
 metrics) is stored structure-of-arrays on the stack, item i of cell j at
-``i·BLOCK + j``, and the loop over the cells of a block is the innermost loop: per sample, one pass samples, runs the law, streams the
-metrics and takes the first RK4 step for every cell; further RK4 steps of the
-interval (``substeps`` > 1) take one pass each. A cell's values are gathered
-into small stack vectors, the law, the drift and the RK4 step run on them,
-and the results are scattered back. With the order n, the switching function
-and the sizes compile-time constants, the compiler keeps those vectors in
-registers and runs four cells per AVX2 instruction. Nothing in the pass
-branches on a cell: a diverged cell keeps being computed but its metrics stop
-changing (selects, not stores under a condition), and a block stops when all
-its cells have diverged.
+``i·BLOCK + j``, and the loop over the cells of a block is the innermost
+loop: per sample, one pass samples, runs the law, streams the metrics and
+takes the first RK4 step for every cell; further RK4 steps of the interval
+(``substeps`` > 1) take one pass each. A cell's values are gathered into
+small stack vectors, the law, the drift and the RK4 step run on them, and the
+results are scattered back. With the order n, the switching function and the
+sizes compile-time constants, the compiler keeps those vectors in registers
+and runs four cells per AVX2 instruction. Nothing in the pass branches on a
+cell: a diverged cell keeps being computed but its metrics stop changing
+(selects, not stores under a condition), and a block stops when all its cells
+have diverged.
 
 Like ``_loop.py`` it is copied per drift, switching function and sizes into
 the kernel cache, with ``drift``, ``ORDER``, ``MODE`` and the sizes bound
@@ -33,8 +33,8 @@ order, so each cell's metrics equal those of ``simulate`` for it.
 Output columns per cell (``OUT[c]``, see ``metric_columns``): the samples
 recorded (fewer than the samples of the run: it diverged at the next one);
 per derivative order j = 0 … n: max |x̃^(j)| before settling, then after
-settling Σ x̃², Σ |x̃|, min x̃ and max x̃; then max |u|, Σ|Δu| and the samples
-where the sliding condition held.
+settling Σ x̃², Σ |x̃|, min x̃ and max x̃; then max |u|, Σ|Δu| and the
+samples where the sliding condition held.
 """
 
 import math
