@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -91,6 +92,27 @@ def test_cells_with_a_disturbance_run_batched_and_equal_single_runs(tmp_path: Pa
             cell = ds.sel(disturbance__amplitude=amplitude, controller__lam=lam)
             np.testing.assert_array_equal(cell["max_abs_error"].values, r.metrics["max_abs_error"])
             assert float(cell["u_max"]) == r.metrics["u_max"]
+
+
+def test_cells_with_actuators_run_batched_and_equal_single_runs(tmp_path: Path) -> None:
+    from mfsmc.sweeps.runner import _batch_key
+
+    (tmp_path / "base.toml").write_text(BASE + "[actuator]\nlimits = [-1.0, 1.0]\nrate_limit = 50.0\n")
+    (tmp_path / "sweep.toml").write_text('scenario = "base.toml"\n[axes]\n"actuator.rate_limit" = [5.0, 50.0, 500.0]\n')
+    sweep = load_sweep(tmp_path / "sweep.toml")
+    assert len({_batch_key(sweep.scenario(i)) for i in range(sweep.cells)} - {None}) == 1  # one batch
+    run_sweep(sweep, tmp_path / "out")
+    ds = open_sweep(tmp_path / "out")
+    for rate in (5.0, 50.0, 500.0):
+        act = mfsmc.Actuator(limits=(-1.0, 1.0), rate_limit=rate)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+            r = mfsmc.simulate(mfsmc.mck_linear(), mfsmc.ModelFreeSMC(2, 20.0, 0.1), mfsmc.Sine(), 1.0, 1e-3, settle=0.5,
+                               actuator=act)  # fmt: skip
+        cell = ds.sel(actuator__rate_limit=rate)
+        assert bool(cell["diverged"]) == r.diverged
+        np.testing.assert_array_equal(cell["max_abs_error_all"].values, r.metrics["max_abs_error_all"])
+        assert float(cell["u_total_variation"]) == pytest.approx(r.metrics["u_total_variation"], rel=1e-12)
 
 
 class _nothing:

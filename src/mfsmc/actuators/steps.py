@@ -33,7 +33,12 @@ def ideal_actuate(pa, sa, k, u_cmd, u_out, ts):  # type: ignore[no-untyped-def]
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def actuator_actuate(pa, sa, k, u_cmd, u_out, ts):  # type: ignore[no-untyped-def]
     """Computation delay of D samples, magnitude limits, rate limit, then a first-order lag."""
-    delay = int(pa[PA_DELAY])
+    return actuate_with_delay(pa, sa, k, u_cmd, u_out, ts, int(pa[PA_DELAY]))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def actuate_with_delay(pa, sa, k, u_cmd, u_out, ts, delay):  # type: ignore[no-untyped-def]
+    """:func:`actuator_actuate` with the delay D as an argument (a compile-time 0 compiles the delay line away)."""
     if delay > 0:
         slot = SA_RING + k % delay
         c = sa[slot]  # the command computed D samples ago (0 before the first D)

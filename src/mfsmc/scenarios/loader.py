@@ -88,8 +88,8 @@ class Scenario:
 
     @property
     def batchable(self) -> bool:
-        """Whether the scenario can run in the batched loop: a model-free law, no sensor, actuator or delay."""
-        return isinstance(self.controller, ModelFreeSMC) and not (self.sensor or self.actuator or self.computation_delay)
+        """Whether the scenario can run in the batched loop: a model-free law, no sensor, no computation delay."""
+        return isinstance(self.controller, ModelFreeSMC) and not (self.sensor or self.computation_delay)
 
     def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
         """The ``[variation]`` Monte Carlo runs (None when the scenario has none).
@@ -109,7 +109,8 @@ class Scenario:
 
             def run_all(plants: list[Plant]) -> list[dict[str, Any]]:
                 return simulate_batch(plants, [controller] * len(plants), self.reference, horizon, self.ts,  # type: ignore[list-item]
-                                      [self.x0] * len(plants), self.substeps, settle, disturbance=self.disturbance)  # fmt: skip
+                                      [self.x0] * len(plants), self.substeps, settle, disturbance=self.disturbance,
+                                      actuators=[self.actuator] * len(plants))  # fmt: skip
 
         return monte_carlo(self.plant, lambda p: self.run(t_final, plant=p), dists, v.runs, v.seed, run_all=run_all)
 

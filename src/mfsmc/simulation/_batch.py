@@ -1,7 +1,7 @@
 """Template of the batched closed loop: many cells at once, the metrics computed as it goes.
 
-The same sampled loop as ``_loop.py`` with the ideal sensor and actuator, run
-for many cells (plant parameters, gains, laws' parameters, initial states)
+The same sampled loop as ``_loop.py`` with the ideal sensor and the ideal
+actuator or an actuator without delay, run for many cells (plant parameters, gains, laws' parameters, initial states)
 that share a plant drift, a reference, a disturbance, a time grid and a
 switching function. Nothing is recorded: each cell keeps running maxima,
 minima and sums of its errors and input, so memory grows with the number of
@@ -43,6 +43,7 @@ import numba
 import numpy as np
 
 from mfsmc._jit import stack_empty
+from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, SA_LAST, SA_RING, actuate_with_delay
 from mfsmc.controllers.law import P_COEF, P_ETA, S_PHI, S_PHI_NEXT, S_UPREV, SIGN, STATE_SIZE, model_free_law, surface
 from mfsmc.simulation._rk4 import rk4_step
 
@@ -50,6 +51,8 @@ from mfsmc.simulation._rk4 import rk4_step
 drift = None  # drift(t, x, p) -> f
 ORDER = 1  # plant order n
 MODE = 0  # switching function code of every cell (law.SIGN, SAT or BOUNDARY_LAYER)
+ACTUATED = False  # whether the cells have an actuator (limits, rate limit, lag; no delay)
+PA_SIZE = 6  # parameters of the actuator per cell (layout actuators.steps.PA_*)
 BLOCK = 64  # cells per block
 PC = 11  # parameters of the law per cell
 PP = 1  # parameters of the plant per cell (at least 1)
@@ -59,6 +62,7 @@ BLOCK_X = 64  # BLOCK · ORDER
 BLOCK_P = 704  # BLOCK · PC
 BLOCK_PP = 64  # BLOCK · PP
 BLOCK_M = 896  # BLOCK · NCOL
+BLOCK_A = 384  # BLOCK · PA_SIZE
 
 
 def metric_columns(order: int) -> int:
@@ -67,13 +71,15 @@ def metric_columns(order: int) -> int:
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, dist, OUT):
+def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, dist, P_act, decay, OUT):
     """Run every cell; ``OUT`` (cells × NCOL, initialised by the caller) receives the metrics.
 
     ``phi0`` is each law's initial ``S_PHI_NEXT`` (the only memory the law
     carries from one sample to the next besides u_{k-1}), ``band`` the sign
     law's quasi-sliding band 2·K·Ts per cell, ``dist`` the disturbance every
     cell shares on the half-step grid (as in ``_loop.py``; empty: none).
+    With ``ACTUATED``, ``P_act`` holds each cell's actuator parameters and
+    ``decay`` its lag's decay over h/2 and h (0 for no lag); else both are unused.
     """
     cells = X0.shape[0]
     samples = ref.shape[0]
@@ -89,12 +95,21 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
         BB = stack_empty(BLOCK, 0)
         BAND = stack_empty(BLOCK, 0)
         PHI = stack_empty(BLOCK, 0)  # S_PHI_NEXT of each law
-        UO = stack_empty(BLOCK, 0)  # the input acting since the last sample
+        UO = stack_empty(BLOCK, 0)  # the input acting at the sample
+        PAB = stack_empty(BLOCK_A, 0)  # the actuator: its parameters,
+        SAL = stack_empty(BLOCK, 0)  # its last command after the limits,
+        TARGET = stack_empty(BLOCK, 0)  # the command c the input relaxes to,
+        U0P = stack_empty(BLOCK, 0)  # the input applied at the last sample,
+        ULAW = stack_empty(BLOCK, 0)  # the law's own last output (its u_{k-1} when commands are fed back),
+        EH = stack_empty(BLOCK, 0)  # and the lag's decay over h/2
+        EF = stack_empty(BLOCK, 0)  # and over h
         # One cell's values, gathered for the law, the drift and the RK4 step.
         xs = stack_empty(ORDER, 0)
         p = stack_empty(PC, 0)
         pp = stack_empty(PP, 0)
         st = stack_empty(STATE_SIZE, 0)
+        pa = stack_empty(PA_SIZE, 0)
+        sa = stack_empty(SA_RING, 1)  # the actuator's memory, without a delay line
         meas = stack_empty(ORDER, 1)
         ref_k = stack_empty(ORDER, 1)
         xt = stack_empty(ORDER, 0)
@@ -117,8 +132,18 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
             BAND[j] = band[c]
             PHI[j] = phi0[c]
             UO[j] = 0.0  # u_{-1} = 0
+            if ACTUATED:
+                for i in range(PA_SIZE):
+                    PAB[i * BLOCK + j] = P_act[c, i]
+                SAL[j] = 0.0
+                U0P[j] = 0.0
+                ULAW[j] = 0.0
+                EH[j] = decay[c, 0]
+                EF[j] = decay[c, 1]
         for i in range(STATE_SIZE):
             st[i] = 0.0
+        for i in range(SA_RING + 1):
+            sa[i] = 0.0
         h = ts / substeps
         for k in range(samples):
             t = k * ts
@@ -144,19 +169,32 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 for i in range(ORDER):
                     meas[i] = xs[i]
                 meas[ORDER] = f0 + b * u_prev + d0
-                st[S_UPREV] = u_prev
+                st[S_UPREV] = u_prev  # u_{k-1}: the input that produced the measurement
+                if ACTUATED:
+                    st[S_UPREV] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
                 st[S_PHI_NEXT] = PHI[j]
-                u = model_free_law(p, st, meas, ref_k, ts, ORDER, MODE)
+                u_cmd = model_free_law(p, st, meas, ref_k, ts, ORDER, MODE)
                 PHI[j] = st[S_PHI_NEXT]
-                UO[j] = u
+                # 2. the actuator (as in _loop.py): the input starts at u and relaxes to c
+                u, c, eh, ef, u_last = u_cmd, u_cmd, 0.0, 0.0, u_prev
+                if ACTUATED:
+                    ULAW[j] = st[S_UPREV]
+                    for i in range(PA_SIZE):
+                        pa[i] = PAB[i * BLOCK + j]
+                    sa[SA_LAST] = SAL[j]
+                    u, c = actuate_with_delay(pa, sa, k, u_cmd, u_prev, ts, 0)
+                    SAL[j] = sa[SA_LAST]
+                    TARGET[j] = c
+                    eh, ef, u_last = EH[j], EF[j], U0P[j]
+                    U0P[j] = u
                 hd = f0 + b * u + d0  # x^(n) at t_k⁺
-                ok = (abs(hd) <= bound) & (abs(u) <= bound)
+                ok = (abs(hd) <= bound) & (abs(u) <= bound) & (abs(u_cmd) <= bound)
                 for i in range(ORDER):
                     ok = ok & (abs(xs[i]) <= bound)
                 live = (M[j] == k) & ok  # recorded: every sample so far was, and this one is in bound
                 alive += live
                 M[j] += 1.0 if live else 0.0
-                # 2. the metrics (columns: see the module docstring)
+                # 3. the metrics (columns: see the module docstring)
                 meas[ORDER] = hd
                 s, sd = surface(p, P_COEF, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
                 rec = live & after
@@ -173,14 +211,14 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                     M[col + 4 * BLOCK] = np.fmax(M[col + 4 * BLOCK], e if rec else -math.inf)
                 col = (NCOL - 3) * BLOCK + j
                 M[col] = np.fmax(M[col], abs(u) if live else 0.0)
-                M[col + BLOCK] += abs(u - u_prev) if live & (k > 0) else 0.0
+                M[col + BLOCK] += abs(u - u_last) if live & (k > 0) else 0.0
                 if MODE == SIGN:
                     held = (abs(s) <= BAND[j]) | (s * sd <= -p[P_ETA] * abs(s))
                 else:
                     held = abs(s) <= st[S_PHI]  # |s| ≤ φ
                 M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
-                # 3. the first RK4 step of the interval (after the last sample too: never read)
-                rk4_step(drift, xs, pp, t, h, ORDER, b, u, u, 0.0, 0.0, d0, dh, de, f0, xt, k1, k2, k3, k4)
+                # 4. the first RK4 step of the interval (after the last sample too: never read)
+                UO[j] = rk4_step(drift, xs, pp, t, h, ORDER, b, u, c, eh, ef, d0, dh, de, f0, xt, k1, k2, k3, k4)
                 for i in range(ORDER):
                     X[i * BLOCK + j] = xs[i]
             if alive == 0 or k == samples - 1:
@@ -197,8 +235,11 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                     for i in range(PP):
                         pp[i] = PPB[i * BLOCK + j]
                     u = UO[j]
+                    c, eh, ef = u, 0.0, 0.0
+                    if ACTUATED:
+                        c, eh, ef = TARGET[j], EH[j], EF[j]
                     fa = drift(tm, xs, pp)
-                    rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, u, 0.0, 0.0, da, dh, de, fa, xt, k1, k2, k3, k4)
+                    UO[j] = rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, c, eh, ef, da, dh, de, fa, xt, k1, k2, k3, k4)
                     for i in range(ORDER):
                         X[i * BLOCK + j] = xs[i]
         for j in range(lanes):

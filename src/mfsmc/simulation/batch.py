@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from collections.abc import Callable, Sequence
@@ -13,6 +14,7 @@ from numba.core.errors import NumbaError
 
 from mfsmc._jit import fingerprint, python_function
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
+from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers import law
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
@@ -42,6 +44,7 @@ def simulate_batch(
     settle: float = 1.0,
     *,
     disturbance: Disturbance | None = None,
+    actuators: Sequence[Actuator | None] | None = None,
     bound: float = 1e10,
     threads: int | None = None,
 ) -> list[dict[str, Any]]:
@@ -65,6 +68,9 @@ def simulate_batch(
         One initial state per cell (None: matched to the reference).
     disturbance : Disturbance, optional
         The additive input d(t) on the highest derivative, the same for every cell.
+    actuators : sequence, optional
+        One :class:`~mfsmc.Actuator` (limits, rate limit, lag, feedback) or None
+        per cell (None: the ideal actuator), as ``simulate(actuator=...)``.
     threads : int, optional
         Threads to run the cells on (default: every CPU this process may use).
 
@@ -99,6 +105,13 @@ def simulate_batch(
     samples = sample_count(t_final, ts)
     ref = reference.table(ts, samples, n)
     dist = np.zeros(0) if disturbance is None else disturbance.table(ts, samples, substeps)
+    acts = [None] * cells if actuators is None else list(actuators)
+    if len(acts) != cells or not all(a is None or isinstance(a, Actuator) for a in acts):
+        raise ValueError(f"actuators must be one Actuator or None per cell ({cells})")
+    P_act = np.stack([ideal_parameters(0)[1] if a is None else a.parameters(0) for a in acts])
+    h = ts / substeps
+    decay = np.array([[math.exp(-0.5 * h / a.lag), math.exp(-0.5 * h / a.lag) ** 2] if a is not None and a.lag > 0
+                      else [0.0, 0.0] for a in acts])  # fmt: skip  # the lag's decay over h/2 and h, as _loop.py
     starts = np.empty((cells, n))
     for i in range(cells):
         given = None if x0 is None else x0[i]
@@ -118,15 +131,16 @@ def simulate_batch(
         OUT[:, 1 + 5 * j + 3] = np.inf  # running min of x̃^(j)
         OUT[:, 1 + 5 * j + 4] = -np.inf  # running max
     threads = available_cpus() if threads is None else check_count("threads", threads)
-    modes = P_ctrl[:, law.P_MODE]
-    for mode in np.unique(modes):  # one kernel per switching function
-        rows = np.flatnonzero(modes == mode)
-        loop = batch_kernel(first, controllers[rows[0]])
-        pl, b, pc, phi, x, bw, part = P_plant[rows], B[rows], P_ctrl[rows], phi0[rows], starts[rows], band[rows], OUT[rows]
+    kinds = P_ctrl[:, law.P_MODE] * 2 + np.array([a is not None for a in acts])
+    for kind in np.unique(kinds):  # one kernel per switching function, with or without an actuator
+        rows = np.flatnonzero(kinds == kind)
+        loop = batch_kernel(first, controllers[rows[0]], actuated=acts[rows[0]] is not None)
+        pl, b, pc, phi, x, bw, pa, dc = P_plant[rows], B[rows], P_ctrl[rows], phi0[rows], starts[rows], band[rows], P_act[rows], decay[rows]
+        part = OUT[rows]
 
         def run(lo: int, hi: int) -> None:
             loop(pl[lo:hi], b[lo:hi], pc[lo:hi], phi[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
-                 bw[lo:hi], dist, part[lo:hi])  # fmt: skip  # noqa: B023
+                 bw[lo:hi], dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
 
         try:
             _run_on_threads(run, len(rows), threads)
@@ -134,7 +148,8 @@ def simulate_batch(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
                 return [simulate(p, c, reference, t_final, ts, starts[i], substeps, settle, disturbance=disturbance,
-                                 bound=bound).metrics for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
+                                 actuator=acts[i], bound=bound).metrics
+                        for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
         OUT[rows] = part
     out = [_metrics(OUT[i], n, ts, samples, k_settle) for i in range(cells)]
     for m, c, bw in zip(out, controllers, band, strict=True):

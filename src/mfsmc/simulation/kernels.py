@@ -233,21 +233,23 @@ _BATCH_TEMPLATE = Path(__file__).with_name("_batch.py")
 BLOCK = 64  # cells per block of the batched loop: many vector instructions' worth, and the block fits in L1
 
 
-def batch_kernel(plant: Plant, controller: SampledLaw) -> Callable[..., None]:
+def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -> Callable[..., None]:
     """The compiled batched loop for cells sharing this plant's drift and this law's kind and switching.
 
-    The switching function (``law.P_MODE``) is compiled in, so cells with
-    different switching functions need different kernels.
+    The switching function (``law.P_MODE``) and whether the cells have an
+    actuator are compiled in: other switching functions, or cells with and
+    without an actuator, need other kernels.
     """
     pc = controller.parameters.shape[0]
     pp = max(1, plant.param_array.shape[0])
     mode = int(controller.parameters[law.P_MODE])
-    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, mode)
+    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, mode, actuated)
     module = _load_copy(key, _BATCH_TEMPLATE, "mfsmc_batch")
     if module.drift is None:
         ncol = module.metric_columns(plant.order)
-        sizes = {"ORDER": plant.order, "MODE": mode, "BLOCK": BLOCK, "PC": pc, "PP": pp, "NCOL": ncol,
-                 "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp, "BLOCK_M": BLOCK * ncol}  # fmt: skip
+        sizes = {"ORDER": plant.order, "MODE": mode, "ACTUATED": actuated, "BLOCK": BLOCK, "PC": pc, "PP": pp,
+                 "NCOL": ncol, "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp,
+                 "BLOCK_M": BLOCK * ncol, "BLOCK_A": BLOCK * module.PA_SIZE}  # fmt: skip
         for name, value in sizes.items():
             setattr(module, name, value)
         module.drift = _drift3(plant)

@@ -78,8 +78,8 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
     """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps).
 
     Cells that share a plant drift, a model-free law's kind, a reference, a disturbance and a time
-    grid, with no sensor, actuator or delay, run together in the batched loop, which streams the
-    metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
+    grid, with no sensor or computation delay, run together in the batched loop (each with its own
+    actuator, if any), which streams the metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
     The batched loop runs on ``threads`` threads (default: every CPU; 1 inside a worker pool,
     whose workers already fill the CPUs).
     """
@@ -102,7 +102,8 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
             sc = members[0][1]
             batch = simulate_batch([m[1].plant for m in members], [m[1].controller for m in members], sc.reference,
                                    sc.t_final, sc.ts, [m[1].x0 for m in members], sc.substeps, sc.settle,
-                                   disturbance=sc.disturbance, threads=threads)  # fmt: skip
+                                   disturbance=sc.disturbance, actuators=[m[1].actuator for m in members],
+                                   threads=threads)  # fmt: skip
             for (cell, _), m in zip(members, batch, strict=True):
                 metrics[cell] = m
                 steps += max(m["samples"] - 1, 0)
