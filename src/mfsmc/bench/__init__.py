@@ -189,7 +189,7 @@ def format_sweep_report(f: dict[str, Any]) -> str:
     """The sweep benchmark (``python -m mfsmc.bench.sweep``'s figures) as a few lines."""
     rate = f["trajectory_steps_per_s"]
     head = (f"batched sweep loop, mf-lin2-sign, {f['cells']:,} cells × {f['steps']:,} steps, "
-            f"every metric streamed, {f['threads']} threads; best of 2")  # fmt: skip
+            f"every metric streamed, {f['threads']} threads; best of {f['repeats']}")  # fmt: skip
     ours = (f"  {'mfsmc.simulate_batch':<44} {f['wall_s']:9.2f} s {rate / 1e6:7.0f} M trajectory-steps/s"
             f"  peak memory {f['peak_rss_mb']:.0f} MB")  # fmt: skip
     lines = [head, f"  {'first call (compile, or load from the disk cache)':<44} {f['first_call_s']:9.2f} s", ours]

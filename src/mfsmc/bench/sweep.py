@@ -2,7 +2,7 @@
 
 Run as ``python -m mfsmc.bench.sweep [CELLS] [--no-c]`` (``mfsmc bench --sweep`` runs it in
 a child process, so that the peak memory it reports is the sweep's own). Prints one JSON
-object: cells, steps, threads, wall_s (best of 2), first_call_s, trajectory_steps_per_s,
+object: cells, steps, threads, repeats, wall_s (the best), first_call_s, trajectory_steps_per_s,
 peak_rss_mb, and for the same work in C (``mf_lin2_sign_sweep.c``, built here with gcc)
 c_wall_s, c_trajectory_steps_per_s and c_compiler, with check values of the middle cell
 from both (max |x̃| after settling and Σ|Δu|).
@@ -30,6 +30,7 @@ from mfsmc.simulation.batch import available_cpus, simulate_batch
 
 STEPS = 300_000
 TS = 1e-4
+REPEATS = 3  # runs per figure, the best kept (this machine's timings vary by ~10 % run to run)
 C_FLAGS = ("-O3", "-march=native", "-fopenmp-simd", "-pthread")
 
 
@@ -42,14 +43,14 @@ def run(cells: int = 1024, c: bool = True) -> dict[str, Any]:
     simulate_batch(plants[:8], laws[:8], Sine(), 0.01, TS, settle=0.0)  # compile, or load from the cache
     first = time.perf_counter() - start
     best = float("inf")
-    for _ in range(2):
+    for _ in range(REPEATS):
         start = time.perf_counter()
         metrics = simulate_batch(plants, laws, Sine(), STEPS * TS, TS, threads=threads)
         best = min(best, time.perf_counter() - start)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     middle = metrics[cells // 2]
     out: dict[str, Any] = {
-        "cells": cells, "steps": STEPS, "threads": threads, "wall_s": best, "first_call_s": first,
+        "cells": cells, "steps": STEPS, "threads": threads, "repeats": REPEATS, "wall_s": best, "first_call_s": first,
         "trajectory_steps_per_s": cells * STEPS / best, "peak_rss_mb": peak,
         "check": [middle["max_abs_error"][0], middle["u_total_variation"]],
     }  # fmt: skip
@@ -61,7 +62,7 @@ def run(cells: int = 1024, c: bool = True) -> dict[str, Any]:
     return out
 
 
-def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = 2) -> tuple[float, list[float], str] | None:
+def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = REPEATS) -> tuple[float, list[float], str] | None:
     """Build the C yardstick and run it on the same cells; None when no C compiler is found.
 
     Returns the best wall time, the check values of the middle cell and the compiler used.
