@@ -109,9 +109,7 @@ def simulate_batch(
     if len(acts) != cells or not all(a is None or isinstance(a, Actuator) for a in acts):
         raise ValueError(f"actuators must be one Actuator or None per cell ({cells})")
     P_act = np.stack([ideal_parameters(0)[1] if a is None else a.parameters(0) for a in acts])
-    h = ts / substeps
-    decay = np.array([[math.exp(-0.5 * h / a.lag), math.exp(-0.5 * h / a.lag) ** 2] if a is not None and a.lag > 0
-                      else [0.0, 0.0] for a in acts])  # fmt: skip  # the lag's decay over h/2 and h, as _loop.py
+    decay = np.array([_lag_decay(a, ts / substeps) for a in acts])
     starts = np.empty((cells, n))
     for i in range(cells):
         given = None if x0 is None else x0[i]
@@ -155,6 +153,14 @@ def simulate_batch(
     for m, c, bw in zip(out, controllers, band, strict=True):
         m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None
     return out
+
+
+def _lag_decay(actuator: Actuator | None, h: float) -> tuple[float, float]:
+    """The lag's decay over h/2 and h, as ``_loop.py`` computes it (0 without a lag)."""
+    if actuator is None or actuator.lag <= 0.0:
+        return 0.0, 0.0
+    half = math.exp(-0.5 * h / actuator.lag)
+    return half, half * half
 
 
 def _warn_if_unstable(plants: Sequence[Plant], controllers: Sequence[ModelFreeSMC]) -> None:
