@@ -12,6 +12,8 @@ import shutil
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from importlib import resources
 from pathlib import Path
@@ -87,18 +89,32 @@ def _best(fn: object, repeats: int) -> float:
     return best
 
 
+def c_compiler(compiler: str | None = None) -> str | None:
+    """The C compiler for the yardsticks: the one given, else gcc, else cc; None when there is none."""
+    return compiler or shutil.which("gcc") or shutil.which("cc")
+
+
+@contextmanager
+def built_c(source: str, cc: str, flags: Sequence[str]) -> Iterator[Callable[..., list[str]]]:
+    """Build the shipped C file ``source`` with ``cc`` and ``flags``; yields run(*args) → its stdout's words."""
+    with tempfile.TemporaryDirectory() as tmp, resources.as_file(resources.files("mfsmc.bench").joinpath(source)) as src:
+        exe = Path(tmp) / Path(source).stem
+        subprocess.run([cc, *flags, "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
+
+        def run(*args: object) -> list[str]:
+            return subprocess.run([str(exe), *map(str, args)], check=True, capture_output=True, text=True).stdout.split()
+
+        yield run
+
+
 def run_c(repeats: int, compiler: str | None = None) -> tuple[float, float, float, str] | None:
     """Build the C yardstick with ``-O2`` and run it; None when no compiler is found."""
-    cc = compiler or shutil.which("gcc") or shutil.which("cc")
+    cc = c_compiler(compiler)
     if cc is None:
         return None
-    source = resources.files("mfsmc.bench").joinpath("mf_lin2_sign.c")
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "mf_lin2_sign"
-        with resources.as_file(source) as src:
-            subprocess.run([cc, "-O2", "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
-        fresh, x_final = subprocess.run([str(exe), str(repeats), "fresh"], check=True, capture_output=True, text=True).stdout.split()
-        reuse, _ = subprocess.run([str(exe), str(repeats), "reuse"], check=True, capture_output=True, text=True).stdout.split()
+    with built_c("mf_lin2_sign.c", cc, ["-O2"]) as run:
+        fresh, x_final = run(repeats, "fresh")
+        reuse, _ = run(repeats, "reuse")
     return float(fresh), float(reuse), float(x_final), cc
 
 

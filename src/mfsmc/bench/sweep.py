@@ -12,17 +12,14 @@ from __future__ import annotations
 
 import json
 import resource
-import shutil
-import subprocess
 import sys
-import tempfile
 import time
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mfsmc.bench import built_c, c_compiler
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.builtin import mck_linear
 from mfsmc.references.reference import Sine
@@ -67,16 +64,11 @@ def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = REPEATS) 
 
     Returns the best wall time, the check values of the middle cell and the compiler used.
     """
-    cc = shutil.which("gcc") or shutil.which("cc")
+    cc = c_compiler()
     if cc is None:
         return None
-    source = resources.files("mfsmc.bench").joinpath("mf_lin2_sign_sweep.c")
-    with tempfile.TemporaryDirectory() as tmp:
-        exe = Path(tmp) / "mf_lin2_sign_sweep"
-        with resources.as_file(source) as src:
-            subprocess.run([cc, *C_FLAGS, "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
-        wall, *check = subprocess.run([str(exe), str(cells), str(steps), str(threads), str(repeats)], check=True,
-                                      capture_output=True, text=True).stdout.split()  # fmt: skip
+    with built_c("mf_lin2_sign_sweep.c", cc, C_FLAGS) as run_exe:
+        wall, *check = run_exe(cells, steps, threads, repeats)
     return float(wall), [float(v) for v in check], f"{Path(cc).name} {' '.join(C_FLAGS)}"
 
 

@@ -78,13 +78,18 @@ class Scenario:
 
     def run(self, t_final: float | None = None, plant: Plant | None = None) -> SimulationResult:
         """Simulate the scenario, optionally over a shorter horizon (settle shrinks to fit) or another plant."""
-        horizon = self.t_final if t_final is None else t_final
-        settle = min(self.settle, horizon / 2) if t_final is not None else self.settle
+        horizon, settle = self._horizon(t_final)
         return simulate(
             self.plant if plant is None else plant, self.controller, self.reference, horizon, self.ts,
             x0=self.x0, substeps=self.substeps, settle=settle, sensor=self.sensor, actuator=self.actuator,
             disturbance=self.disturbance, computation_delay=self.computation_delay,
         )  # fmt: skip
+
+    def _horizon(self, t_final: float | None) -> tuple[float, float]:
+        """The run's horizon and settling time: the scenario's, or a shorter horizon with settle shrunk to fit."""
+        if t_final is None:
+            return self.t_final, self.settle
+        return t_final, min(self.settle, t_final / 2)
 
     @property
     def batchable(self) -> bool:
@@ -103,8 +108,7 @@ class Scenario:
         dists = {name: Distribution(**d.model_dump()) for name, d in v.params.items()}
         run_all = None
         if self.batchable:
-            horizon = self.t_final if t_final is None else t_final
-            settle = min(self.settle, horizon / 2) if t_final is not None else self.settle
+            horizon, settle = self._horizon(t_final)
             controller = self.controller
 
             def run_all(plants: list[Plant]) -> list[dict[str, Any]]:

@@ -90,7 +90,8 @@ def simulate_batch(
     for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
         if not isinstance(c, ModelFreeSMC):
             raise TypeError(f"controllers[{i}] must be a ModelFreeSMC, got {type(c).__name__}")
-        if fingerprint_of_drift(p) != key or p.order != first.order or c.order != first.order:
+        same_drift = p.drift is first.drift and p.takes_params == first.takes_params
+        if not (same_drift or fingerprint_of_drift(p) == key) or p.order != first.order or c.order != first.order:
             raise ValueError(f"plants[{i}] must share the first plant's drift and order ({first.name!r}, {first.order})")
     n = first.order
     _warn_if_unstable(plants, controllers)
