@@ -127,3 +127,44 @@ def test_warnings_stay_quiet_for_ordinary_runs() -> None:
 def test_metrics_serialise_to_json() -> None:
     r = simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 1.5, 1e-4)
     json.loads(json.dumps(r.metrics, allow_nan=False))
+
+
+HELPER_MODULE = textwrap.dedent(
+    """
+    import math
+    import numpy as np
+
+    STIFFNESS = 2.0
+
+    def spring(x):
+        return STIFFNESS * x
+
+    def friction(v):
+        return 0.4 * math.tanh(50.0 * v)
+
+    def drift(t, x):
+        return -spring(x[0]) - friction(x[1]) + np.cos(0.0 * t) - 1.0
+    """
+)
+
+
+def test_a_drift_calling_helpers_of_its_own_module_compiles(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    (tmp_path / "helper_plant.py").write_text(HELPER_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import helper_plant
+
+    ctrl = ModelFreeSMC(2, 20.0, 0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no PerformanceWarning: it runs compiled
+        fast = simulate(Plant(2, helper_plant.drift, gain=0.5), ctrl, Sine(), 0.5, 1e-3)
+    assert fast.info["compiled"] is True
+    slow = simulate(Plant(2, helper_plant.drift, gain=0.5), ctrl, Sine(), 0.5, 1e-3, compiled=False)
+    np.testing.assert_allclose(fast.x, slow.x, rtol=1e-12, atol=1e-14)
+    assert helper_plant.spring(1.5) == 3.0 and not hasattr(helper_plant.spring, "py_func")  # the module is untouched
+
+
+def test_the_warning_names_the_real_cause() -> None:
+    with pytest.warns(mfsmc.PerformanceWarning) as caught:
+        simulate(Plant(1, uncompilable_drift), ModelFreeSMC(1, 20.0, 0.1), Sine(), 0.01, 1e-4, settle=0.0)
+    message = str(caught[0].message)
+    assert "GAINS" in message and "NameError" not in message  # Numba's own words, from compiling it alone

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import types
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numba import types as nbtypes
 from numba.core import cgutils
+from numba.core.errors import NumbaError
 from numba.core.registry import CPUDispatcher
 from numba.extending import intrinsic
 
@@ -68,6 +71,67 @@ def pure_python(fn: Callable[..., Any], _memo: dict[int, Any] | None = None) -> 
     return twin
 
 
+def jit_copy(fn: Callable[..., Any], _memo: dict[int, Any] | None = None, **options: Any) -> Any:
+    """``fn`` compiled by Numba, together with the plain functions of its own that it calls.
+
+    Numba compiles a function but not the plain Python functions it calls:
+    a drift that calls a helper of its module would not compile. Here every
+    plain Python function that ``fn`` reaches through its globals or closure,
+    and that Numba does not already know (as it knows ``math.sin``), is
+    compiled too, recursively, in a copy of ``fn`` that calls the compiled
+    helpers; ``fn`` itself and its module are left as they are. The mirror of
+    :func:`pure_python`.
+
+    Parameters
+    ----------
+    fn : callable
+        A Python function (a Numba dispatcher is returned as it is).
+    **options
+        Passed to ``numba.njit`` for ``fn`` and each helper.
+
+    Examples
+    --------
+    >>> def spring(x):
+    ...     return 2.0 * x
+    >>> def drift(t, x):
+    ...     return -spring(x[0])
+    >>> jit_copy(drift)(0.0, np.array([1.5]))
+    -3.0
+    """
+    import numba
+    from numba.core.registry import cpu_target
+
+    if isinstance(fn, CPUDispatcher) or not isinstance(fn, types.FunctionType):
+        return fn
+    memo = {} if _memo is None else _memo
+    if id(fn) in memo:
+        return memo[id(fn)]
+
+    def unknown_to_numba(value: object) -> bool:
+        if not isinstance(value, types.FunctionType):
+            return False
+        try:
+            cpu_target.typing_context.resolve_value_type(value)
+        except (ValueError, TypeError, NumbaError):
+            return True
+        return False
+
+    # The copy is made and registered before its helpers, so that recursive helpers find it.
+    new_globals = dict(fn.__globals__)
+    cells = tuple(types.CellType(c.cell_contents) for c in fn.__closure__) if fn.__closure__ else None
+    copy = types.FunctionType(fn.__code__, new_globals, fn.__name__, fn.__defaults__, cells)
+    copy.__qualname__ = fn.__qualname__
+    compiled = numba.njit(copy, **options)
+    memo[id(fn)] = compiled
+    for name in _referenced_names(fn.__code__):
+        if unknown_to_numba(fn.__globals__.get(name)):
+            new_globals[name] = jit_copy(fn.__globals__[name], memo, **options)
+    for cell in cells or ():
+        if unknown_to_numba(cell.cell_contents):
+            cell.cell_contents = jit_copy(cell.cell_contents, memo, **options)
+    return compiled
+
+
 def _referenced_names(code: types.CodeType) -> set[str]:
     names = set(code.co_names)
     for const in code.co_consts:
@@ -97,6 +161,14 @@ def fingerprint(*objects: object) -> str:
     for obj in objects:
         _feed(digest, obj, seen)
     return digest.hexdigest()[:20]
+
+
+@functools.cache
+def package_fingerprint() -> str:
+    """A hash of mfsmc's own source files: anything computed by other code has another one."""
+    root = Path(__file__).resolve().parent
+    files = sorted(root.rglob("*.py"))
+    return fingerprint(*((p.relative_to(root).as_posix(), p.read_bytes()) for p in files))
 
 
 def _feed(digest: Any, obj: object, seen: set[int]) -> None:
@@ -129,6 +201,12 @@ def _feed(digest: Any, obj: object, seen: set[int]) -> None:
         for item in obj:
             _feed(digest, item, seen)
         digest.update(b")")
+    elif isinstance(obj, dict):
+        digest.update(b"{")
+        for key in sorted(obj, key=repr):
+            _feed(digest, key, seen)
+            _feed(digest, obj[key], seen)
+        digest.update(b"}")
     elif isinstance(obj, types.BuiltinFunctionType | type):
         digest.update(f"{getattr(obj, '__module__', '')}.{obj.__qualname__}".encode())
     else:

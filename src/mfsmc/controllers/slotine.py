@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numba
 import numpy as np
 
-from mfsmc._jit import fingerprint
+from mfsmc._jit import fingerprint, jit_copy
 from mfsmc._validation import check_limits, check_order, check_positive
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
@@ -37,8 +37,8 @@ def make_slotine_step(fhat: Model, bound: Model) -> Callable[..., float]:
         A Numba function ``step(p, state, meas, ref, t, dt) -> u`` with the
         signature of :func:`mfsmc.controllers.law.model_free_step`.
     """
-    fhat_c = numba.njit(fhat)
-    bound_c = numba.njit(bound)
+    fhat_c = jit_copy(fhat)  # with the helpers they call
+    bound_c = jit_copy(bound)
     sgn_sat_layer = law.switching_term
     surface = law.surface
     limits = law.apply_limits
@@ -153,6 +153,8 @@ class SlotineSMC(SampledLaw):
 
     def kernel_key(self) -> tuple[object, ...]:
         return ("slotine", make_slotine_step, fingerprint(self.fhat, self.bound))
+
+    band_follows_w = True
 
     def quasi_sliding_gain(self, w: np.ndarray) -> float:
         return float(np.max(np.abs(w))) if w.size else 0.0

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import importlib.util
+import inspect
 import os
 import sys
 import tempfile
@@ -35,7 +36,7 @@ from numba.core.errors import NumbaError
 from numba.core.registry import CPUDispatcher
 
 from mfsmc import __version__
-from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, pure_python, python_function, stack_empty
+from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, jit_copy, pure_python, python_function, stack_empty
 from mfsmc.actuators.steps import ideal_actuate
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
@@ -48,8 +49,6 @@ _MODULES: dict[str, ModuleType] = {}
 _PYTHON_FALLBACK: dict[str, str] = {}  # key -> why the compiled loop is unavailable
 
 LoopFunction = Callable[..., int]
-
-_U_ARG = 20  # the position of U in closed_loop's arguments
 
 
 @dataclass(frozen=True)
@@ -97,8 +96,7 @@ def cache_dir() -> Path:
 
 def _drift3(plant: Plant) -> Callable[..., float]:
     """The plant's drift as a compiled drift(t, x, p)."""
-    fn = plant.drift
-    jitted = fn if isinstance(fn, CPUDispatcher) else numba.njit(fn, error_model="numpy", inline="always")
+    jitted = jit_copy(plant.drift, error_model="numpy", inline="always")  # with the helpers it calls
     if plant.takes_params:
         return jitted
 
@@ -188,9 +186,10 @@ def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, 
         if isinstance(value, CPUDispatcher) and name != "closed_loop":
             namespace[name] = pure_python(value)
     loop = namespace["closed_loop"].py_func
+    u_arg = list(inspect.signature(loop).parameters).index("U")
 
     def run(*args: Any) -> int:
-        U = args[_U_ARG]
+        U = args[u_arg]
         U[:] = np.nan  # a recorded input is always finite: the first NaN marks the end
         with np.errstate(all="ignore"):
             try:
@@ -265,15 +264,26 @@ def run_kernel(
     except NumbaError as err:
         if not kernel.compiled:
             raise
-        culprit = f"the drift of plant {plant.name!r}"
-        if _compiles(_drift3(plant)) and not _step_compiles(controller):
-            culprit = f"the model of {type(controller).__name__}"
-        reason = f"Numba cannot compile {culprit} ({_first_line(err)})"
+        reason = f"Numba cannot compile {_culprit(plant, controller, err)}"
         _PYTHON_FALLBACK[kernel.key] = reason
         _MODULES.pop(kernel.key, None)
         _warn_slow(reason)
         slow = python_kernel(plant, controller, pieces, reason)
         return slow.run(*args), slow  # a compile error comes before the loop: the arguments are untouched
+
+
+def _culprit(plant: Plant, controller: SampledLaw, err: Exception) -> str:
+    """What in the loop does not compile, and Numba's own words for why, from compiling it alone."""
+    vec = numba.float64[::1]
+    drift = jit_copy(plant.drift, error_model="numpy")  # alone, not inlined: Numba then names the real cause
+    signature = (numba.float64, vec, vec) if plant.takes_params else (numba.float64, vec)
+    why = _compile_error(drift, signature)
+    if why is not None:
+        return f"the drift of plant {plant.name!r} ({why})"
+    why = _compile_error(controller.compiled_step, (vec, vec, vec, vec, numba.float64, numba.float64))
+    if why is not None:
+        return f"the model of {type(controller).__name__} ({why})"
+    return f"the closed loop ({_first_line(err)})"
 
 
 def _warn_slow(reason: str) -> None:
@@ -285,21 +295,13 @@ def _warn_slow(reason: str) -> None:
     )
 
 
-def _compiles(drift: Callable[..., float]) -> bool:
+def _compile_error(fn: Any, signature: tuple[Any, ...]) -> str | None:
+    """None when ``fn`` compiles for ``signature``, else the first telling line of Numba's error."""
     try:
-        drift.compile((numba.float64, numba.float64[::1], numba.float64[::1]))  # type: ignore[attr-defined]
-    except NumbaError:
-        return False
-    return True
-
-
-def _step_compiles(controller: SampledLaw) -> bool:
-    vec = numba.float64[::1]
-    try:
-        controller.compiled_step.compile((vec, vec, vec, vec, numba.float64, numba.float64))  # type: ignore[attr-defined]
-    except NumbaError:
-        return False
-    return True
+        fn.compile(signature)
+    except NumbaError as err:
+        return _first_line(err)
+    return None
 
 
 def _first_line(err: Exception) -> str:
