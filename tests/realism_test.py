@@ -146,7 +146,7 @@ def test_sensor_delay_bias_and_quantisation_by_hand() -> None:
 
     setup = sensor.resolve(1, 1e-3, np.array([0.0, 0.0]))
     out = np.zeros(2)
-    noise = np.zeros((10, 2))
+    noise = np.zeros(2)  # this sample's noise row
     seen = []
     for k, value in enumerate([0.1, 0.2, 0.3, 0.4, 0.5]):
         u = sensor_sense(setup.ps, setup.ss, k, np.array([value, 0.0]), 10.0 * k, noise, out)

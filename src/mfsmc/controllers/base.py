@@ -47,6 +47,7 @@ class SampledLaw(ABC):
     eta: float
     switching: Switching
     u_limits: tuple[float, float] | None
+    band_follows_w: bool = False  # whether quasi_sliding_gain reads max |w| (else it is fixed before the run)
 
     def __init__(self) -> None:
         n = self.order
@@ -71,7 +72,11 @@ class SampledLaw(ABC):
 
     @abstractmethod
     def quasi_sliding_gain(self, w: np.ndarray) -> float:
-        """The switching gain that sets the width 2·gain·Ts of the quasi-sliding band."""
+        """The switching gain that sets the width 2·gain·Ts of the quasi-sliding band.
+
+        ``w`` is the run's switching term; a law may use it only through
+        max |w| (so a run streamed in pieces can pass that alone).
+        """
 
     # -- shared machinery ------------------------------------------------------
     @property

@@ -19,15 +19,20 @@ from mfsmc._validation import check_nonnegative, check_positive, check_real
 class Disturbance(ABC):
     """An additive input d(t) on the highest derivative."""
 
+    #: Whether d at a time depends on that time alone, so that a run split in pieces
+    #: can tabulate it piece by piece (band-limited noise is shaped over the whole run).
+    pointwise: bool = True
+
     @abstractmethod
     def values(self, t: np.ndarray) -> np.ndarray:
         """d at the times t (a float array of the same shape)."""
 
-    def table(self, ts: float, samples: int, substeps: int) -> np.ndarray:
-        """d on the half-step grid t_i = i·h/2, h = Ts/substeps, up to the last sample."""
+    def table(self, ts: float, samples: int, substeps: int, start: int = 0) -> np.ndarray:
+        """d on the half-step grid t_i = i·h/2, h = Ts/substeps, from sample ``start`` to sample start + samples - 1."""
         half = ts / substeps / 2.0
         count = 2 * substeps * (samples - 1) + 1
-        values = np.ascontiguousarray(self.values(np.arange(count) * half), dtype=np.float64)
+        first = 2 * substeps * start
+        values = np.ascontiguousarray(self.values(np.arange(first, first + count) * half), dtype=np.float64)
         if values.shape != (count,) or not np.all(np.isfinite(values)):
             raise ValueError(f"{self!r} must give one finite value per time")
         return values
@@ -81,6 +86,8 @@ class BandLimitedNoise(Disturbance):
     frequency domain and scaled back to ``std``: smooth, so the RK4 stages see
     a continuous signal. Seeded: the same seed gives the same noise bit for bit.
     """
+
+    pointwise = False
 
     def __init__(self, std: float, cutoff: float, seed: int = 0) -> None:
         self.std = check_nonnegative("std", std)

@@ -18,8 +18,10 @@ class Reference(ABC):
     """A desired trajectory with derivatives of every order."""
 
     @abstractmethod
-    def table(self, ts: float, samples: int, order: int) -> np.ndarray:
-        """x_d^(j)(k·Ts) for k = 0 … samples-1 and j = 0 … order.
+    def table(self, ts: float, samples: int, order: int, start: int = 0) -> np.ndarray:
+        """x_d^(j)(k·Ts) for k = start … start + samples - 1 and j = 0 … order.
+
+        A run split into pieces gets, piece by piece, the rows of the whole table.
 
         Returns
         -------
@@ -40,11 +42,12 @@ _BLOCK = 64
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _sine_table(A: float, w: float, phase: float, offset: float, ts: float, out: np.ndarray) -> None:
+def _sine_table(A: float, w: float, phase: float, offset: float, ts: float, k0: int, out: np.ndarray) -> None:
     # x_d^(j) = A·ω^j·sin(ωt + φ + jπ/2): sin, cos, −sin, −cos, … scaled by A·ω^j.
     # sin and cos of θ_a + i·δ (δ = ω·Ts) come from the angle-addition formulas
     # with exact sin/cos at the start θ_a of each block of _BLOCK samples and a
-    # table of sin/cos(i·δ): a few ulps from libm, at a fraction of its cost.
+    # table of sin/cos(i·δ): a few ulps from libm, at a fraction of its cost. Row k is
+    # sample k0 + k; with k0 a multiple of _BLOCK the rows are those of a table from 0.
     samples = out.shape[0]
     order = out.shape[1] - 1
     delta = w * ts
@@ -58,7 +61,7 @@ def _sine_table(A: float, w: float, phase: float, offset: float, ts: float, out:
     for j in range(1, order + 1):
         scale[j] = scale[j - 1] * w
     for start in range(0, samples, _BLOCK):
-        th = w * (start * ts) + phase
+        th = w * ((k0 + start) * ts) + phase
         sa = math.sin(th)
         ca = math.cos(th)
         for i in range(min(_BLOCK, samples - start)):
@@ -105,9 +108,9 @@ class Sine(Reference):
         self.phase = check_real("phase", phase)
         self.offset = check_real("offset", offset)
 
-    def table(self, ts: float, samples: int, order: int) -> np.ndarray:
+    def table(self, ts: float, samples: int, order: int, start: int = 0) -> np.ndarray:
         out = np.empty((samples, order + 1))
-        _sine_table(self.amplitude, self.omega, self.phase, self.offset, float(ts), out)
+        _sine_table(self.amplitude, self.omega, self.phase, self.offset, float(ts), int(start), out)
         return out
 
     def _at(self, t: np.ndarray, order: int) -> np.ndarray:
@@ -121,8 +124,8 @@ class Sine(Reference):
 
 
 class _PiecewiseTable(Reference):
-    def table(self, ts: float, samples: int, order: int) -> np.ndarray:
-        return np.ascontiguousarray(self._at(np.arange(samples) * float(ts), order))
+    def table(self, ts: float, samples: int, order: int, start: int = 0) -> np.ndarray:
+        return np.ascontiguousarray(self._at(np.arange(start, start + samples) * float(ts), order))
 
 
 class Polynomial(_PiecewiseTable):

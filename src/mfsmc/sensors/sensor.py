@@ -233,12 +233,26 @@ class Sensor:
 
     def noise(self, samples: int, sigma: np.ndarray) -> np.ndarray:
         """The noise table (samples, n+1): σ_j·z with z standard normal from ``seed``, drawn for the noisy channels."""
-        table = np.zeros((samples, sigma.shape[0]))
+        return self.noise_source(sigma)(samples)
+
+    def noise_source(self, sigma: np.ndarray) -> Callable[[int], np.ndarray]:
+        """``draw(rows)``: the next ``rows`` rows of the noise table of one run.
+
+        One run's draws, however they are split, give the rows of :meth:`noise`
+        in order (one generator, seeded once).
+        """
         noisy = sigma > 0
+        rng = None
         if noisy.any():
             rng = self.seed if isinstance(self.seed, np.random.Generator) else np.random.default_rng(int(self.seed))
-            table[:, noisy] = rng.standard_normal((samples, int(noisy.sum()))) * sigma[noisy]
-        return table
+
+        def draw(rows: int) -> np.ndarray:
+            table = np.zeros((rows, sigma.shape[0]))
+            if rng is not None:
+                table[:, noisy] = rng.standard_normal((rows, int(noisy.sum()))) * sigma[noisy]
+            return table
+
+        return draw
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,8 @@ def ideal_sense(ps, ss, k, true_meas, u_fb, noise, out):  # type: ignore[no-unty
 def sensor_sense(ps, ss, k, true_meas, u_fb, noise, out):  # type: ignore[no-untyped-def]
     """Delay by D samples, then add bias and noise and quantise each measured channel.
 
+    ``noise`` is this sample's row of the noise table, one value per channel.
+
     ``ss`` is a ring of D + 1 rows of (x … x^(n), u): the controller at t_k reads
     the row of t_{k−D} (of t_0 while k < D) and gets back the input that was
     acting when that row was taken.
@@ -50,7 +52,7 @@ def sensor_sense(ps, ss, k, true_meas, u_fb, noise, out):  # type: ignore[no-unt
     ss[base + n1] = u_fb
     src = (max(k - delay, 0) % (delay + 1)) * width
     for i in range(n1):
-        v = ss[src + i] + ps[PS_BIAS + i] + noise[k, i]
+        v = ss[src + i] + ps[PS_BIAS + i] + noise[i]
         q = ps[PS_BIAS + n1 + i]
         if q > 0.0:
             v = q * math.floor(v / q + 0.5)

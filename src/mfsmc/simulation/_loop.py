@@ -29,6 +29,14 @@ Per sample k (t_k = k·Ts):
 The loop stops at the first sample where the state, the highest derivative
 or the input is non-finite or beyond ``bound`` in magnitude, and returns the
 number of samples recorded.
+
+A run may be split into pieces of consecutive samples: a call computes the
+samples k0 … k0 + len(ref) - 1 of a run whose last sample is ``last``, with
+the piece's rows of the reference, noise and disturbance tables. It takes the
+state at its first sample in ``x0`` and the input acting then in ``carry[0]``,
+and leaves there the state and input at the first sample of the next piece;
+the memories of the law, sensor and actuator carry over in place. One call
+over the whole run (k0 = 0) is the plain loop.
 """
 
 import math
@@ -43,7 +51,7 @@ from mfsmc.simulation._rk4 import rk4_interval
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
 control = None  # control(p, state, meas, ref, t, dt) -> u
-sense = None  # sense(ps, ss, k, true_meas, u_fb, noise, out) -> u_fb
+sense = None  # sense(ps, ss, k, true_meas, u_fb, noise_row, out) -> u_fb
 estimate = None  # estimate(pe, se, k, meas, u_fb, ts) -> u_fb
 actuate = None  # actuate(pa, sa, k, u_cmd, u_out, ts) -> (u0, c)
 ORDER = 1  # the plant order n, a compile-time constant in each copy
@@ -51,7 +59,7 @@ ORDER = 1  # the plant order n, a compile-time constant in each copy
 
 @numba.njit(cache=True, error_model="numpy")
 def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
-                ps, ss, noise, pe, se, pa, sa, dist,
+                ps, ss, noise, pe, se, pa, sa, dist, k0, last, carry,
                 T, X, U, UC, S, SD, PHI, W):  # fmt: skip
     n = ORDER
     samples = ref.shape[0]
@@ -76,22 +84,23 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
     e_full = e_half * e_half
     feedback_applied = pa[PA_FEEDBACK_APPLIED] > 0.0
     has_dist = dist.shape[0] > 0
-    u_out = 0.0  # the input acting at t_k; u_{-1} = 0
+    u_out = carry[0]  # the input acting at t_k; u_{-1} = 0 at the start of a run
     for k in range(samples):
-        t = k * ts
+        kg = k0 + k  # the sample's index in the run
+        t = kg * ts
         f0 = drift(t, x, p_plant)
         d0 = dist[2 * substeps * k] if has_dist else 0.0
         for i in range(n):
             true_meas[i] = x[i]
         true_meas[n] = f0 + b * u_out + d0  # x^(n) as a sensor reads it, under the input acting
-        u_fb = sense(ps, ss, k, true_meas, u_out, noise, meas)
-        u_fb = estimate(pe, se, k, meas, u_fb, ts)
+        u_fb = sense(ps, ss, kg, true_meas, u_out, noise[k], meas)
+        u_fb = estimate(pe, se, kg, meas, u_fb, ts)
         if feedback_applied:
             state[S_UPREV] = u_fb  # u_{k-1}: the input that produced the measurement
         for i in range(n + 1):
             ref_k[i] = ref[k, i]
         u_cmd = control(p_ctrl, state, meas, ref_k, t, ts)
-        u0, c = actuate(pa, sa, k, u_cmd, u_out, ts)
+        u0, c = actuate(pa, sa, kg, u_cmd, u_out, ts)
         hd = f0 + b * u0 + d0  # x^(n) at t_k⁺
         ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
         for i in range(n):
@@ -111,10 +120,13 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         SD[k] = sd
         PHI[k] = state[S_PHI]
         W[k] = state[S_W]
-        if k == samples - 1:
+        if kg == last:
             break
         # Classic RK4 over the sample interval; input and disturbance at each stage time.
         u_out = rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist,
                              2 * substeps * k, f0, xt, k1, k2, k3, k4)  # fmt: skip
     memory[:] = state
+    for i in range(n):
+        x0[i] = x[i]
+    carry[0] = u_out
     return samples

@@ -13,6 +13,7 @@ import numpy as np
 from numba.core.errors import NumbaError
 
 from mfsmc._jit import fingerprint, python_function
+from mfsmc._resources import check_fits
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers import law
@@ -23,7 +24,7 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.kernels import batch_kernel
-from mfsmc.simulation.simulate import sample_count, simulate
+from mfsmc.simulation.simulate import default_settle, sample_count, simulate
 
 VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
 
@@ -41,7 +42,7 @@ def simulate_batch(
     ts: float,
     x0: Sequence[Sequence[float] | None] | None = None,
     substeps: int = 1,
-    settle: float = 1.0,
+    settle: float | None = None,
     *,
     disturbance: Disturbance | None = None,
     actuators: Sequence[Actuator | None] | None = None,
@@ -98,12 +99,16 @@ def simulate_batch(
     ts = check_positive("ts", ts)
     t_final = check_positive("t_final", t_final)
     substeps = check_count("substeps", substeps)
-    settle = check_real("settle", settle)
+    settle = default_settle(t_final) if settle is None else check_real("settle", settle)
     if not 0.0 <= settle < t_final:
         raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
     if disturbance is not None and not isinstance(disturbance, Disturbance):
         raise TypeError(f"disturbance must be a Disturbance, got {type(disturbance).__name__}")
     samples = sample_count(t_final, ts)
+    check_fits(f"simulate_batch: {cells:,} cells of {samples:,} samples",
+               8.0 * samples * ((n + 1) + (2 * substeps if disturbance is not None else 0)) + 8.0 * cells * (64 + 8 * n),
+               "the reference table grows with the samples: shorten the horizon or lengthen ts, or run the cells "
+               "one by one through simulate with record_every=0")  # fmt: skip
     ref = reference.table(ts, samples, n)
     dist = np.zeros(0) if disturbance is None else disturbance.table(ts, samples, substeps)
     acts = [None] * cells if actuators is None else list(actuators)

@@ -56,6 +56,10 @@ class SimulationResult:
         turned non-finite; the arrays then hold only the samples before.
     t_diverged : float or None
         The time of the first sample that failed.
+    record_every : int
+        1: every sample is recorded; k > 1: the arrays hold every k-th sample
+        (t_0, t_k, t_2k, …); 0: none. :attr:`metrics` are always those of
+        every sample: with k ≠ 1 they were streamed during the run.
     """
 
     t: np.ndarray
@@ -75,6 +79,8 @@ class SimulationResult:
     diverged: bool = False
     t_diverged: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    record_every: int = 1
+    streamed_metrics: dict[str, Any] | None = field(default=None, repr=False)
 
     @property
     def order(self) -> int:
@@ -121,6 +127,8 @@ class SimulationResult:
 
         Values over t ≥ settle are None when the run holds no such sample.
         """
+        if self.streamed_metrics is not None:
+            return dict(self.streamed_metrics)
         return compute_metrics(self)
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -159,6 +167,15 @@ class SimulationResult:
         )
         return path
 
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the signals to a Parquet file, one column per signal (needs pandas and pyarrow)."""
+        path = Path(path)
+        try:
+            self.to_pandas().to_parquet(path)
+        except ImportError as err:
+            raise ImportError('to_parquet needs pandas and pyarrow: pip install "mfsmc[parquet]"') from err
+        return path
+
     def to_pandas(self) -> Any:
         """The signals as a pandas DataFrame indexed by t (needs pandas)."""
         try:
@@ -170,42 +187,120 @@ class SimulationResult:
 
     def __repr__(self) -> str:
         end = f"diverged at t = {self.t_diverged:g} s" if self.diverged else "completed"
-        return f"SimulationResult(order={self.order}, samples={len(self.t)}, ts={self.ts:g}, {self.switching}, {end})"
+        every = "" if self.record_every == 1 else f", record_every={self.record_every}"
+        return f"SimulationResult(order={self.order}, samples={len(self.t)}{every}, ts={self.ts:g}, {self.switching}, {end})"
 
 
-def _per_order(values: np.ndarray, fn: Any) -> list[float | None]:
-    if values.shape[0] == 0:
-        return [None] * values.shape[1]
-    return [float(v) for v in fn(values)]
+class MetricStream:
+    """The figures of merit of :attr:`SimulationResult.metrics`, taken from a run fed in pieces.
+
+    Each :meth:`add` takes the next consecutive samples of one run; memory
+    does not grow with the samples (but for a law whose quasi-sliding band
+    follows max |w|, which keeps |s| of the samples off the strict condition
+    until the band is known). Fed a whole run at once, it gives the metrics
+    bit for bit; fed in pieces, maxima and counts exactly and sums to rounding.
+
+    Parameters
+    ----------
+    order : int
+        The plant order n.
+    ts, settle, eta : float
+        The sample period, the time from which the steady-state metrics are
+        taken, and η of the sliding condition.
+    switching : str
+        The law's switching function (``"sign"`` or another).
+    band_gain : callable
+        ``band_gain(max |w|)`` → the gain of the quasi-sliding band 2·gain·Ts.
+    band_known : bool
+        Whether ``band_gain`` ignores its argument (the band is known before the run).
+    """
+
+    def __init__(self, order: int, ts: float, settle: float, eta: float, switching: str,
+                 band_gain: Any, band_known: bool = True) -> None:  # fmt: skip
+        self.n, self.ts, self.settle, self.eta, self.sign = order, ts, settle, eta, switching == "sign"
+        self.band_gain, self.band_known = band_gain, band_known
+        n1 = order + 1
+        self.samples = self.after = self.held = 0
+        self.max_all = np.zeros(n1)
+        self.max_after, self.sum_sq, self.sum_abs = np.zeros(n1), np.zeros(n1), np.zeros(n1)
+        self.err_min, self.err_max = np.full(n1, np.inf), np.full(n1, -np.inf)
+        self.u_max = 0.0
+        self.tv = 0.0
+        self.u_last: float | None = None
+        self.w_max = 0.0
+        self.off_strict: list[np.ndarray] = []  # |s| where s·ṡ > −η|s|, while the band is not known
+
+    def add(self, t: np.ndarray, error: np.ndarray, u: np.ndarray, s: np.ndarray, sdot: np.ndarray,
+            phi: np.ndarray, w: np.ndarray) -> None:  # fmt: skip
+        """Take the next samples: times, errors x̃^(j) (rows), input, s, ṡ, φ and w."""
+        if t.shape[0] == 0:
+            return
+        self.samples += t.shape[0]
+        e = np.ascontiguousarray(error.T)  # one row per derivative order: reductions run along memory
+        abs_e = np.abs(e)
+        self.max_all = np.maximum(self.max_all, abs_e.max(axis=1))
+        first = int(np.searchsorted(t, self.settle - 1e-9 * self.ts))  # t is increasing: t ≥ settle from here
+        if first < t.shape[0]:
+            after, abs_after = e[:, first:], abs_e[:, first:]
+            self.after += after.shape[1]
+            self.max_after = np.maximum(self.max_after, abs_after.max(axis=1))
+            self.err_min = np.minimum(self.err_min, after.min(axis=1))
+            self.err_max = np.maximum(self.err_max, after.max(axis=1))
+            self.sum_sq = self.sum_sq + np.einsum("ij,ij->i", after, after)
+            self.sum_abs = self.sum_abs + abs_after.sum(axis=1)
+        self.u_max = max(self.u_max, float(np.max(np.abs(u))))
+        tv = float(np.sum(np.abs(np.diff(u))))
+        if self.u_last is not None:
+            tv += abs(float(u[0]) - self.u_last)  # the step between this piece and the last
+        self.tv += tv
+        self.u_last = float(u[-1])
+        self.w_max = max(self.w_max, float(np.max(np.abs(w))))
+        if self.sign:
+            strict = s * sdot <= -self.eta * np.abs(s)
+            if self.band_known:
+                band = 2.0 * self.band_gain(self.w_max) * self.ts
+                self.held += int(np.count_nonzero(strict | (np.abs(s) <= band)))
+            else:
+                self.held += int(np.count_nonzero(strict))
+                self.off_strict.append(np.abs(s[~strict]))
+        else:
+            self.held += int(np.count_nonzero(np.abs(s) <= phi))
+
+    def metrics(self, diverged: bool, t_diverged: float | None) -> dict[str, Any]:
+        """The metrics of the samples taken so far, as :func:`compute_metrics` gives them."""
+
+        def per(values: np.ndarray) -> list[float | None]:
+            return [None] * (self.n + 1) if self.after == 0 else [float(v) for v in values]
+
+        m: dict[str, Any] = {
+            "max_abs_error": per(self.max_after),
+            "max_abs_error_all": [float(v) for v in self.max_all] if self.samples else [None] * (self.n + 1),
+            "error_min": per(self.err_min),
+            "error_max": per(self.err_max),
+            "rms_error": per(np.sqrt(self.sum_sq / max(self.after, 1))),
+            "iae": per(self.sum_abs * self.ts),
+            "u_max": self.u_max if self.samples else None,
+            "u_total_variation": self.tv,
+        }
+        held = self.held
+        if self.sign:
+            # In discrete time the sign law keeps s in a quasi-sliding band of width ~K·Ts, where
+            # s·ṡ changes sign every step: there the condition counts as held.
+            band = 2.0 * self.band_gain(self.w_max) * self.ts
+            held += sum(int(np.count_nonzero(a <= band)) for a in self.off_strict)
+            m["quasi_sliding_band"] = band
+        else:
+            m["quasi_sliding_band"] = None
+        m["sliding_condition"] = held / self.samples if self.samples else None
+        m["sliding_violations"] = self.samples - held
+        m["samples"] = self.samples
+        m["diverged"] = bool(diverged)
+        m["t_diverged"] = t_diverged
+        return m
 
 
 def compute_metrics(r: SimulationResult) -> dict[str, Any]:
-    """The figures of merit of :attr:`SimulationResult.metrics`."""
-    e = r.error
-    after = e[r.t >= r.settle - 1e-9 * r.ts]
-    abs_after = np.abs(after)
-    m: dict[str, Any] = {
-        "max_abs_error": _per_order(abs_after, lambda a: a.max(axis=0)),
-        "max_abs_error_all": _per_order(np.abs(e), lambda a: a.max(axis=0)),
-        "error_min": _per_order(after, lambda a: a.min(axis=0)),
-        "error_max": _per_order(after, lambda a: a.max(axis=0)),
-        "rms_error": _per_order(after, lambda a: np.sqrt(np.mean(a * a, axis=0))),
-        "iae": _per_order(abs_after, lambda a: a.sum(axis=0) * r.ts),
-        "u_max": float(np.max(np.abs(r.u))) if r.u.size else None,
-        "u_total_variation": float(np.sum(np.abs(np.diff(r.u)))),
-    }
-    if r.switching == "sign":
-        # In discrete time the sign law keeps s in a quasi-sliding band of width ~K·Ts, where
-        # s·ṡ changes sign every step: there the condition counts as held (SPEC §1).
-        band = 2.0 * r.quasi_sliding_gain * r.ts
-        held = (np.abs(r.s) <= band) | (r.s * r.sdot <= -r.eta * np.abs(r.s))
-        m["quasi_sliding_band"] = band
-    else:
-        held = np.abs(r.s) <= r.phi
-        m["quasi_sliding_band"] = None
-    m["sliding_condition"] = float(held.mean()) if held.size else None
-    m["sliding_violations"] = int(held.size - held.sum())
-    m["samples"] = len(r.t)
-    m["diverged"] = bool(r.diverged)
-    m["t_diverged"] = r.t_diverged
-    return m
+    """The figures of merit of :attr:`SimulationResult.metrics`, from the recorded samples."""
+    stream = MetricStream(r.order, r.ts, r.settle, r.eta, r.switching, lambda w_max: r.quasi_sliding_gain)
+    stream.add(r.t, r.error, r.u, r.s, r.sdot, r.phi, r.w)
+    return stream.metrics(r.diverged, r.t_diverged)

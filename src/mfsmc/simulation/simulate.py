@@ -8,6 +8,7 @@ import numbers
 import numpy as np
 
 from mfsmc._jit import python_function
+from mfsmc._resources import check_fits
 from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_real, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
@@ -18,7 +19,7 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.kernels import Pieces, compiled_kernel, python_kernel, run_kernel
-from mfsmc.simulation.result import SimulationResult
+from mfsmc.simulation.result import MetricStream, SimulationResult
 
 
 def sample_count(t_final: float, ts: float) -> int:
@@ -26,6 +27,29 @@ def sample_count(t_final: float, ts: float) -> int:
     ratio = t_final / ts
     steps = round(ratio) if abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio) else math.floor(ratio)
     return int(steps) + 1
+
+
+SEGMENT = 1 << 16  # samples per call of the loop when not every sample is kept (a multiple of 64)
+
+
+def default_settle(t_final: float) -> float:
+    """The default start of the steady-state metrics: 1 s, or half a horizon of 2 s or less."""
+    return min(1.0, t_final / 2.0)
+
+
+def _bytes_needed(samples: int, n: int, substeps: int, every: int, sensor: Sensor | None,
+                  disturbance: Disturbance | None, controller: SampledLaw) -> float:  # fmt: skip
+    """What a run allocates: the recorded samples, the pieces' working tables, the noise and disturbance tables."""
+    row = 8.0 * (2 * (n + 1) + 7)  # x and x_d (n + 1 each) and seven scalar signals
+    kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
+    span = samples if every == 1 else min(SEGMENT, samples)
+    per_span = row + (8.0 * (n + 1) if sensor is not None else 0.0) + (16.0 * substeps if disturbance else 0.0)
+    total = row * kept + per_span * span
+    if disturbance is not None and not disturbance.pointwise and every != 1:
+        total += 16.0 * substeps * samples
+    if every != 1 and controller.band_follows_w and controller.switching.name == "sign":
+        total += 8.0 * samples  # |s| off the strict condition, until the band is known
+    return total
 
 
 def simulate(
@@ -36,7 +60,7 @@ def simulate(
     ts: float,
     x0: object = None,
     substeps: int = 1,
-    settle: float = 1.0,
+    settle: float | None = None,
     *,
     bound: float = 1e10,
     compiled: bool = True,
@@ -44,6 +68,7 @@ def simulate(
     actuator: Actuator | None = None,
     disturbance: Disturbance | None = None,
     computation_delay: int = 0,
+    record_every: int = 1,
 ) -> SimulationResult:
     """Simulate the sampled closed loop and record every signal.
 
@@ -65,7 +90,9 @@ def simulate(
     substeps : int, optional
         RK4 steps per sample interval (default 1).
     settle : float, optional
-        Time after which the steady-state metrics are taken, 0 ≤ settle < t_final.
+        Time after which the steady-state metrics are taken, 0 ≤ settle < t_final;
+        default 1 s, or t_final/2 for a horizon of 2 s or less (the result's
+        ``settle`` says which).
     bound : float, optional
         The run stops, marked ``diverged``, when |x^(i)|, |x^(n)| or |u| exceeds
         this or turns non-finite.
@@ -81,19 +108,39 @@ def simulate(
     computation_delay : int, optional
         Samples between computing an input and applying it: 1 applies the input
         computed at t_k over [t_{k+1}, t_{k+2}).
+    record_every : int, optional
+        1 (default) records every sample; k > 1 every k-th (t_0, t_k, …), and 0
+        none. The metrics are those of every sample either way (streamed as the
+        run goes), and the memory then does not grow with the horizon: a long
+        run that would not fit recorded whole runs with ``record_every=0``.
 
     Returns
     -------
     SimulationResult
         Signals at t_k = k·Ts and :attr:`~SimulationResult.metrics`.
 
+    Raises
+    ------
+    ResourceLimitError
+        A ValueError, before anything is allocated, when recording the run
+        would take more than the memory limit (half this machine's memory, or
+        ``$MFSMC_MEMORY_LIMIT``); it says how much and what to do.
+
+    Notes
+    -----
+    The samples are t_k = k·Ts up to the last one at or before ``t_final``
+    (``result.info["t_end"]``).
+
     Examples
     --------
     >>> from mfsmc import ModelFreeSMC, Sine, mck_linear
     >>> ctrl = ModelFreeSMC(order=2, lam=20.0, eta=0.1)
     >>> r = simulate(mck_linear(), ctrl, Sine(), t_final=2.0, ts=1e-4)
-    >>> r.metrics["max_abs_error"][0] < 1e-6, r.diverged
-    (True, False)
+    >>> r.metrics["max_abs_error"][0] < 1e-6, r.diverged, r.settle
+    (True, False, 1.0)
+    >>> thin = simulate(mck_linear(), ctrl, Sine(), t_final=2.0, ts=1e-4, record_every=100)
+    >>> len(thin.t), thin.metrics["max_abs_error"] == r.metrics["max_abs_error"]
+    (201, True)
     """
     if not isinstance(plant, Plant):
         raise TypeError(f"plant must be an mfsmc.Plant, got {type(plant).__name__}")
@@ -108,7 +155,7 @@ def simulate(
     if t_final < ts:
         raise ValueError(f"t_final must be >= ts = {ts}, got {t_final}")
     substeps = check_count("substeps", substeps)
-    settle = check_real("settle", settle)
+    settle = default_settle(t_final) if settle is None else check_real("settle", settle)
     if not 0.0 <= settle < t_final:
         raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
     bound = check_positive("bound", bound)
@@ -119,51 +166,91 @@ def simulate(
             raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
     if isinstance(controller, ModelFreeSMC):
         warn_if_unstable(plant.gain, controller.input_gain)
+    every = check_nonnegative_int("record_every", record_every)
     n = plant.order
     samples = sample_count(t_final, ts)
-    ref = reference.table(ts, samples, n)
-    start = ref[0, :n].copy() if x0 is None else check_vector("x0", x0, n)
+    check_fits(f"simulate: {samples:,} samples of an order-{n} plant", _bytes_needed(samples, n, substeps, every, sensor,
+               disturbance, controller), "record every k-th sample or none (record_every=k or 0; on the command line "
+               "--record-every K), the metrics still taken from every sample")  # fmt: skip
+    start = check_vector("x0", x0, n) if x0 is not None else reference.table(ts, 1, n)[0, :n].copy()
     meas0 = np.append(start, _check_drift(plant, start))  # x(0) … x^(n-1)(0) and f(0, x(0))
     sens = ideal_setup(n) if sensor is None else sensor.resolve(n, ts, meas0)
-    noise = np.zeros((1, n + 1)) if sensor is None else sensor.noise(samples, sens.sigma)
+    draw = None if sensor is None else sensor.noise_source(sens.sigma)
     if actuator is None:
         actuate, pa, sa = ideal_parameters(delay)
     else:
         actuate, pa, sa = actuator.step, actuator.parameters(delay), actuator.memory(delay)
-    dist = np.zeros(0) if disturbance is None else disturbance.table(ts, samples, substeps)
+    whole_dist = None
+    if disturbance is not None and not disturbance.pointwise:  # shaped over the whole run: tabulated once
+        whole_dist = disturbance.table(ts, samples, substeps)
     pieces = Pieces(sens.sense, sens.estimate, actuate)
+    kernel = compiled_kernel(plant, controller, pieces) if compiled else python_kernel(plant, controller, pieces)
 
-    X = np.empty((samples, n + 1))
+    span = samples if every == 1 else min(SEGMENT, samples)  # samples per call of the loop
+    X = np.empty((span, n + 1))
     # One block for the scalar signals: large enough for transparent huge pages.
-    T, U, UC, S, SD, PHI, W = np.empty((7, samples))
+    T, U, UC, S, SD, PHI, W = np.empty((7, span))
     state = controller.initial_state()
-    args = (plant.param_array, plant.gain, controller.parameters.copy(), state, controller.coefficients, ref, start,
-            ts, substeps, bound, sens.ps, sens.ss, noise, sens.pe, sens.se, pa, sa, dist,
-            T, X, U, UC, S, SD, PHI, W)  # fmt: skip
-    if compiled:
-        kernel = compiled_kernel(plant, controller, pieces)
-    else:
-        kernel = python_kernel(plant, controller, pieces)
-    count, kernel = run_kernel(kernel, plant, controller, args, pieces)
+    p_ctrl = controller.parameters.copy()
+    x, carry = start.copy(), np.zeros(1)  # the state and the input acting at each piece's first sample
+    stream = None if every == 1 else MetricStream(
+        n, ts, settle, controller.eta, controller.switching.name,
+        lambda w_max: controller.quasi_sliding_gain(np.array([w_max])), not controller.band_follows_w)  # fmt: skip
+    kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece
+    done = 0
+    for k0 in range(0, samples, span):
+        m = min(span, samples - k0)
+        more = k0 + m < samples  # a next piece: the interval after this piece's last sample is integrated too
+        ref = reference.table(ts, m, n, k0)
+        noise = draw(m) if draw is not None else np.zeros((m, 0))
+        if whole_dist is not None:
+            dist = whole_dist[2 * substeps * k0 : 2 * substeps * (k0 + m) + 1]
+        else:
+            dist = np.zeros(0) if disturbance is None else disturbance.table(ts, m + more, substeps, k0)
+        args = (plant.param_array, plant.gain, p_ctrl, state, controller.coefficients, ref, x, ts, substeps, bound,
+                sens.ps, sens.ss, noise, sens.pe, sens.se, pa, sa, dist, k0, samples - 1, carry,
+                T[:m], X[:m], U[:m], UC[:m], S[:m], SD[:m], PHI[:m], W[:m])  # fmt: skip
+        count, kernel = run_kernel(kernel, plant, controller, args, pieces)
+        done += count
+        signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], S[:count], SD[:count], PHI[:count],
+                   W[:count])  # fmt: skip
+        if stream is not None:
+            t_k, x_k, xd_k, u_k, _, s_k, sd_k, phi_k, w_k = signals
+            stream.add(t_k, x_k - xd_k, u_k, s_k, sd_k, phi_k, w_k)
+            if every:
+                kept.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
+        else:
+            kept.append(signals)
+        if count < m:
+            break
 
-    diverged = count < samples
+    diverged = done < samples
+    t_diverged = done * ts if diverged else None
+    if len(kept) == 1:
+        recorded = list(kept[0])
+    elif kept:
+        recorded = [np.concatenate(parts) for parts in zip(*kept, strict=True)]
+    else:  # record_every = 0
+        recorded = [np.zeros((0, n + 1)) if i in (1, 2) else np.zeros(0) for i in range(9)]
+    t_, x_, xd_, u_, uc_, s_, sd_, phi_, w_ = recorded
+    gain = controller.quasi_sliding_gain(w_ if stream is None else np.array([stream.w_max]))
     return SimulationResult(
-        t=T[:count],
-        x=X[:count],
-        x_d=ref[:count],
-        u=U[:count],
-        u_commanded=UC[:count],
-        s=S[:count],
-        sdot=SD[:count],
-        phi=PHI[:count],
-        w=W[:count],
+        t=t_,
+        x=x_,
+        x_d=xd_,
+        u=u_,
+        u_commanded=uc_,
+        s=s_,
+        sdot=sd_,
+        phi=phi_,
+        w=w_,
         ts=ts,
         settle=settle,
         eta=controller.eta,
         switching=controller.switching.name,
-        quasi_sliding_gain=controller.quasi_sliding_gain(W[:count]),
+        quasi_sliding_gain=gain,
         diverged=diverged,
-        t_diverged=count * ts if diverged else None,
+        t_diverged=t_diverged,
         info={
             "plant": plant.name,
             "controller": repr(controller),
@@ -173,7 +260,11 @@ def simulate(
             "actuator": repr(actuator),
             "disturbance": repr(disturbance),
             "computation_delay": delay,
+            "settle": settle,
+            "t_end": (samples - 1) * ts,
         },
+        record_every=every,
+        streamed_metrics=None if stream is None else stream.metrics(diverged, t_diverged),
     )
 
 
