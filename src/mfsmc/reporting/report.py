@@ -1,8 +1,8 @@
 """``mfsmc reproduce``: run the thesis's cases, decide its claims, write the report.
 
-The report goes to a temporary directory beside the target and is moved into
-place only when complete, so a failed or interrupted run leaves nothing
-half-written.
+The report is staged inside the target and moved into place only when
+complete, so a failed or interrupted run leaves nothing half-written; only
+files mfsmc wrote there before are ever replaced (:mod:`mfsmc._output`).
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,9 @@ from typing import Any
 import jinja2
 
 from mfsmc import __version__
-from mfsmc._atomic import atomic_directory
+from mfsmc._output import output_directory
+from mfsmc._processes import default_jobs, worker_pool
+from mfsmc._validation import check_count
 from mfsmc.reporting.claims import chatter_indices, evaluate_claims
 from mfsmc.reporting.compare import SIGNALS, compare
 from mfsmc.reporting.figures import write_figures
@@ -185,14 +187,17 @@ def reproduce(
     t_final: float | None = None,
     figures: bool = True,
     progress: Progress | None = None,
-    pool: Executor | None = None,
+    jobs: int | None = 1,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run the thesis's cases and write ``out``: summary.json, report.md, report.html, figures/.
 
     Parameters
     ----------
     out : Path
-        The report directory; replaced as a whole when the run succeeds.
+        The report directory. mfsmc's files of an earlier report there are
+        replaced when the run succeeds; a directory holding anything else is
+        refused (see ``force``), and no file mfsmc did not write is touched.
     cases : sequence of str, optional
         Case ids (default: all ten).
     t_final : float, optional
@@ -201,25 +206,31 @@ def reproduce(
         Draw the figure set.
     progress : callable, optional
         Called with the case id as each case finishes.
-    pool : concurrent.futures.Executor, optional
-        Runs the cases (each case is independent); default: one after the other here.
+    jobs : int, optional
+        Worker processes for the cases (each case is independent; None: one per
+        core, at most two); 1 runs them one after the other in this process.
+        The workers die with this process.
+    force : bool
+        Write into ``out`` even when it holds other files (beside them, never over them).
     """
     ids = check_request(cases, t_final)
-    with atomic_directory(Path(out)) as tmp:
+    jobs = default_jobs() if jobs is None else check_count("jobs", jobs)
+    with output_directory(Path(out), force) as tmp:
         figures_dir = tmp / "figures" if figures else None
-        if pool is None:
+        if jobs == 1:
             runs = []
             for case_id in ids:
                 runs.append(run_case(case_id, t_final, figures_dir))
                 if progress is not None:
                     progress(case_id)
         else:
-            futures = {pool.submit(run_case, case_id, t_final, figures_dir): case_id for case_id in ids}
-            for done in as_completed(futures):
-                done.result()
-                if progress is not None:
-                    progress(futures[done])
-            runs = [f.result() for f in futures]
+            with worker_pool(jobs) as pool:  # torn down before the staging directory, on any exit
+                futures = {pool.submit(run_case, case_id, t_final, figures_dir): case_id for case_id in ids}
+                for done in as_completed(futures):
+                    done.result()
+                    if progress is not None:
+                        progress(futures[done])
+                runs = [f.result() for f in futures]
         summary = build_summary(runs, t_final)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
         md, html = render(summary, tmp)

@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from mfsmc._atomic import atomic_directory
+from mfsmc._output import output_directory
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
@@ -249,9 +249,9 @@ def run_study(name: str, quick: bool = False) -> StudyResult:
     return STUDIES[name](quick)
 
 
-def write_study(result: StudyResult, out: Path) -> list[Path]:
-    """Write study.json and the figures into ``out`` (whole, or not at all)."""
-    with atomic_directory(out) as tmp:
+def write_study(result: StudyResult, out: Path, force: bool = False) -> list[Path]:
+    """Write study.json and the figures into ``out`` (whole, or not at all; only over mfsmc's own files)."""
+    with output_directory(out, force) as tmp:
         (tmp / "study.json").write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n", encoding="utf-8")
         for name, fig in result.figures.items():
             fig.savefig(tmp / f"{name}.png")
