@@ -181,6 +181,8 @@ seed = 3
         (GRID + "\n[extra]\nx = 1\n", "extra: unknown key"),
         (GRID.replace("[run]", "[run\n"), "TOML syntax error"),
         (GRID.replace("[run]\nchunk = 4", "[sampling]\nmethod = \"random\""), "sampling.samples: missing"),
+        (GRID.replace("num = 5", "num = 0"), "axes.plant.gain.num: input should be greater than or equal to 1, got 0"),
+        (GRID.replace("[10.0, 20.0, 40.0]", "[]"), "axes.controller.lam: list should have at least 1 item"),
     ],
 )
 def test_bad_sweep_files_get_one_line_and_exit_2(sweep: str, message: str, tmp_path: Path) -> None:
@@ -223,3 +225,89 @@ def test_the_shipped_sweeps_load(name: str) -> None:
     sweep = load_sweep(path)
     assert sweep.cells in (250, 182) and sweep.gridded
     assert sweep.scenario(sweep.cells - 1).t_final == 10.0
+
+
+PLANT_MODULE = "STIFFNESS = {k}\n\ndef spring(x):\n    return STIFFNESS * x\n\ndef drift(t, x):\n    return -spring(x[0]) - 0.4 * x[1]\n"
+USER_BASE = BASE.replace('builtin = "mck-linear"', 'function = "user_plant:drift"\norder = 2\ngain = 0.5')
+
+
+def _user_sweep(tmp: Path, stiffness: float) -> Path:
+    (tmp / "user_plant.py").write_text(PLANT_MODULE.format(k=stiffness))
+    (tmp / "base.toml").write_text(USER_BASE)
+    (tmp / "sweep.toml").write_text(GRID.replace("chunk = 4", "chunk = 1"))
+    return tmp / "sweep.toml"
+
+
+def _sweep_in(tmp: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "mfsmc", "sweep", "sweep.toml", "--out", "o", *args], cwd=tmp,
+                          capture_output=True, text=True)  # fmt: skip
+
+
+def test_a_plant_edited_between_runs_is_never_served_from_old_checkpoints(tmp_path: Path) -> None:
+    _user_sweep(tmp_path, 2.0)
+    assert _sweep_in(tmp_path).returncode == 0
+    old = open_sweep(tmp_path / "o")
+    _user_sweep(tmp_path, 3.25)  # the helper's constant changes (and the file's size: Python's bytecode cache)
+    again = _sweep_in(tmp_path)
+    assert again.returncode == 2 and again.stderr.count("\n") == 1
+    assert "computed with other code of plant.function" in again.stderr and "--restart" in again.stderr
+    assert open_sweep(tmp_path / "o").equals(old)  # nothing served, nothing mixed
+    assert _sweep_in(tmp_path, "--restart").returncode == 0
+    new = open_sweep(tmp_path / "o")
+    (tmp_path / "fresh").mkdir()
+    _user_sweep(tmp_path / "fresh", 3.25)
+    assert _sweep_in(tmp_path / "fresh").returncode == 0
+    assert new.equals(open_sweep(tmp_path / "fresh" / "o")) and not new.equals(old)
+
+
+def test_a_partial_sweep_is_not_resumed_with_other_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # where the scenario imports its plant from
+    path = _user_sweep(tmp_path, 2.0)
+    run_sweep(path, tmp_path / "o")
+    for chunk in sorted((tmp_path / "o" / "chunks").glob("chunk-*.json"))[5:]:
+        chunk.unlink()  # as a killed run leaves it
+    (tmp_path / "o" / "sweep.nc").unlink()
+    _user_sweep(tmp_path, 3.25)  # another size too: Python's bytecode cache goes by size and mtime
+    monkeypatch.delitem(sys.modules, "user_plant")  # imported again, as by a new process
+    with pytest.raises(ValueError, match="computed with other code of plant.function"):
+        run_sweep(path, tmp_path / "o")
+    assert len(list((tmp_path / "o" / "chunks").glob("chunk-*.json"))) == 5
+
+
+def test_checkpoints_of_another_mfsmc_are_not_served(tmp_path: Path) -> None:
+    path = _files(tmp_path)
+    run_sweep(path, tmp_path / "o")
+    manifest = tmp_path / "o" / "chunks" / "sweep.json"
+    doc = json.loads(manifest.read_text())
+    doc["parts"]["mfsmc"] = "0" * 20  # as mfsmc's source was when another version wrote them
+    manifest.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="another version of mfsmc's code"):
+        run_sweep(path, tmp_path / "o")
+
+
+def test_a_sweep_keeps_away_from_a_users_files(tmp_path: Path) -> None:
+    path = _files(tmp_path)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "sweep.nc").write_text("my own dataset")
+    with pytest.raises(ValueError, match="would replace sweep.nc, which mfsmc did not write"):
+        run_sweep(path, out, force=True)
+    (out / "sweep.nc").unlink()
+    (out / "notes.md").write_text("mine")
+    with pytest.raises(ValueError, match="holds files mfsmc did not write"):
+        run_sweep(path, out)
+    run_sweep(path, out, force=True)
+    assert (out / "notes.md").read_text() == "mine" and (out / "sweep.nc").exists()
+
+
+def test_the_dataset_and_checkpoints_are_readable_by_others(tmp_path: Path) -> None:
+    import os
+    import stat
+
+    old = os.umask(0o022)
+    try:
+        run_sweep(_files(tmp_path), tmp_path / "o")
+    finally:
+        os.umask(old)
+    for path in [tmp_path / "o" / "sweep.nc", tmp_path / "o" / "boundary_map.png", *(tmp_path / "o" / "chunks").iterdir()]:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path

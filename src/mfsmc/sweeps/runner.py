@@ -12,20 +12,22 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
+import contextlib
 import os
 import tempfile
 import time
 import warnings
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mfsmc._jit import fingerprint
+from mfsmc._jit import fingerprint, package_fingerprint
+from mfsmc._output import OutputError, check_output_target, publish, write_atomic
+from mfsmc._processes import worker_pool
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.simulation.batch import fingerprint_of_drift, simulate_batch
 from mfsmc.sweeps.spec import Sweep, load_sweep
@@ -52,10 +54,21 @@ class SweepOutcome:
                 "dataset": str(self.dataset_path)}  # fmt: skip
 
 
-def sweep_key(sweep: Sweep) -> str:
-    """The fingerprint that ties checkpoints to one sweep."""
-    return fingerprint(json.dumps(sweep.base, sort_keys=True), sweep.method,
-                       tuple((k, v.tobytes()) for k, v in sweep.axes.items()))  # fmt: skip
+def sweep_key(sweep: Sweep) -> dict[str, str]:
+    """What determines a sweep's numbers, each part fingerprinted: checkpoints are served only when all agree.
+
+    The parts: the base scenario's values and the axes (``values``), mfsmc's own
+    source (``mfsmc``), and the code of each user function the scenario imports,
+    under its scenario key (``plant.function``, …), with what it calls.
+    """
+    parts = {
+        "values": fingerprint(json.dumps(sweep.base, sort_keys=True), sweep.method,
+                              tuple((k, v.tobytes()) for k, v in sweep.axes.items())),  # fmt: skip
+        "mfsmc": package_fingerprint(),
+    }
+    for key, fn in sweep.scenario(0).functions().items():
+        parts[key] = fingerprint(fn)
+    return parts
 
 
 def chunks(sweep: Sweep) -> list[range]:
@@ -65,13 +78,6 @@ def chunks(sweep: Sweep) -> list[range]:
 
 def _chunk_path(out: Path, index: int) -> Path:
     return out / "chunks" / f"chunk-{index:06d}.json"
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
 
 
 def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) -> tuple[int, int]:
@@ -108,7 +114,7 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
                 metrics[cell] = m
                 steps += max(m["samples"] - 1, 0)
     rows = [{"cell": cell, "metrics": metrics[cell]} for cell in cells]
-    _write_atomic(_chunk_path(Path(out), index), json.dumps({"chunk": index, "rows": rows}, allow_nan=False))
+    write_atomic(_chunk_path(Path(out), index), json.dumps({"chunk": index, "rows": rows}, allow_nan=False))
     return index, steps
 
 
@@ -122,16 +128,75 @@ def _batch_key(sc: Any) -> tuple[Any, ...] | None:
             sc.substeps, sc.settle, disturbance)  # fmt: skip
 
 
-def _prepare(sweep: Sweep, out: Path) -> None:
+MANIFEST = Path("chunks") / "sweep.json"
+OUTPUTS = ("sweep.nc", "boundary_map.png")
+
+
+def _owned(out: Path, rel: Path) -> bool:
+    """Whether ``rel`` inside a sweep directory is a file a sweep writes."""
+    parts = rel.parts
+    if len(parts) == 1:
+        return parts[0] in OUTPUTS or parts[0].startswith((".sweep.nc-", ".boundary_map.png-"))
+    return len(parts) == 2 and parts[0] == "chunks" and (
+        parts[1] == "sweep.json" or parts[1].startswith(("chunk-", ".chunk-", ".sweep.json-")))  # fmt: skip
+
+
+def _claim(out: Path, force: bool) -> None:
+    """Refuse an output directory that holds files no sweep wrote (with ``force``: unless they would be replaced)."""
+    check_output_target(out)
+    if not out.is_dir():
+        return
+    others = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                    if not p.is_dir() and not _owned(out, p.relative_to(out)))  # fmt: skip
+    if not (out / MANIFEST).exists():
+        taken = [name for name in OUTPUTS if (out / name).exists()]
+        if taken:
+            raise OutputError(f"--out {out}: would replace {', '.join(taken)}, which mfsmc did not write; "
+                              "move it away or give another directory")  # fmt: skip
+    if others and not force:
+        raise OutputError(f"--out {out}: holds files mfsmc did not write ({', '.join(others[:3])}); give a new or "
+                          "empty directory, or --force to write beside them (none of them is touched)")  # fmt: skip
+
+
+def prepare(sweep: Sweep, out: Path, force: bool = False, restart: bool = False) -> None:
+    """Claim ``out`` for the sweep and check its checkpoints (see :func:`run_sweep`); a ValueError when it cannot be."""
+    _claim(out, force)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
-    manifest = out / "chunks" / "sweep.json"
-    key = sweep_key(sweep)
+    manifest = out / MANIFEST
+    parts = sweep_key(sweep)
     if manifest.exists():
-        held = json.loads(manifest.read_text(encoding="utf-8")).get("key")
-        if held != key:
-            raise ValueError(f"{out} holds checkpoints of another sweep; give another --out or remove {out}")
-    else:
-        _write_atomic(manifest, json.dumps({"key": key, "source": sweep.source, "cells": sweep.cells}))
+        try:
+            held = json.loads(manifest.read_text(encoding="utf-8")).get("parts", {})
+        except (OSError, ValueError, AttributeError):
+            held = {}
+        if held != parts and not restart:
+            raise ValueError(f"{out} holds checkpoints computed with {_what_differs(held, parts)}; run again with "
+                             "--restart to discard them and recompute, or give another --out")  # fmt: skip
+        if held == parts:
+            return
+        _discard(out)
+    write_atomic(manifest, json.dumps({"parts": parts, "source": sweep.source, "cells": sweep.cells}))
+
+
+def _what_differs(held: dict[str, str], parts: dict[str, str]) -> str:
+    if not held:
+        return "an earlier mfsmc (no record of their code)"
+    said = []
+    if held.get("values") != parts["values"]:
+        said.append("other scenario values or axes")
+    if held.get("mfsmc") != parts["mfsmc"]:
+        said.append("another version of mfsmc's code")
+    for key in sorted((set(held) | set(parts)) - {"values", "mfsmc"}):
+        if held.get(key) != parts.get(key):
+            said.append(f"other code of {key}")
+    return ", ".join(said) or "another sweep"
+
+
+def _discard(out: Path) -> None:
+    """Remove a sweep's own checkpoints and outputs (files it wrote, by name)."""
+    for path in [*(out / "chunks").glob("chunk-*.json"), *(out / name for name in OUTPUTS)]:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
 
 
 def run_sweep(
@@ -140,6 +205,9 @@ def run_sweep(
     jobs: int = 1,
     pool: Executor | None = None,
     progress: Callable[[int], None] | None = None,
+    *,
+    force: bool = False,
+    restart: bool = False,
 ) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``.
 
@@ -155,11 +223,21 @@ def run_sweep(
         Where to run the chunks (a Dask ``distributed.Client`` is one).
     progress : callable, optional
         Called with the number of cells each finished chunk held.
+    force : bool
+        Write into ``out`` even when it holds files no sweep wrote (beside them, never over them).
+    restart : bool
+        Discard checkpoints that were computed with other values or other code
+        (without it, such checkpoints stop the run with a ValueError saying what differs).
+
+    Checkpoints are served only when the scenario's values, the axes, mfsmc's
+    source and the code of every user function the scenario imports are those
+    they were computed with (:func:`sweep_key`): a sweep never mixes numbers of
+    two versions of a plant.
     """
     sweep = path if isinstance(path, Sweep) else load_sweep(path)
     out = Path(out)
     dataset_path = out / "sweep.nc"
-    _prepare(sweep, out)
+    prepare(sweep, out, force, restart)
     all_chunks = chunks(sweep)
     todo = [i for i in range(len(all_chunks)) if not _chunk_path(out, i).exists()]
     if not todo and dataset_path.exists():
@@ -187,15 +265,14 @@ def _execute(sweep: Sweep, out: str, todo: list[int], jobs: int, pool: Executor 
         for index in todo:
             yield run_chunk(sweep, out, index)
         return
-    own = pool is None
-    executor = pool or ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
-    try:
+    with contextlib.nullcontext(pool) if pool is not None else worker_pool(jobs) as executor:
         futures = [executor.submit(run_chunk, sweep, out, index, 1) for index in todo]
-        for done in as_completed(futures):
-            yield done.result()
-    finally:
-        if own:
-            executor.shutdown(cancel_futures=True)
+        try:
+            for done in as_completed(futures):
+                yield done.result()
+        finally:
+            for f in futures:
+                f.cancel()
 
 
 def assemble(sweep: Sweep, out: Path) -> Any:
@@ -248,8 +325,13 @@ def _dim(key: str) -> str:
 def _write_dataset(ds: Any, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}-", suffix=".nc")
     os.close(fd)
-    ds.to_netcdf(tmp, engine="scipy")
-    os.replace(tmp, path)
+    try:
+        ds.to_netcdf(tmp, engine="scipy")
+        publish(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _open(path: Path) -> Any:
@@ -271,6 +353,9 @@ def run_sweep_on_dask(
     address: str | None = None,
     local_workers: int | None = None,
     progress: Callable[[int], None] | None = None,
+    *,
+    force: bool = False,
+    restart: bool = False,
 ) -> SweepOutcome:
     """:func:`run_sweep` with the chunks as Dask tasks: on a running scheduler at ``address``,
     or on a ``distributed.LocalCluster`` of ``local_workers`` processes on loopback.
@@ -284,9 +369,10 @@ def run_sweep_on_dask(
         raise ValueError('Dask is not installed: pip install "mfsmc[dask]"') from None
     if (address is None) == (local_workers is None):
         raise ValueError("give either a scheduler address or a number of local workers")
+    _claim(Path(out), force)  # before a cluster is started
     if local_workers is not None:
         with LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
-            return run_sweep(path, out, pool=client.get_executor(), progress=progress)
+            return run_sweep(path, out, pool=client.get_executor(), progress=progress, force=force, restart=restart)
     with Client(address) as client:
-        return run_sweep(path, out, pool=client.get_executor(), progress=progress)
+        return run_sweep(path, out, pool=client.get_executor(), progress=progress, force=force, restart=restart)

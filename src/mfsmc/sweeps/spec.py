@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import os
 import tomllib
 from collections.abc import Mapping
@@ -26,9 +27,13 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError
 
-from mfsmc.scenarios.loader import THESIS_CASES, Scenario, ScenarioError, _describe, parse_scenario
+from mfsmc._resources import check_fits
+from mfsmc.scenarios.loader import THESIS_CASES, Scenario, ScenarioError, explain, parse_scenario, read_toml
+
+
+CELL_BYTES = 4096  # one cell while the dataset is assembled: about 2 kB of parsed metrics and values, doubled
 
 
 class SweepError(ScenarioError):
@@ -36,7 +41,7 @@ class SweepError(ScenarioError):
 
 
 class _Table(BaseModel):
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Range(_Table):
@@ -62,11 +67,23 @@ class RunTable(_Table):
     chunk: Annotated[int, Field(ge=1, le=100_000)] = 16
 
 
+def _axis_kind(value: Any) -> str:
+    return "range" if isinstance(value, dict | Range) else "list"
+
+
+# An axis is a list of values or a {start, stop, num} table: told apart by its type, so that
+# an error in a range is reported as such (not as "not a valid list").
+Axis = Annotated[
+    Annotated[Range, Tag("range")] | Annotated[Annotated[list[float], Field(min_length=1)], Tag("list")],
+    Discriminator(_axis_kind),
+]
+
+
 class SweepFile(_Table):
     """A whole sweep file."""
 
     scenario: str
-    axes: dict[str, Annotated[list[float], Field(min_length=1)] | Range]
+    axes: dict[str, Axis]
     sampling: Sampling = Field(default_factory=Sampling)
     run: RunTable = Field(default_factory=RunTable)
 
@@ -95,7 +112,7 @@ class Sweep:
 
     @property
     def cells(self) -> int:
-        return int(np.prod(self.shape))
+        return math.prod(self.shape)  # Python integers: no overflow however many cells
 
     def values(self, index: int) -> dict[str, float]:
         """The axis values of cell ``index`` (C order over the grid)."""
@@ -132,12 +149,9 @@ def _base(spec: SweepFile, path: Path) -> tuple[dict[str, Any], str]:
         data = tomllib.loads(text)
         data.pop("published", None)
         return data, spec.scenario
-    try:
-        return tomllib.loads(target.read_text(encoding="utf-8")), target.stem
-    except OSError:
-        raise SweepError(str(path), "scenario", f"no scenario file {str(target)!r} and no thesis case of that id") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SweepError(str(target), "", f"TOML syntax error: {err}") from None
+    if not target.exists():
+        raise SweepError(str(path), "scenario", f"no scenario file {str(target)!r} and no thesis case of that id")
+    return read_toml(target, SweepError), target.stem
 
 
 def _axis_values(name: str, axis: list[float] | Range, sampling: Sampling, source: str) -> np.ndarray:
@@ -184,18 +198,11 @@ def load_sweep(path: str | os.PathLike[str]) -> Sweep:
     """
     path = Path(path)
     source = str(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise SweepError(source, "", f"cannot read the file ({err.strerror or err})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SweepError(source, "", f"TOML syntax error: {err}") from None
+    data = read_toml(path, SweepError)
     try:
         spec = SweepFile.model_validate(data)
     except ValidationError as err:
-        first = err.errors()[0]
-        where = ".".join(str(p) for p in first["loc"] if p not in {"list[float]", "Range", "list[constrained-float]"})
-        raise SweepError(source, where, _describe(first)) from None
+        raise SweepError(source, *explain(err, data)) from None
     if not spec.axes:
         raise SweepError(source, "axes", "give at least one axis")
     base, base_name = _base(spec, path)
@@ -204,6 +211,8 @@ def load_sweep(path: str | os.PathLike[str]) -> Sweep:
     else:
         axes = _sampled(spec.axes, spec.sampling, source)
     sweep = Sweep(source, base, base_name, axes, spec.sampling.method, spec.run.chunk)
+    check_fits(f"{source}: a sweep of {sweep.cells:,} cells", sweep.cells * CELL_BYTES,
+               "use fewer points on the axes (or fewer samples), or split the sweep into several")  # fmt: skip
     # Check each axis on the base scenario at its extremes: a wrong key or value fails now, not mid-run.
     for name, values in axes.items():
         for value in dict.fromkeys((float(values.min()), float(values.max()))):
