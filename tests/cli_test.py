@@ -7,6 +7,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -115,12 +116,16 @@ def test_reproduce_subset_without_figures(tmp_path: Path) -> None:
 
 def test_reproduce_replaces_an_old_report_only_on_success(tmp_path: Path) -> None:
     out = tmp_path / "r"
-    out.mkdir()
-    (out / "old.txt").write_text("previous report")
+    args = ("reproduce", "--out", str(out), "--t-final", "1", "--jobs", "1")
+    assert main_exit(*args, "--cases", "mf-lin1-sign") == 0
+    old = (out / "summary.json").read_text()
+    assert (out / "figures" / "mf-lin1-sign").is_dir()
     assert main_exit("reproduce", "--out", str(out), "--cases", "nope") == 2
-    assert (out / "old.txt").exists()  # untouched by a failed run
-    assert main_exit("reproduce", "--out", str(out), "--cases", "mf-lin1-bl", "--t-final", "1", "--no-figures", "--jobs", "1") == 0
-    assert not (out / "old.txt").exists() and (out / "summary.json").exists()
+    assert (out / "summary.json").read_text() == old  # untouched by a failed run
+    assert main_exit(*args, "--cases", "mf-lin1-bl", "--no-figures") == 0
+    assert json.loads((out / "summary.json").read_text())["cases"].keys() == {"mf-lin1-bl"}
+    assert not (out / "figures").exists()  # the old report's figures were mfsmc's: replaced, none stale
+    assert sorted(p.name for p in out.iterdir()) == [".mfsmc-manifest.json", "report.html", "report.md", "summary.json"]
     assert [p.name for p in tmp_path.iterdir()] == ["r"]  # no temporary directory left behind
 
 
@@ -139,8 +144,31 @@ def test_run_writes_the_trajectory_and_figures(tmp_path: Path) -> None:
     path.write_text(SCENARIO)
     code, out, _ = invoke("run", str(path), "--out", str(tmp_path / "o"), "--plot")
     assert code == 0 and "max_abs_error" in out
-    assert {p.name for p in (tmp_path / "o").iterdir()} == {"run.csv", "run.npz", "metrics.json", "figures"}
+    assert {p.name for p in (tmp_path / "o").iterdir()} == {"run.npz", "metrics.json", "figures", ".mfsmc-manifest.json"}
     assert len(list((tmp_path / "o" / "figures").glob("*.png"))) == 10
+
+
+@pytest.mark.parametrize("formats", [("csv",), ("parquet",), ("npz", "csv", "parquet"), ("none",)])
+def test_run_writes_the_formats_asked_for(tmp_path: Path, formats: tuple[str, ...]) -> None:
+    path = tmp_path / "case.toml"
+    path.write_text(SCENARIO)
+    code, _, _ = invoke("run", str(path), "--out", str(tmp_path / "o"), *(a for f in formats for a in ("--format", f)))
+    assert code == 0
+    expected = {f"run.{f}" for f in formats if f != "none"} | {"metrics.json", ".mfsmc-manifest.json"}
+    assert {p.name for p in (tmp_path / "o").iterdir()} == expected
+    if "parquet" in formats:
+        import pandas as pd
+
+        frame = pd.read_parquet(tmp_path / "o" / "run.parquet")
+        assert len(frame) == 20_001 and {"x0", "xd0", "u", "s"} <= set(frame.columns)
+
+
+def test_plot_without_out_writes_into_a_directory_it_names(tmp_path: Path) -> None:
+    (tmp_path / "case.toml").write_text(SCENARIO)
+    proc = run_mfsmc("run", "case.toml", "--plot", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote mfsmc-run-case/" in proc.stdout
+    assert len(list((tmp_path / "mfsmc-run-case" / "figures").glob("*.png"))) == 10
 
 
 def test_run_a_user_plant_module(tmp_path: Path) -> None:
@@ -169,6 +197,11 @@ BAD = [
         "params = {m = 2.0, c = 0.8, k = 2.0}\n", ""), "plant.function: cannot import module 'no_such_module'"),
     ("unknown plant", SCENARIO.replace("mck-linear", "mck"), "plant.builtin: must be one of"),
     ("x0 length", SCENARIO.replace("settle = 0.5", "settle = 0.5\nx0 = [0.0]"), "simulation.x0: must hold 2 values"),
+    ("infinite horizon", SCENARIO.replace("t_final = 2.0", "t_final = inf"), "simulation.t_final: must be a finite number, got inf"),
+    ("NaN x0", SCENARIO.replace("settle = 0.5", "settle = 0.5\nx0 = [0.0, nan]"), "simulation.x0[1]: must be a finite number"),
+    ("union member", SCENARIO + "[sensor]\nnoise_std = -1.0\n", "sensor.noise_std: input should be greater than or equal to 0"),
+    ("sys.exit on import", SCENARIO.replace('builtin = "mck-linear"', 'function = "exits:f"\norder = 2').replace(
+        "params = {m = 2.0, c = 0.8, k = 2.0}\n", ""), "plant.function: cannot import module 'exits' (it called sys.exit(3))"),
 ]
 
 
@@ -176,6 +209,7 @@ BAD = [
 def test_bad_scenarios_get_one_line_and_exit_2(name: str, text: str, message: str, tmp_path: Path) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(text)
+    (tmp_path / "exits.py").write_text("import sys\nsys.exit(3)\n")
     out = tmp_path / "out"
     proc = run_mfsmc("run", str(path), "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 2
@@ -187,7 +221,7 @@ def test_bad_scenarios_get_one_line_and_exit_2(name: str, text: str, message: st
         assert re.search(message[3:], lines[0]), lines[0]
     else:
         assert message in lines[0], lines[0]
-    assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["bad.toml"]  # nothing half-written
+    assert not out.exists() and {p.name for p in tmp_path.iterdir()} <= {"bad.toml", "exits.py", "__pycache__"}
 
 
 def test_list_names_cases_and_plants() -> None:
@@ -209,3 +243,64 @@ def test_bench_json_runs(tmp_path: Path) -> None:
     assert code == 0
     report = json.loads(out)
     assert report["steps"] == 300_000 and report["compiled_ns_per_step"] > 0 and report["c_fresh_ns_per_step"] is None
+
+
+def test_files_that_are_not_scenarios_say_so_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "binary.toml").write_bytes(bytes(range(256)))
+    (tmp_path / "huge.toml").write_text(SCENARIO + "[extra]\nvalues = [" + "1.0, " * 500_000 + "]\n")
+    for name, message in (("binary.toml", "is not a text file"), ("huge.toml", "a scenario or sweep file is a few kB"),
+                          ("missing.toml", "no such scenario file")):  # fmt: skip
+        start = time.perf_counter()
+        proc = run_mfsmc("run", name, cwd=tmp_path)
+        assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+        assert proc.stderr.startswith(f"mfsmc: error: {name}: ") and message in proc.stderr
+        assert time.perf_counter() - start < 20.0
+
+
+def test_run_takes_a_thesis_case_id(tmp_path: Path) -> None:
+    proc = run_mfsmc("run", "mf-lin2-sign", "--t-final", "0.5", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["scenario"] == "mf-lin2-sign"
+
+
+def test_a_horizon_short_of_t_final_is_said(tmp_path: Path) -> None:
+    path = tmp_path / "odd.toml"
+    path.write_text(SCENARIO.replace("t_final = 2.0", "t_final = 2.0").replace("ts = 1e-4", "ts = 0.7").replace(
+        "settle = 0.5", "settle = 0.0"))  # fmt: skip
+    proc = run_mfsmc("run", str(path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "the run ends at t = 1.4 s, the last sample at or before t_final = 2 s" in proc.stderr
+
+
+def test_out_that_cannot_be_a_directory_is_refused_before_the_run(tmp_path: Path) -> None:
+    (tmp_path / "case.toml").write_text(SCENARIO)
+    (tmp_path / "afile").write_text("x")
+    for out in ("afile", "afile/sub"):
+        proc = run_mfsmc("run", "case.toml", "--out", out, cwd=tmp_path)
+        assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.count("\n") == 1, proc.stderr
+        assert "cannot be a directory" in proc.stderr or "is a file, not a directory" in proc.stderr
+    assert (tmp_path / "afile").read_text() == "x"
+
+
+def test_bench_with_a_compiler_that_is_not_there_says_so(tmp_path: Path) -> None:
+    proc = run_mfsmc("bench", "--cc", "/nonexistent/cc", "--repeats", "1", cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stderr == "mfsmc: error: --cc '/nonexistent/cc': no such C compiler " \
+        "(give a name on PATH or the path of an executable)\n"
+
+
+def test_a_memory_error_is_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mfsmc.scenarios import loader
+
+    def exhausted(*args: object, **kwargs: object) -> None:
+        raise MemoryError
+
+    monkeypatch.setattr(loader.Scenario, "run", exhausted)
+    (tmp_path / "case.toml").write_text(SCENARIO)
+    code, out, err = invoke("run", str(tmp_path / "case.toml"))
+    assert code == 2 and out == "" and err.startswith("mfsmc: error: out of memory") and err.count("\n") == 1
+
+
+def test_reproducing_one_case_says_which_claims_are_not_decided(tmp_path: Path) -> None:
+    proc = run_mfsmc("reproduce", "--cases", "mf-lin1-sign", "--t-final", "1", "--no-figures", "--out", "r", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert re.search(r"claims: \d hold(, \d does? not)?, \d not decided", proc.stdout), proc.stdout

@@ -114,6 +114,10 @@ def test_boundary_layer_step_needs_dt() -> None:
         ((2, lambda t: t), TypeError, r"drift must take \(t, x\) or \(t, x, p\), got a function of 1 arguments"),
         ((2, f1, 0.0), ValueError, r"gain must be > 0, got 0.0"),
         ((0, f1), ValueError, r"order must be an integer >= 1"),
+        ((2, lambda t, x, u: -x[0] + u), TypeError, r"drift takes a third argument 'u', but the drift is the dynamics "
+                                                     r"without the input: write drift\(t, x\) and give b as gain"),
+        ((2, lambda t, x, q: -q[0] * x[0]), TypeError, r"drift takes a third argument 'q', the plant's parameters p, "
+                                                        r"but no params were given"),
     ],
 )
 def test_plant_rejects(args: tuple, error: type, match: str) -> None:
@@ -155,3 +159,15 @@ def test_reference_rejects() -> None:
         mfsmc.SmoothStep(t0=1.0, t1=1.0)
     with pytest.raises(ValueError, match=r"must return at least order \+ 1 = 3 derivatives"):
         mfsmc.FunctionReference(lambda t: (t, 1.0 + 0 * t)).table(1e-3, 10, 2)
+
+
+def test_an_order_whose_surface_overflows_is_refused_at_construction() -> None:
+    with pytest.raises(ValueError, match=r"order = 300 with lam = 20.0: the sliding surface's coefficients .* exceed"):
+        ModelFreeSMC(order=300, lam=20.0, eta=0.1)
+    assert ModelFreeSMC(order=30, lam=20.0, eta=0.1).step([0.0] * 31, [0.0] * 31) == 0.0
+
+
+def test_the_default_settle_fits_any_horizon() -> None:
+    r = simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), mfsmc.Sine(), t_final=1.0, ts=1e-3)
+    assert r.settle == 0.5 and r.info["settle"] == 0.5 and r.metrics["max_abs_error"][0] is not None
+    assert simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), mfsmc.Sine(), 3.0, 1e-3).settle == 1.0

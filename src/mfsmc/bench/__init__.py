@@ -90,8 +90,19 @@ def _best(fn: object, repeats: int) -> float:
 
 
 def c_compiler(compiler: str | None = None) -> str | None:
-    """The C compiler for the yardsticks: the one given, else gcc, else cc; None when there is none."""
-    return compiler or shutil.which("gcc") or shutil.which("cc")
+    """The C compiler for the yardsticks: the one given, else gcc, else cc; None when there is none.
+
+    Raises
+    ------
+    ValueError
+        When ``compiler`` is given and is neither a program on PATH nor an executable file.
+    """
+    if compiler is None:
+        return shutil.which("gcc") or shutil.which("cc")
+    found = shutil.which(compiler)
+    if found is None:
+        raise ValueError(f"--cc {compiler!r}: no such C compiler (give a name on PATH or the path of an executable)")
+    return found
 
 
 @contextmanager
@@ -99,7 +110,10 @@ def built_c(source: str, cc: str, flags: Sequence[str]) -> Iterator[Callable[...
     """Build the shipped C file ``source`` with ``cc`` and ``flags``; yields run(*args) → its stdout's words."""
     with tempfile.TemporaryDirectory() as tmp, resources.as_file(resources.files("mfsmc.bench").joinpath(source)) as src:
         exe = Path(tmp) / Path(source).stem
-        subprocess.run([cc, *flags, "-o", str(exe), str(src), "-lm"], check=True, capture_output=True)
+        built = subprocess.run([cc, *flags, "-o", str(exe), str(src), "-lm"], capture_output=True, text=True)
+        if built.returncode != 0:
+            first = next((line for line in built.stderr.splitlines() if line.strip()), f"exit code {built.returncode}")
+            raise ValueError(f"the C compiler {cc} could not build {source}: {first.strip()}")
 
         def run(*args: object) -> list[str]:
             return subprocess.run([str(exe), *map(str, args)], check=True, capture_output=True, text=True).stdout.split()

@@ -31,7 +31,7 @@ REPEATS = 3  # runs per figure, the best kept (this machine's timings vary by ~1
 C_FLAGS = ("-O3", "-march=native", "-fopenmp-simd", "-pthread")
 
 
-def run(cells: int = 1024, c: bool = True) -> dict[str, Any]:
+def run(cells: int = 1024, c: bool = True, compiler: str | None = None) -> dict[str, Any]:
     """Time the batched loop on ``cells`` cells (and the C yardstick when ``c``); the JSON figures."""
     laws = [ModelFreeSMC(2, float(lam), 0.1) for lam in np.geomspace(2.0, 200.0, cells)]
     plants = [mck_linear()] * cells
@@ -51,7 +51,7 @@ def run(cells: int = 1024, c: bool = True) -> dict[str, Any]:
         "trajectory_steps_per_s": cells * STEPS / best, "peak_rss_mb": peak,
         "check": [middle["max_abs_error"][0], middle["u_total_variation"]],
     }  # fmt: skip
-    c_figures = run_c(cells, threads) if c else None
+    c_figures = run_c(cells, threads, compiler=compiler) if c else None
     if c_figures is not None:
         wall, check, compiler = c_figures
         out |= {"c_wall_s": wall, "c_trajectory_steps_per_s": cells * STEPS / wall, "c_compiler": compiler,
@@ -59,12 +59,13 @@ def run(cells: int = 1024, c: bool = True) -> dict[str, Any]:
     return out
 
 
-def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = REPEATS) -> tuple[float, list[float], str] | None:
+def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = REPEATS,
+          compiler: str | None = None) -> tuple[float, list[float], str] | None:  # fmt: skip
     """Build the C yardstick and run it on the same cells; None when no C compiler is found.
 
     Returns the best wall time, the check values of the middle cell and the compiler used.
     """
-    cc = c_compiler()
+    cc = c_compiler(compiler)
     if cc is None:
         return None
     with built_c("mf_lin2_sign_sweep.c", cc, C_FLAGS) as run_exe:
@@ -72,6 +73,8 @@ def run_c(cells: int, threads: int, steps: int = STEPS, repeats: int = REPEATS) 
     return float(wall), [float(v) for v in check], f"{Path(cc).name} {' '.join(C_FLAGS)}"
 
 
-if __name__ == "__main__":
-    args = [a for a in sys.argv[1:] if a != "--no-c"]
-    print(json.dumps(run(int(args[0]) if args else 1024, c="--no-c" not in sys.argv[1:])))
+if __name__ == "__main__":  # python -m mfsmc.bench.sweep CELLS [--no-c] [--cc COMPILER]
+    argv = sys.argv[1:]
+    cc = argv[argv.index("--cc") + 1] if "--cc" in argv else None
+    words = [a for i, a in enumerate(argv) if a != "--no-c" and a != "--cc" and (i == 0 or argv[i - 1] != "--cc")]
+    print(json.dumps(run(int(words[0]) if words else 1024, c="--no-c" not in argv, compiler=cc)))

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import signal
 import sys
+import threading
+import warnings
 from collections.abc import Callable, Sequence
 from functools import wraps
 from pathlib import Path
@@ -26,7 +30,7 @@ class UserError(click.ClickException):
 
 
 def user_errors(fn: F) -> F:
-    """Turn the library's ValueError and TypeError for bad input into a one-line error."""
+    """Turn the library's ValueError and TypeError for bad input, and MemoryError and OSError, into one line."""
 
     @wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -34,8 +38,19 @@ def user_errors(fn: F) -> F:
             return fn(*args, **kwargs)
         except (ValueError, TypeError) as err:
             raise UserError(str(err)) from None
+        except MemoryError:
+            raise UserError("out of memory: the run needs more memory than this machine could give it; shorten "
+                            "it, record less (--record-every), or lower MFSMC_MEMORY_LIMIT to be stopped before "
+                            "it starts") from None  # fmt: skip
+        except OSError as err:
+            where = f": {err.filename}" if err.filename else ""
+            raise UserError(f"{err.strerror or err}{where}") from None
 
     return wrapper  # type: ignore[return-value]
+
+
+FORCE = click.option("--force", is_flag=True,
+                     help="Write into OUT even when it holds files mfsmc did not write (beside them; none is touched).")  # fmt: skip
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -53,13 +68,27 @@ def cli() -> None:
     """
 
 
+def claims_line(claims: dict[str, dict[str, Any]]) -> str:
+    """``5 of 5 claims hold``, or ``2 hold, 1 does not, 2 not decided`` when not all are decided."""
+    verdicts = [c["holds"] for c in claims.values()]
+    held, failed, open_ = verdicts.count(True), verdicts.count(False), verdicts.count(None)
+    if open_ == 0 and failed == 0:
+        return f"{held} of {len(verdicts)} claims hold"
+    parts = [f"{held} hold"]
+    if failed:
+        parts.append(f"{failed} {'does' if failed == 1 else 'do'} not")
+    if open_:
+        parts.append(f"{open_} not decided (their cases were not all run)")
+    return "claims: " + ", ".join(parts)
+
+
 def _split_cases(values: Sequence[str]) -> list[str]:
     return [c for v in values for c in v.split(",") if c]
 
 
 @cli.command()
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("mfsmc-report"),
-              show_default=True, help="Report directory (replaced as a whole when the run succeeds).")  # fmt: skip
+@click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-report"), show_default=True,
+              help="Report directory: mfsmc's files of an earlier report there are replaced when the run succeeds.")  # fmt: skip
 @click.option("--cases", multiple=True, metavar="ID[,ID…]",
               help="Cases to run (repeat the option or separate with commas); default all ten. See `mfsmc list`.")  # fmt: skip
 @click.argument("case_ids", nargs=-1, metavar="[ID]...")
@@ -67,42 +96,53 @@ def _split_cases(values: Sequence[str]) -> list[str]:
 @click.option("--no-figures", is_flag=True, help="Skip the figures (summary.json and the reports only).")
 @click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
               help="Worker processes for the cases (default: one per core, at most 2).")  # fmt: skip
+@FORCE
 @user_errors
 def reproduce(out: Path, cases: Sequence[str], case_ids: Sequence[str], t_final: float | None, no_figures: bool,
-              jobs: int | None) -> None:  # fmt: skip
+              jobs: int | None, force: bool) -> None:  # fmt: skip
     """Reproduce the thesis's simulation study and write a report.
 
-    Runs the ten cases of SPEC §3 at the thesis's settings (Ts = 1e-4 s, 30 s, λ = 20,
+    Runs the thesis's ten cases at its settings (Ts = 1e-4 s, 30 s, λ = 20,
     η = K = 0.1, x_d = sin(πt/2)) and writes OUT/summary.json (metrics, published values,
     ratios, the five claims decided from the numbers), OUT/report.html (one self-contained
     page with the figures), OUT/report.md and OUT/figures/<case>/*.png.
 
     Case ids may follow the options too: `mfsmc reproduce --cases mf-lin1-sign mf-lin2-sign`.
     """
-    from mfsmc.reporting.parallel import reproduce_parallel
-    from mfsmc.reporting.report import check_request
+    from mfsmc._output import preflight
+    from mfsmc.reporting.report import check_request, reproduce as reproduce_report
 
     ids = check_request(_split_cases(cases) + list(case_ids) or None, t_final)
+    preflight(out, force)
     with click.progressbar(length=len(ids), label="cases", file=sys.stderr, show_eta=True,
                            item_show_func=lambda c: c or "") as bar:  # fmt: skip
-        summary = reproduce_parallel(out, ids, t_final, not no_figures, jobs, progress=lambda c: bar.update(1, c))
-    held = sum(1 for c in summary["claims"].values() if c["holds"])
+        summary = reproduce_report(out, ids, t_final, not no_figures, progress=lambda c: bar.update(1, c), jobs=jobs,
+                                   force=force)  # fmt: skip
     click.echo(f"wrote {out}/report.html, report.md, summary.json: {len(summary['cases'])} cases, "
-               f"{held} of {len(summary['claims'])} claims hold")  # fmt: skip
+               f"{claims_line(summary['claims'])}")  # fmt: skip
     for line in summary["outside_an_order_of_magnitude"]:
         click.echo(f"  outside an order of magnitude: {line}")
 
 
+FORMATS = ("npz", "csv", "parquet", "none")
+
+
 @cli.command()
-@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Write the trajectory (run.csv, run.npz) and metrics.json here.")  # fmt: skip
-@click.option("--plot", is_flag=True, help="With --out, also draw the figure set into OUT/figures/.")
+@click.argument("scenario", metavar="FILE.toml|CASE")
+@click.option("--out", type=click.Path(path_type=Path), default=None,
+              help="Write metrics.json and the trajectory (see --format) here.")  # fmt: skip
+@click.option("--format", "formats", type=click.Choice(FORMATS), multiple=True, metavar="|".join(FORMATS),
+              help="Trajectory files to write with --out (repeatable; default npz; none: metrics only).")  # fmt: skip
+@click.option("--plot", is_flag=True, help="Also draw the figure set into OUT/figures/ (default OUT: ./mfsmc-run-ID).")
 @click.option("--json", "as_json", is_flag=True, help='Print exactly one JSON object {"scenario": …, "metrics": {…}}.')
 @click.option("--t-final", type=float, default=None, metavar="S", help="Override the scenario's horizon.")
+@click.option("--record-every", type=click.IntRange(0), default=1, show_default=True, metavar="K",
+              help="Record every K-th sample (0: none); the metrics are taken from every sample either way.")  # fmt: skip
+@FORCE
 @user_errors
-def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: float | None) -> None:
-    """Run one scenario file and print its metrics.
+def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_json: bool, t_final: float | None,
+        record_every: int, force: bool) -> None:  # fmt: skip
+    """Run one scenario file, or a thesis case by id, and print its metrics.
 
     \b
     The file is TOML (see the README for every key):
@@ -124,17 +164,26 @@ def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: fl
     A function "module:name" is imported from the current directory or PYTHONPATH.
     With [variation] the metrics' spread over the runs is printed too.
     """
-    from mfsmc.scenarios import load_scenario
+    from mfsmc._output import preflight
+    from mfsmc.scenarios import load_scenario_or_case
 
-    if plot and out is None:
-        raise UserError("--plot needs --out DIR (where to write the figures)")
-    case = load_scenario(scenario)
-    result = case.run(t_final)
+    if "none" in formats and len(formats) > 1:
+        raise UserError("--format none means no trajectory file: give it alone")
+    if formats and out is None:
+        raise UserError("--format needs --out DIR (where to write the files)")
+    if "parquet" in formats and not all(importlib.util.find_spec(m) for m in ("pandas", "pyarrow")):
+        raise UserError('--format parquet needs pandas and pyarrow: pip install "mfsmc[parquet]"')
+    case = load_scenario_or_case(scenario)
+    if out is None and plot:
+        out = Path(f"mfsmc-run-{case.id}")
+    if out is not None:
+        preflight(out, force)  # before the run: a bad --out costs nothing
+    result = case.run(t_final, record_every=record_every)
     metrics = result.metrics
     variation = case.run_variation(t_final)
     spread = None if variation is None else variation.spread()
     if out is not None:
-        _write_run(case.id, result, out, plot, spread)
+        _write_run(case.id, result, out, plot, spread, [f for f in formats or ("npz",) if f != "none"], force)
     if as_json:
         doc: dict[str, Any] = {"scenario": case.id, "metrics": metrics}
         if spread is not None:
@@ -143,6 +192,7 @@ def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: fl
         return
     click.echo(f"{case.id}: {case.title}")
     click.echo(_metrics_table(metrics))
+    _note_horizon(result, t_final if t_final is not None else case.t_final)
     if spread is not None:
         click.echo(f"variation: {spread['runs']} runs, {spread['diverged']} diverged")
         click.echo(_spread_table(spread))
@@ -150,13 +200,23 @@ def run(scenario: Path, out: Path | None, plot: bool, as_json: bool, t_final: fl
         click.echo(f"wrote {out}/")
 
 
-def _write_run(case_id: str, result: Any, out: Path, plot: bool, spread: dict[str, Any] | None) -> None:
-    from mfsmc._atomic import atomic_directory
+def _note_horizon(result: Any, t_final: float) -> None:
+    """Say so when the last sample falls short of the horizon asked for (t_final not a multiple of ts)."""
+    t_end = result.info["t_end"]
+    if t_final - t_end > 1e-9 * max(1.0, t_final):
+        click.echo(f"note: the run ends at t = {t_end:g} s, the last sample at or before t_final = {t_final:g} s "
+                   f"(ts = {result.ts:g} s)", err=True)  # fmt: skip
+
+
+def _write_run(case_id: str, result: Any, out: Path, plot: bool, spread: dict[str, Any] | None,
+               formats: Sequence[str], force: bool) -> None:  # fmt: skip
+    from mfsmc._output import output_directory
     from mfsmc.reporting.figures import write_figures
 
-    with atomic_directory(out) as tmp:
-        result.to_csv(tmp / "run.csv")
-        result.to_npz(tmp / "run.npz")
+    writers = {"npz": result.to_npz, "csv": result.to_csv, "parquet": result.to_parquet}
+    with output_directory(out, force) as tmp:
+        for fmt in formats:
+            writers[fmt](tmp / f"run.{fmt}")
         (tmp / "metrics.json").write_text(json.dumps(result.metrics, indent=2, allow_nan=False) + "\n")
         if spread is not None:
             (tmp / "variation.json").write_text(json.dumps(spread, indent=2, allow_nan=False) + "\n")
@@ -190,12 +250,13 @@ def _spread_table(spread: dict[str, Any]) -> str:
 
 @cli.command()
 @click.argument("name", type=click.Choice(["gain", "noise", "sampling", "delay", "saturation"]))
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--out", type=click.Path(path_type=Path), default=None,
               help="Directory for study.json and the figures (default ./mfsmc-studies/NAME).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {study, finding, data} on stdout.")
 @click.option("--quick", is_flag=True, help="Fewer points over shorter runs: a smoke check, not the study.")
+@FORCE
 @user_errors
-def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
+def study(name: str, out: Path | None, as_json: bool, quick: bool, force: bool) -> None:
     """Run one study of where the law breaks, on the thesis's mf-lin2 case.
 
     \b
@@ -207,11 +268,13 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
 
     Writes OUT/study.json and OUT/*.png and prints the study's finding in one line.
     """
+    from mfsmc._output import preflight
     from mfsmc.studies import run_study, write_study
 
-    result = run_study(name, quick=quick)
     target = out if out is not None else Path("mfsmc-studies") / name
-    write_study(result, target)
+    preflight(target, force)
+    result = run_study(name, quick=quick)
+    write_study(result, target, force)
     if as_json:
         click.echo(json.dumps(result.as_dict(), allow_nan=False))
     else:
@@ -221,7 +284,7 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
 
 @cli.command()
 @click.argument("sweep_file", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+@click.option("--out", type=click.Path(path_type=Path), default=None,
               help="Output directory: checkpoints, sweep.nc, boundary_map.png (default ./mfsmc-sweep-NAME).")  # fmt: skip
 @click.option("--jobs", type=click.IntRange(1, 256), default=1, show_default=True, help="Worker processes.")
 @click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
@@ -230,9 +293,12 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool) -> None:
               help="Run the chunks on the Dask scheduler at ADDRESS (e.g. tcp://scheduler-host:8786).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True,
               help="Print one JSON object {cells, diverged, wall_s, throughput, …} on stdout.")  # fmt: skip
+@click.option("--restart", is_flag=True,
+              help="Discard checkpoints computed with other values or code (else such checkpoints stop the run).")  # fmt: skip
+@FORCE
 @user_errors
 def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None, dask_address: str | None,
-          as_json: bool) -> None:  # fmt: skip
+          as_json: bool, restart: bool, force: bool) -> None:  # fmt: skip
     """Run a parameter sweep and map where the loop breaks.
 
     SWEEP_FILE is a sweep file, or a shipped sweep: gain-ts (b/b̄ against Ts) or lam-k
@@ -250,11 +316,14 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
 
     Each chunk of cells is checkpointed in OUT/chunks/ as it finishes: run the same command
     again after an interruption and it continues where it stopped; once complete it does
-    nothing and says so. OUT/sweep.nc holds one variable per metric, one dimension per axis.
+    nothing and says so. Checkpoints are kept only while the scenario, the axes, the code of
+    the functions it imports and mfsmc itself are unchanged: after an edit the run stops and
+    says what changed (--restart recomputes). OUT/sweep.nc holds one variable per metric, one dimension per axis.
     With --dask-local N or --dask ADDRESS the chunks are Dask tasks (the dask extra), with
     the same checkpoints.
     """
     from mfsmc.sweeps import load_sweep, run_sweep, run_sweep_on_dask, shipped_sweep
+    from mfsmc.sweeps.runner import prepare
 
     if not sweep_file.exists() and shipped_sweep(str(sweep_file)) is not None:
         sweep_file = shipped_sweep(str(sweep_file))  # type: ignore[assignment]
@@ -262,11 +331,13 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
         raise UserError("give --dask-local or --dask, not both")
     spec = load_sweep(sweep_file)
     target = out if out is not None else Path(f"mfsmc-sweep-{sweep_file.stem}")
+    prepare(spec, target, force, restart)  # a directory it may not use, or stale checkpoints: said before any work
     with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar:
         if dask_local is not None or dask_address is not None:
-            outcome = run_sweep_on_dask(spec, target, dask_address, dask_local, progress=bar.update)
+            outcome = run_sweep_on_dask(spec, target, dask_address, dask_local, progress=bar.update, force=force,
+                                        restart=restart)  # fmt: skip
         else:
-            outcome = run_sweep(spec, target, jobs=jobs, progress=bar.update)
+            outcome = run_sweep(spec, target, jobs=jobs, progress=bar.update, force=force, restart=restart)
     if as_json:
         click.echo(json.dumps(outcome.as_dict(), allow_nan=False))
     elif outcome.already_done:
@@ -303,6 +374,7 @@ def list_() -> None:
 @click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
               help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case), "
                    "and the same work in C.")  # fmt: skip
+@user_errors
 def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, sweep_cells: int | None) -> None:
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
@@ -312,14 +384,20 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     returning its results must) and into reused ones. The first call, which compiles or
     loads the loop from the disk cache, is reported apart.
     """
-    from mfsmc.bench import benchmark, format_report, format_sweep_report
+    from mfsmc.bench import benchmark, c_compiler, format_report, format_sweep_report
 
+    if not no_c:
+        c_compiler(cc)  # a compiler that is not there is said now, not after the timing runs
     if sweep_cells is not None:
         import subprocess
 
-        command = [sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells), *(["--no-c"] if no_c else [])]
-        out = subprocess.run(command, check=True, capture_output=True, text=True).stdout
-        figures = json.loads(out.strip().splitlines()[-1])
+        command = [sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells), *(["--no-c"] if no_c else []),
+                   *(["--cc", cc] if cc else [])]  # fmt: skip
+        done = subprocess.run(command, capture_output=True, text=True)
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
+            raise UserError(f"the sweep benchmark failed: {last}")
+        figures = json.loads(done.stdout.strip().splitlines()[-1])
         if as_json:
             click.echo(json.dumps(figures))
         else:
@@ -329,8 +407,23 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     click.echo(json.dumps(report.as_dict()) if as_json else format_report(report))
 
 
+def _terminate(signum: int, frame: Any) -> None:
+    """SIGTERM and SIGHUP end the command as Ctrl-C does: clean-up runs, nothing half-written stays."""
+    raise KeyboardInterrupt
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: Any = None,
+                  line: str | None = None) -> None:  # fmt: skip
+    """A warning on the command line is one line, as an error is."""
+    click.echo(f"mfsmc: warning: {message}", err=True)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Entry point of the ``mfsmc`` console script: errors in the arguments are one line, exit 2."""
+    warnings.showwarning = _show_warning
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None and threading.current_thread() is threading.main_thread():
+            signal.signal(sig, _terminate)
     try:
         cli.main(args=list(argv) if argv is not None else sys.argv[1:], prog_name="mfsmc", standalone_mode=False)
     except click.exceptions.NoArgsIsHelpError as err:  # `mfsmc` alone: the help, as usual

@@ -78,8 +78,20 @@ def surface_coefficients(order: int, lam: float) -> np.ndarray:
     --------
     >>> surface_coefficients(3, 2.0).tolist()
     [1.0, 4.0, 4.0]
+
+    Raises
+    ------
+    ValueError
+        When a coefficient is beyond the floating-point range (a very high order or λ).
     """
-    return np.array([comb(order - 1, i) * lam**i for i in range(order)], dtype=np.float64)
+    try:
+        coef = np.array([comb(order - 1, i) * lam**i for i in range(order)], dtype=np.float64)
+    except OverflowError:
+        coef = np.array([math.inf])
+    if not np.all(np.isfinite(coef)):
+        raise ValueError(f"order = {order} with lam = {lam}: the sliding surface's coefficients C(n-1, i)·λ^i "
+                         "exceed the floating-point range; lower the order or lam")  # fmt: skip
+    return coef
 
 
 def pack_parameters(

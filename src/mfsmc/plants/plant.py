@@ -67,6 +67,14 @@ class Plant:
             raise TypeError(f"drift must take (t, x) or (t, x, p), got a function of {arity} arguments")
         if arity == 2 and self.params:
             raise TypeError("params given, but drift takes no third argument p: write drift(t, x, p)")
+        third = _third_name(drift) if arity == 3 else None
+        if third in _INPUT_NAMES:
+            raise TypeError(f"drift takes a third argument {third!r}, but the drift is the dynamics without the input: "
+                            "write drift(t, x) and give b as gain (x^(n) = f(t, x) + b·u); a third argument is the "
+                            "plant's parameters p")  # fmt: skip
+        if arity == 3 and not self.params:
+            raise TypeError(f"drift takes a third argument {third!r}, the plant's parameters p, but no params were "
+                            "given: give params={name: value, …}, or write drift(t, x)")  # fmt: skip
         self.drift = drift
         self.takes_params = arity == 3
         self.name = name if name is not None else getattr(drift, "__name__", "plant")
@@ -103,6 +111,17 @@ class Plant:
     def __repr__(self) -> str:
         fn = getattr(self.drift, "__name__", repr(self.drift))
         return f"Plant(order={self.order}, drift={fn}, gain={self.gain}, name={self.name!r}, params={self.params})"
+
+
+_INPUT_NAMES = {"u", "inp", "input", "inputs", "control", "action", "tau", "torque", "force"}
+
+
+def _third_name(fn: Callable[..., Any]) -> str | None:
+    try:
+        names = list(inspect.signature(getattr(fn, "py_func", fn)).parameters)
+    except (TypeError, ValueError):
+        return None
+    return names[2] if len(names) > 2 else None
 
 
 def _positional_arity(fn: Callable[..., Any]) -> int:

@@ -5,9 +5,10 @@ from mfsmc.scenarios.loader import (
     Scenario,
     ScenarioError,
     load_scenario,
+    load_scenario_or_case,
     parse_scenario,
     thesis_case,
     thesis_case_ids,
 )
 
-__all__ = ["THESIS_CASES", "Scenario", "ScenarioError", "load_scenario", "parse_scenario", "thesis_case", "thesis_case_ids"]
+__all__ = ["THESIS_CASES", "Scenario", "ScenarioError", "load_scenario", "load_scenario_or_case", "parse_scenario", "thesis_case", "thesis_case_ids"]

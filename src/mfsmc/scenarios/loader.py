@@ -41,7 +41,7 @@ from mfsmc.scenarios.schema import (
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.batch import simulate_batch
 from mfsmc.simulation.result import SimulationResult
-from mfsmc.simulation.simulate import simulate
+from mfsmc.simulation.simulate import default_settle, simulate
 from mfsmc.variation.montecarlo import Distribution, MonteCarloResult, check_parameter_names, monte_carlo
 
 
@@ -76,13 +76,16 @@ class Scenario:
     computation_delay: int = 0
     variation: VariationTable | None = None
 
-    def run(self, t_final: float | None = None, plant: Plant | None = None) -> SimulationResult:
-        """Simulate the scenario, optionally over a shorter horizon (settle shrinks to fit) or another plant."""
+    def run(self, t_final: float | None = None, plant: Plant | None = None, record_every: int = 1) -> SimulationResult:
+        """Simulate the scenario, optionally over another horizon (settle shrinks to fit) or another plant.
+
+        ``record_every`` is :func:`mfsmc.simulate`'s (k: every k-th sample kept, 0: none).
+        """
         horizon, settle = self._horizon(t_final)
         return simulate(
             self.plant if plant is None else plant, self.controller, self.reference, horizon, self.ts,
             x0=self.x0, substeps=self.substeps, settle=settle, sensor=self.sensor, actuator=self.actuator,
-            disturbance=self.disturbance, computation_delay=self.computation_delay,
+            disturbance=self.disturbance, computation_delay=self.computation_delay, record_every=record_every,
         )  # fmt: skip
 
     def _horizon(self, t_final: float | None) -> tuple[float, float]:
@@ -90,6 +93,17 @@ class Scenario:
         if t_final is None:
             return self.t_final, self.settle
         return t_final, min(self.settle, t_final / 2)
+
+    def functions(self) -> dict[str, Callable[..., Any]]:
+        """The user's functions the scenario imports, by the key that names them (``plant.function``, …)."""
+        spec, found = self.spec, {}
+        if spec.plant.function is not None:
+            found["plant.function"] = self.plant.drift
+        if isinstance(self.controller, SlotineSMC) and spec.controller.fhat is not None:
+            found["controller.fhat"], found["controller.bound"] = self.controller.fhat, self.controller.bound
+        if isinstance(self.disturbance, FunctionDisturbance):
+            found["disturbance.function"] = self.disturbance.fn
+        return found
 
     @property
     def batchable(self) -> bool:
@@ -129,16 +143,42 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
         a missing field, an out-of-range value, or a function that does not import.
     """
     path = Path(path)
+    return parse_scenario(read_toml(path, ScenarioError), str(path), default_id=path.stem)
+
+
+MAX_FILE_BYTES = 1 << 20  # a scenario or sweep file is a few kB of TOML
+
+
+def read_toml(path: Path, error: type[ScenarioError]) -> dict[str, Any]:
+    """The parsed TOML file; ``error`` (one line, naming the file) when it cannot be read, is too big or is not TOML."""
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise error(source, "", f"is {size / 1e6:.3g} MB; a scenario or sweep file is a few kB of TOML "
+                                    f"(the limit is {MAX_FILE_BYTES >> 20} MiB)")  # fmt: skip
+        raw = path.read_bytes()
     except OSError as err:
-        raise ScenarioError(source, "", f"cannot read the file ({err.strerror or err})") from None
+        raise error(source, "", f"cannot read the file ({err.strerror or err})") from None
     try:
-        data = tomllib.loads(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(source, "", "is not a text file (TOML must be UTF-8)") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(source, "", f"TOML syntax error: {err}") from None
-    return parse_scenario(data, source, default_id=path.stem)
+        raise error(source, "", f"TOML syntax error: {err}") from None
+
+
+def load_scenario_or_case(name: str | os.PathLike[str]) -> Scenario:
+    """A scenario file, or a shipped thesis case by its id when no such file exists (``mf-lin2-sign``)."""
+    path = Path(name)
+    if not path.exists() and str(name) in THESIS_CASES:
+        return thesis_case(str(name))
+    if not path.exists():
+        hint = f"; the thesis cases are {', '.join(THESIS_CASES)}" if path.suffix != ".toml" else ""
+        raise ScenarioError(str(path), "", f"no such scenario file{hint}")
+    return load_scenario(path)
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_id: str = "scenario") -> Scenario:
@@ -151,10 +191,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
     try:
         spec = ScenarioFile.model_validate(data)
     except ValidationError as err:
-        first = err.errors()[0]
-        tags = {"sine", "polynomial", "smooth_step", "step", "noise", "function"}
-        where = ".".join(str(part) for part in first["loc"] if part not in tags)
-        raise ScenarioError(source, where, _describe(first)) from None
+        raise ScenarioError(source, *explain(err, data)) from None
     plant = _build("plant", source, lambda: _plant(spec.plant, source))
     controller = _build("controller", source, lambda: _controller(spec.controller, plant.order, source))
     reference = _build("reference", source, lambda: _reference(spec.reference))
@@ -173,7 +210,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
         raise ScenarioError(source, "simulation.x0", f"must hold {plant.order} values (x … x^(n-1)), got {len(sim.x0)}")
     if sim.t_final < sim.ts:
         raise ScenarioError(source, "simulation.t_final", f"must be >= ts = {sim.ts}, got {sim.t_final}")
-    if sim.settle >= sim.t_final:
+    if sim.settle is not None and sim.settle >= sim.t_final:
         raise ScenarioError(source, "simulation.settle", f"must be < t_final = {sim.t_final}, got {sim.settle}")
     return Scenario(
         id=spec.id or default_id,
@@ -185,7 +222,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
         t_final=sim.t_final,
         ts=sim.ts,
         substeps=sim.substeps,
-        settle=sim.settle,
+        settle=default_settle(sim.t_final) if sim.settle is None else sim.settle,
         x0=None if sim.x0 is None else tuple(sim.x0),
         published=spec.published,
         spec=spec,
@@ -197,6 +234,27 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
     )
 
 
+def explain(err: ValidationError, data: Any) -> tuple[str, str]:
+    """The key (``table.key[i]``) and the one-line message of a validation error's first problem.
+
+    The key is read off the input itself: the parts of the error's location
+    that are not keys or indices of the data (the validator's names for the
+    alternatives of a union) are left out.
+    """
+    first = err.errors()[0]
+    loc = list(first["loc"])
+    node, where = data, ""
+    for i, part in enumerate(loc):
+        last = i == len(loc) - 1
+        if isinstance(node, Mapping) and (part in node or (last and isinstance(part, str))):
+            where += f".{part}" if where else str(part)
+            node = node.get(part)
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            where += f"[{part}]"
+            node = node[part]
+    return where, _describe(first)
+
+
 def _describe(error: Mapping[str, Any]) -> str:
     kind, msg = error["type"], error["msg"]
     if kind == "extra_forbidden":
@@ -205,7 +263,10 @@ def _describe(error: Mapping[str, Any]) -> str:
         return "missing (required)"
     if kind == "union_tag_invalid":
         return f"kind {error['input'].get('kind')!r} is not one of {error['ctx']['expected_tags']}"
-    return f"{msg[0].lower()}{msg[1:]}, got {error['input']!r}"
+    if kind == "finite_number":
+        return f"must be a finite number, got {error['input']!r}"
+    given = repr(error["input"])
+    return f"{msg[0].lower()}{msg[1:]}, got {given if len(given) <= 80 else given[:77] + '...'}"
 
 
 def _build(table: str, source: str, make: Callable[[], Any]) -> Any:
@@ -228,8 +289,9 @@ def import_function(spec: str, source: str, key: str) -> Callable[..., Any]:
         sys.path.insert(0, cwd)
     try:
         module = importlib.import_module(module_name)
-    except Exception as err:  # an import runs user code: any failure is reported the same way
-        raise ScenarioError(source, key, f"cannot import module {module_name!r} ({type(err).__name__}: {err})") from None
+    except (Exception, SystemExit) as err:  # an import runs user code: any failure is reported the same way
+        what = f"it called sys.exit({err.code!r})" if isinstance(err, SystemExit) else f"{type(err).__name__}: {err}"
+        raise ScenarioError(source, key, f"cannot import module {module_name!r} ({what})") from None
     finally:
         if added:
             sys.path.remove(cwd)

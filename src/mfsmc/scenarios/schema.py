@@ -33,7 +33,7 @@ Pair = Annotated[list[float], Field(min_length=2, max_length=2)]
 
 
 class _Table(BaseModel):
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class PlantTable(_Table):
@@ -101,7 +101,7 @@ class SimulationTable(_Table):
     t_final: Positive
     ts: Positive
     substeps: Annotated[int, Field(ge=1)] = 1
-    settle: Annotated[float, Field(ge=0)] = 1.0
+    settle: Annotated[float, Field(ge=0)] | None = None  # default: 1 s, or t_final/2 for a horizon of 2 s or less
     x0: list[float] | None = None
     computation_delay: Annotated[int, Field(ge=0)] = 0
 
