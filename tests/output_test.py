@@ -11,9 +11,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_test import main_exit
 
 from mfsmc._output import MANIFEST, STAGING_PREFIX, OutputError, output_directory, write_atomic
-from mfsmc.cli import main
 
 SCENARIO = """
 [plant]
@@ -26,14 +26,6 @@ switching = "boundary_layer"
 t_final = 0.5
 ts = 1e-3
 """
-
-
-def main_exit(*args: str) -> int:
-    try:
-        main(list(args))
-    except SystemExit as exit_:
-        return int(exit_.code or 0)
-    return 0
 
 
 def mfsmc(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -172,12 +164,12 @@ def _write_many(out: str, tag: str, rounds: int) -> None:
 def test_concurrent_writers_do_not_step_on_each_other(tmp_path: Path) -> None:
     out = tmp_path / "shared"
     ctx = multiprocessing.get_context("spawn")
-    writers = [ctx.Process(target=_write_many, args=(str(out), tag, 15)) for tag in "ab"]
+    writers = [ctx.Process(target=_write_many, args=(str(out), tag, 25)) for tag in "abc"]
     for w in writers:
         w.start()
     for w in writers:
         w.join(timeout=120)
-    assert [w.exitcode for w in writers] == [0, 0]
+    assert [w.exitcode for w in writers] == [0, 0, 0]
     manifest = json.loads((out / MANIFEST).read_text())
     files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
     assert files == sorted([MANIFEST, *manifest["files"]])  # every file accounted for, no leftovers

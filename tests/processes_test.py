@@ -91,26 +91,18 @@ def test_workers_die_within_seconds_of_their_parents_sigkill(tmp_path: Path, com
         with_suppress_kill(proc)
 
 
-def test_ctrl_c_on_reproduce_leaves_no_temporary_directory(tmp_path: Path) -> None:
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_an_interrupted_reproduce_leaves_nothing_behind(tmp_path: Path, how: str) -> None:
     proc = start(["reproduce", "--jobs", "2", "--out", "rep"], tmp_path)
     try:
         workers = wait_for_workers(proc, 2)
-        os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole foreground group
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the whole foreground group
+        else:
+            proc.terminate()
         assert proc.wait(timeout=60) == 130
         assert gone_within(workers, 5.0)
         assert list(tmp_path.iterdir()) == []  # no report, no hidden staging directory
-    finally:
-        with_suppress_kill(proc)
-
-
-def test_sigterm_cleans_up_as_ctrl_c_does(tmp_path: Path) -> None:
-    proc = start(["reproduce", "--jobs", "2", "--out", "rep"], tmp_path)
-    try:
-        workers = wait_for_workers(proc, 2)
-        proc.terminate()
-        assert proc.wait(timeout=60) == 130
-        assert gone_within(workers, 5.0)
-        assert list(tmp_path.iterdir()) == []
     finally:
         with_suppress_kill(proc)
 

@@ -161,10 +161,12 @@ def _locked(path: Path, blocking: bool = True) -> Iterator[bool]:
 def _remove_dead_staging(out: Path) -> None:
     """Remove the staging directories that no living process holds (left by a killed run)."""
     for entry in out.glob(f"{STAGING_PREFIX}*"):
-        if entry.is_dir():
+        try:
             with _locked(entry, blocking=False) as free:
                 if free:
                     shutil.rmtree(entry, ignore_errors=True)
+        except OSError:  # gone meanwhile (its run finished), or not a directory of ours
+            continue
 
 
 def _files_below(root: Path) -> list[str]:
@@ -220,15 +222,15 @@ def output_directory(out: str | os.PathLike[str], force: bool = False) -> Iterat
         with staging_lock:
             yield staging
             _commit(out, staging)
+            shutil.rmtree(staging, ignore_errors=True)  # while locked: no other run touches it meanwhile
     except BaseException:
-        staging_lock.close()
         if staging is not None:
             shutil.rmtree(staging, ignore_errors=True)
+        staging_lock.close()
         if created:
             with contextlib.suppress(OSError):
                 out.rmdir()  # only when empty: the run made it and wrote nothing
         raise
-    shutil.rmtree(staging, ignore_errors=True)
 
 
 def _commit(out: Path, staging: Path) -> None:
