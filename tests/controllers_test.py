@@ -34,7 +34,7 @@ def test_finite_input_gives_finite_output(order: int, data: st.DataObject) -> No
             ref = data.draw(st.lists(finite, min_size=order + 1, max_size=order + 1))
             u = ctrl.step(meas, ref, dt=1e-4)
             assert math.isfinite(u)
-            assert all(math.isfinite(v) for v in ctrl.terms)
+            assert all(math.isfinite(v) for v in ctrl.terms.values())
 
 
 @given(order=st.integers(1, 4), data=st.data())
@@ -113,7 +113,7 @@ def test_slotine_boundary_layer_by_hand() -> None:
     ctrl.step(meas, ref, dt=1e-3)
     kd = 0.5 * 0.2**2 + 0.1  # k(x_d)
     assert ctrl.terms.phidot == pytest.approx(-20 * (0.1 / 20) + kd)  # eq. 38
-    assert ctrl.terms.switching == 0.0  # s = 0
+    assert ctrl.terms.w == 0.0  # s = 0
 
 
 def test_user_supplied_slotine_model_for_a_first_order_plant() -> None:

@@ -24,7 +24,7 @@ def test_first_order_sign_two_steps_by_hand() -> None:
     terms = ctrl.terms
     assert terms.s == pytest.approx(-0.06)
     assert terms.sdot == pytest.approx(0.7)
-    assert terms.switching == pytest.approx(-0.1)
+    assert terms.w == pytest.approx(-0.1)
 
 
 def test_second_order_sign_by_hand_with_input_gain() -> None:
@@ -56,13 +56,13 @@ def test_third_order_surface_and_saturation_by_hand() -> None:
     # outside the layer sat = sgn: w = K
     ctrl.reset()
     ctrl.step((1.0, 0.0, 0.0, 0.0), ref)
-    assert ctrl.terms.switching == pytest.approx(0.4)
+    assert ctrl.terms.w == pytest.approx(0.4)
 
 
 def test_sgn_of_zero_is_zero() -> None:
     ctrl = ModelFreeSMC(2, lam=20.0, eta=0.1)
     assert ctrl.step((1.0, 2.0, 3.0), (1.0, 2.0, 3.0)) == 0.0
-    assert ctrl.terms.switching == 0.0
+    assert ctrl.terms.w == 0.0
 
 
 def test_boundary_layer_moves_by_the_exact_layer_solution() -> None:
@@ -72,7 +72,7 @@ def test_boundary_layer_moves_by_the_exact_layer_solution() -> None:
     t0 = ctrl.terms
     assert t0.phi == 0.05
     assert t0.phidot == pytest.approx(-lam * 0.05 + eta)  # eq. 55
-    assert t0.switching == pytest.approx((eta - t0.phidot) * 0.001 / 0.05)  # eq. 54, K = η
+    assert t0.w == pytest.approx((eta - t0.phidot) * 0.001 / 0.05)  # eq. 54, K = η
     ctrl.step((0.001, 0.0), (0.0, 0.0), dt=dt)
     expected = eta / lam + (0.05 - eta / lam) * math.exp(-lam * dt)
     assert ctrl.phi == pytest.approx(expected, rel=1e-14)
@@ -93,7 +93,7 @@ def test_actuator_limits_feed_back_the_applied_input() -> None:
     assert u == pytest.approx(-0.1)
     u = ctrl.step((0.0, 10.0), (0.0, 0.0))  # commanded −0.1 − 10 = −10.1 → clipped to −1
     assert u == -1.0
-    assert ctrl.terms.u_commanded == pytest.approx(-10.1)
+    assert ctrl.terms.u_cmd == pytest.approx(-10.1)
     # The next step starts from the applied −1, not the commanded −10.1.
     u = ctrl.step((0.0, 0.0), (0.0, 0.0))
     assert u == pytest.approx(-1.0)

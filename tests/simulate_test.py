@@ -147,9 +147,10 @@ def test_metrics_hold_the_documented_keys_and_values() -> None:
 def _result(s: list[float], sdot: list[float], switching: str = "sign", phi: float = 0.0) -> mfsmc.SimulationResult:
     n = len(s)
     z = np.zeros(n)
+    terms = {"s": np.array(s), "sdot": np.array(sdot), "phi": np.full(n, phi), "w": z}
     return mfsmc.SimulationResult(
-        t=np.arange(n) * 1e-3, x=np.zeros((n, 2)), x_d=np.zeros((n, 2)), u=z, u_commanded=z, s=np.array(s), sdot=np.array(sdot),
-        phi=np.full(n, phi), w=z, ts=1e-3, settle=0.0, eta=0.1, switching=switching, quasi_sliding_gain=1.0,
+        t=np.arange(n) * 1e-3, x=np.zeros((n, 2)), x_d=np.zeros((n, 2)), u=z, u_commanded=z, terms=terms,
+        ts=1e-3, settle=0.0, eta=0.1, switching=switching, quasi_sliding_gain=1.0,
     )  # fmt: skip
 
 

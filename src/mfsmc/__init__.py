@@ -20,12 +20,17 @@ from mfsmc._jit import PerformanceWarning
 from mfsmc.actuators import Actuator
 from mfsmc.controllers import (
     BoundaryLayer,
+    LAWS,
     ConstantInput,
-    LawTerms,
+    LawKind,
+    Layout,
     ModelFreeSMC,
+    SampledLaw,
     Saturation,
     Sign,
     SlotineSMC,
+    Terms,
+    register,
     slotine_li_example,
 )
 from mfsmc.controllers.tde import TDEMargin, TDEStabilityWarning, tde_margin
@@ -63,7 +68,12 @@ __all__ = [
     "tde_margin",
     "ConstantInput",
     "FunctionReference",
-    "LawTerms",
+    "LAWS",
+    "LawKind",
+    "Layout",
+    "SampledLaw",
+    "Terms",
+    "register",
     "ModelFreeSMC",
     "PerformanceWarning",
     "Plant",

@@ -349,7 +349,8 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
 
 @cli.command(name="list")
 def list_() -> None:
-    """List the shipped thesis cases and the built-in plants with their parameters."""
+    """List the shipped thesis cases, the built-in plants and the registered laws."""
+    from mfsmc.controllers import LAWS
     from mfsmc.plants.builtin import BUILTIN_PLANTS
     from mfsmc.scenarios import thesis_case, thesis_case_ids
 
@@ -362,6 +363,10 @@ def list_() -> None:
     for plant in BUILTIN_PLANTS.values():
         params = ", ".join(f"{k} = {v:g}" for k, v in plant.defaults.items())
         click.echo(f"  {plant.id:<22} order {plant.order}  {plant.equation:<38} {params}")
+    click.echo("\nLaws ([controller] law = NAME, or law = \"module:LawClass\" for your own):")
+    for kind in LAWS.values():
+        keys = ", ".join(k for k in kind.table.model_fields if k != "law") if kind.table is not None else ""
+        click.echo(f"  {kind.name:<12} {kind.description}" + (f"  [{keys}]" if keys else ""))
 
 
 @cli.command()

@@ -1,53 +1,96 @@
-"""What every sampled sliding mode law in mfsmc shares: the real-time step.
+"""What every sampled law in mfsmc shares: the real-time step, its memory and its terms.
 
-A law is a compiled function ``step(p, state, meas, ref, t, dt) -> u`` over a
-parameter array and a memory array (:mod:`mfsmc.controllers.law`). A
-:class:`SampledLaw` object owns one parameter array and one memory array, and
-runs that same compiled function for real-time use; the simulator takes the
-function and arrays from it and inlines the function in its loop.
+A law is a compiled function ``step(p, memory, meas, ref, t, dt) -> u`` over a
+parameter array and a memory array, described by its
+:class:`~mfsmc.controllers.registry.LawKind`. A :class:`SampledLaw` object owns
+one parameter array and one memory array and runs that same compiled function
+for real-time use; the simulator takes the function and arrays from it and
+inlines the function in its loop.
+
+Laws are immutable: their parameters are packed once, so a parameter changed
+afterwards could not reach the compiled step. ``ctrl.replace(K=5.0)`` makes a
+changed copy instead.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 
-from mfsmc.controllers import law
-from mfsmc.controllers.switching import Switching
+from mfsmc.controllers.registry import LawKind
 
 
-class LawTerms(NamedTuple):
-    """The law's internals at the last sample, for introspection and plots."""
+class Terms(Mapping[str, float]):
+    """A law's memory at the last sample, by slot name (``terms["s"]`` or ``terms.s``); ``u`` is u_{k-1}.
 
-    s: float
-    """Sliding variable s (eq. 41)."""
-    sdot: float
-    """ṡ computed from the measurements."""
-    phi: float
-    """Layer width φ used (0 for the sign law)."""
-    phidot: float
-    """Layer rate φ̇ (non-zero only for a moving boundary layer)."""
-    switching: float
-    """The switching term w: K·sgn(s), K·sat(s/φ) or (K − φ̇)·sat(s/φ)."""
-    u_commanded: float
-    """The law's output before the actuator limits."""
-    u: float
-    """The input applied, after the limits."""
+    Examples
+    --------
+    >>> from mfsmc import ModelFreeSMC
+    >>> ctrl = ModelFreeSMC(1, lam=20.0, eta=0.1, reaching_gain=20.0)
+    >>> _ = ctrl.step((0.1, 0.0), (0.0, 0.0))
+    >>> round(ctrl.terms.s, 12), ctrl.terms["w"], ctrl.terms.u == ctrl.terms.u_prev
+    (0.1, 0.1, True)
+    """
+
+    def __init__(self, names: tuple[str, ...], values: np.ndarray) -> None:
+        self._values = {name: float(v) for name, v in zip(names, values, strict=True)}
+        self._values["u"] = self._values["u_prev"]
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._values)
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def __getattr__(self, name: str) -> float:
+        try:
+            return self.__dict__["_values"][name]
+        except KeyError:
+            raise AttributeError(f"no term {name!r}; the terms are {list(self.__dict__['_values'])}") from None
+
+    def __repr__(self) -> str:
+        return "Terms(" + ", ".join(f"{k}={v:.6g}" for k, v in self._values.items()) + ")"
 
 
 class SampledLaw(ABC):
-    """Base of the sampled laws: real-time stepping over a compiled step function."""
+    """Base of the sampled laws: real-time stepping over a compiled step function.
 
+    A subclass sets ``kind`` (its :class:`~mfsmc.controllers.registry.LawKind`)
+    and ``order``, and defines :meth:`_parameters`, :attr:`compiled_step` and
+    :meth:`kernel_key`; a sliding law also has ``lam``, ``eta`` and a
+    ``switching``. Its constructor ends with ``super().__init__()``.
+    """
+
+    kind: ClassVar[LawKind]
     order: int
-    lam: float
-    eta: float
-    switching: Switching
-    u_limits: tuple[float, float] | None
-    band_follows_w: bool = False  # whether quasi_sliding_gain reads max |w| (else it is fixed before the run)
+    u_limits: tuple[float, float] | None = None
+    band_follows_w: ClassVar[bool] = False  # whether quasi_sliding_gain reads max |w| (else it is fixed before the run)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is None:
+            return
+        signature = inspect.signature(init)
+
+        @functools.wraps(init)
+        def recording_init(self: SampledLaw, *args: Any, **kw: Any) -> None:
+            init(self, *args, **kw)
+            if type(self) is cls:  # the outermost constructor: its arguments make replace()
+                bound = signature.bind(self, *args, **kw)
+                bound.apply_defaults()
+                object.__setattr__(self, "_arguments", dict(list(bound.arguments.items())[1:]))
+
+        cls.__init__ = recording_init  # type: ignore[method-assign]
 
     def __init__(self) -> None:
         n = self.order
@@ -55,6 +98,28 @@ class SampledLaw(ABC):
         self._ref = np.zeros(n + 1)
         self._p = self._parameters()
         self._state = self.initial_state()
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"{type(self).__name__} is immutable (its parameters are compiled in): "
+                                 f"ctrl.replace({name}=...) makes a changed copy")  # fmt: skip
+        object.__setattr__(self, name, value)
+
+    def replace(self, **changes: Any) -> SampledLaw:
+        """A copy with some constructor arguments changed, checked as the constructor checks them.
+
+        Examples
+        --------
+        >>> from mfsmc import ModelFreeSMC
+        >>> ModelFreeSMC(2, lam=20.0, eta=0.1).replace(K=5.0).K
+        5.0
+        """
+        arguments = self._arguments
+        unknown = sorted(set(changes) - set(arguments))
+        if unknown:
+            raise ValueError(f"{type(self).__name__} has no parameter(s) {unknown}; it has {sorted(arguments)}")
+        return type(self)(**{**arguments, **changes})
 
     # -- what a law defines ------------------------------------------------
     @abstractmethod
@@ -64,39 +129,47 @@ class SampledLaw(ABC):
     @property
     @abstractmethod
     def compiled_step(self) -> Callable[..., float]:
-        """The compiled step ``(p, state, meas, ref, t, dt) -> u``."""
+        """The compiled step ``(p, memory, meas, ref, t, dt) -> u``."""
 
     @abstractmethod
     def kernel_key(self) -> tuple[object, ...]:
         """What identifies the compiled step, for caching compiled loops."""
 
-    @abstractmethod
+    def _initial_memory(self, memory: np.ndarray) -> None:
+        """Set the memory at k = 0 beyond zeros (u_{-1} = 0 already)."""
+
+    @property
+    def variant(self) -> int:
+        """A code the batched loop compiles in (the switching function of a sliding law; else 0)."""
+        return 0
+
     def quasi_sliding_gain(self, w: np.ndarray) -> float:
-        """The switching gain that sets the width 2·gain·Ts of the quasi-sliding band.
+        """The switching gain that sets the width 2·gain·Ts of a sign law's quasi-sliding band.
 
         ``w`` is the run's switching term; a law may use it only through
         max |w| (so a run streamed in pieces can pass that alone).
         """
+        return 0.0
 
     # -- shared machinery ------------------------------------------------------
     @property
     def parameters(self) -> np.ndarray:
-        """A read-only copy of the parameter array (layout in :mod:`mfsmc.controllers.law`)."""
+        """A read-only copy of the parameter array."""
         p = self._p.copy()
         p.flags.writeable = False
         return p
 
     @property
     def coefficients(self) -> np.ndarray:
-        """The sliding surface's C(n-1, i)·λ^i, i = 0 … n-1 (eq. 41)."""
-        return law.surface_coefficients(self.order, self.lam)
+        """The sliding surface's C(n-1, i)·λ^i, i = 0 … n-1 (eq. 41); empty for a law without one."""
+        at = self.kind.surface_at
+        return np.zeros(0) if at is None else self._p[at : at + self.order].copy()
 
     def initial_state(self) -> np.ndarray:
-        """The controller memory at k = 0: u_{-1} = 0 and φ(0)."""
-        state = np.zeros(law.STATE_SIZE)
-        state[law.S_PHI_NEXT] = self.switching.initial_phi(self.lam, self.eta)
-        state[law.S_PHI] = state[law.S_PHI_NEXT]
-        return state
+        """The memory at k = 0: u_{-1} = 0 and what the law starts from."""
+        memory = np.zeros(self.kind.memory.size)
+        self._initial_memory(memory)
+        return memory
 
     def reset(self) -> None:
         """Clear the memory: the next step behaves exactly like the first."""
@@ -116,8 +189,8 @@ class SampledLaw(ABC):
         t : float, optional
             Sample time, for laws whose model depends on time.
         dt : float, optional
-            Time since the last sample. Required by the boundary layer, whose
-            width φ evolves in time; other laws ignore it.
+            Time since the last sample. Required by laws whose memory evolves in
+            time (the boundary layer's width φ); other laws ignore it.
 
         Returns
         -------
@@ -128,12 +201,17 @@ class SampledLaw(ABC):
         self._load("meas", meas, self._meas)
         self._load("ref", ref, self._ref)
         if dt is None:
-            if self.switching.name == "boundary_layer":
-                raise ValueError("dt is required by switching='boundary_layer' (the time since the last sample, > 0)")
+            if self._needs_dt():
+                raise ValueError(f"dt is required by {self._needs_dt()} (the time since the last sample, > 0)")
             dt = 0.0
         elif not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
         return self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), float(dt))
+
+    def _needs_dt(self) -> str:
+        """What in the law needs dt ('' for nothing)."""
+        switching = getattr(self, "switching", None)
+        return "switching='boundary_layer'" if switching is not None and switching.name == "boundary_layer" else ""
 
     def _load(self, name: str, values: Sequence[float], buffer: np.ndarray) -> None:
         size = buffer.shape[0]
@@ -153,36 +231,42 @@ class SampledLaw(ABC):
             buffer[i] = v
 
     @property
-    def terms(self) -> LawTerms:
-        """The law's terms at the last sample (all 0 before the first step)."""
-        st = self._state
-        return LawTerms(
-            s=float(st[law.S_S]),
-            sdot=float(st[law.S_SDOT]),
-            phi=float(st[law.S_PHI]),
-            phidot=float(st[law.S_PHIDOT]),
-            switching=float(st[law.S_W]),
-            u_commanded=float(st[law.S_UCMD]),
-            u=float(st[law.S_UPREV]),
-        )
-
-    @property
-    def s(self) -> float:
-        """s at the last sample."""
-        return float(self._state[law.S_S])
-
-    @property
-    def sdot(self) -> float:
-        """ṡ at the last sample, from the measurements."""
-        return float(self._state[law.S_SDOT])
-
-    @property
-    def phi(self) -> float:
-        """Layer width φ used at the last sample."""
-        return float(self._state[law.S_PHI])
+    def terms(self) -> Terms:
+        """The law's memory at the last sample, by name (all 0 before the first step but what it starts from)."""
+        return Terms(self.kind.memory.names, self._state)
 
     @property
     def u(self) -> float:
         """The input applied at the last sample, u_{k-1} of the next one."""
-        return float(self._state[law.S_UPREV])
+        return float(self._state[0])
 
+
+class SlidingModeLaw(SampledLaw):
+    """A law with a sliding variable s (eq. 41): ``lam``, ``eta``, a ``switching`` and the memory slots s, ṡ, φ, w."""
+
+    lam: float
+    eta: float
+    switching: Any
+
+    @property
+    def variant(self) -> int:
+        return int(self.switching.code)
+
+    def _initial_memory(self, memory: np.ndarray) -> None:
+        phi = self.switching.initial_phi(self.lam, self.eta)
+        memory[self.kind.memory.index("phi_next")] = memory[self.kind.memory.index("phi")] = phi
+
+    @property
+    def s(self) -> float:
+        """s at the last sample."""
+        return float(self._state[self.kind.memory.index("s")])
+
+    @property
+    def sdot(self) -> float:
+        """ṡ at the last sample, from the measurements."""
+        return float(self._state[self.kind.memory.index("sdot")])
+
+    @property
+    def phi(self) -> float:
+        """Layer width φ used at the last sample."""
+        return float(self._state[self.kind.memory.index("phi")])

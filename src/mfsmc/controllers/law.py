@@ -24,38 +24,53 @@ from math import comb
 import numba
 import numpy as np
 
+from mfsmc.controllers.registry import Layout
+
 # Switching function codes (see mfsmc.controllers.switching).
 SIGN = 0
 SAT = 1
 BOUNDARY_LAYER = 2
 
-# Parameter layout of the model-free law.
-P_ORDER = 0
-P_LAM = 1
-P_ETA = 2
-P_K = 3
-P_KS = 4  # reaching gain k_s
-P_INV_BBAR = 5  # 1/b̄, the inverse of the input-gain estimate
-P_MODE = 6
-P_PHI = 7  # fixed layer width (sat) or initial width (boundary layer)
-P_ULO = 8
-P_UHI = 9
-P_COEF = 10  # n coefficients C(n-1, i)·λ^i, i = 0 … n-1
+# The sliding mode laws' parameters and memory: the layouts are named, their indices generated.
+SMC_PARAMETERS = Layout(("order", "lam", "eta", "K", "k_s", "inv_bbar", "mode", "phi", "u_lo", "u_hi"))
+SMC_MEMORY = Layout((
+    "u_prev",  # u_{k-1}: the input actually applied at the last sample
+    "phi_next",  # φ to use at the next sample
+    "s",  # s at the last sample
+    "sdot",  # ṡ from the measurements at the last sample
+    "phi",  # φ used at the last sample
+    "phidot",  # φ̇ at the last sample
+    "w",  # switching term w at the last sample
+    "u_cmd",  # commanded u before the actuator limits
+))  # fmt: skip
+# The model-free law reads only u_prev and phi_next; it writes the others as its record of the sample.
+SMC_CARRIED = ("u_prev", "phi_next")
 
-# Parameter layout of the constant input (open loop).
+P_ORDER = SMC_PARAMETERS.index("order")
+P_LAM = SMC_PARAMETERS.index("lam")
+P_ETA = SMC_PARAMETERS.index("eta")
+P_K = SMC_PARAMETERS.index("K")
+P_KS = SMC_PARAMETERS.index("k_s")  # reaching gain k_s
+P_INV_BBAR = SMC_PARAMETERS.index("inv_bbar")  # 1/b̄, the inverse of the input-gain estimate
+P_MODE = SMC_PARAMETERS.index("mode")
+P_PHI = SMC_PARAMETERS.index("phi")  # fixed layer width (sat) or initial width (boundary layer)
+P_ULO = SMC_PARAMETERS.index("u_lo")
+P_UHI = SMC_PARAMETERS.index("u_hi")
+P_COEF = SMC_PARAMETERS.size  # then n coefficients C(n-1, i)·λ^i, i = 0 … n-1
+
+S_UPREV = SMC_MEMORY.index("u_prev")
+S_PHI_NEXT = SMC_MEMORY.index("phi_next")
+S_S = SMC_MEMORY.index("s")
+S_SDOT = SMC_MEMORY.index("sdot")
+S_PHI = SMC_MEMORY.index("phi")
+S_PHIDOT = SMC_MEMORY.index("phidot")
+S_W = SMC_MEMORY.index("w")
+S_UCMD = SMC_MEMORY.index("u_cmd")
+STATE_SIZE = SMC_MEMORY.size
+
+# The constant input (open loop).
+CONSTANT_MEMORY = Layout(("u_prev", "u_cmd"))
 P_U_CONST = 0
-
-# Memory layout shared by every law in the package. The model-free law reads only
-# S_UPREV and S_PHI_NEXT; it writes the others as its record of the sample.
-S_UPREV = 0  # u_{k-1}: the input actually applied at the last sample
-S_PHI_NEXT = 1  # φ to use at the next sample
-S_S = 2  # s at the last sample
-S_SDOT = 3  # ṡ from the measurements at the last sample
-S_PHI = 4  # φ used at the last sample
-S_PHIDOT = 5  # φ̇ at the last sample
-S_W = 6  # switching term w at the last sample
-S_UCMD = 7  # commanded u before the actuator limits
-STATE_SIZE = 8
 
 
 def surface_coefficients(order: int, lam: float) -> np.ndarray:
@@ -267,12 +282,20 @@ def model_free_law(
     return u
 
 
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def model_free_batch_step(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float, n: int, mode: int
+) -> float:
+    """:func:`model_free_law` in the batched loop's signature (the order and switching code compiled in)."""
+    return model_free_law(p, state, meas, ref, dt, n, mode)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def constant_step(
     p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float
 ) -> float:
     """An open-loop "law" that holds u = p[P_U_CONST]: the plant's free response under a fixed input."""
     u = p[P_U_CONST]
-    state[S_UPREV] = u
-    state[S_UCMD] = u
+    state[0] = u  # CONSTANT_MEMORY: u_prev, u_cmd
+    state[1] = u
     return u

@@ -3,16 +3,41 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field
 
 from mfsmc._validation import check_limits, check_order, check_positive, check_real
 from mfsmc.controllers import law
-from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.base import SlidingModeLaw
+from mfsmc.controllers.registry import LawKind, register
 from mfsmc.controllers.switching import Switching, make_switching
+from mfsmc.tables import Pair, Positive, Table
 
 
-class ModelFreeSMC(SampledLaw):
+class ModelFreeTable(Table):
+    """``[controller]`` with ``law = "model_free"`` (the default): :class:`ModelFreeSMC`'s arguments."""
+
+    law: Literal["model_free"] = "model_free"
+    lam: Positive
+    eta: Positive
+    K: float | None = None
+    switching: Literal["sign", "sat", "boundary_layer"] = "sign"
+    phi: Positive | None = None
+    reaching_gain: Annotated[float, Field(ge=0)] = 0.0
+    input_gain: Positive = 1.0
+    u_limits: Pair | None = None
+
+
+def _build(t: ModelFreeTable, order: int, resolve: Callable[..., Callable[..., float]]) -> ModelFreeSMC:
+    limits = None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])
+    return ModelFreeSMC(order, t.lam, t.eta, K=t.K, switching=t.switching, phi=t.phi, reaching_gain=t.reaching_gain,
+                        input_gain=t.input_gain, u_limits=limits)  # fmt: skip
+
+
+@register
+class ModelFreeSMC(SlidingModeLaw):
     """Model-free sliding mode controller for an nth-order single-input plant.
 
     It needs no model of the plant, only its order n and measurements of
@@ -59,11 +84,24 @@ class ModelFreeSMC(SampledLaw):
     >>> ctrl = ModelFreeSMC(order=1, lam=20.0, eta=0.1, reaching_gain=20.0)
     >>> ctrl.step(meas=(0.1, 0.0), ref=(0.0, 0.0))   # s = 0.1, ṡ = 0
     -2.1
-    >>> round(ctrl.terms.s, 12), ctrl.terms.switching
+    >>> round(ctrl.terms.s, 12), ctrl.terms.w
     (0.1, 0.1)
     >>> ctrl.reset(); ctrl.u
     0.0
     """
+
+    kind = LawKind(
+        name="model_free",
+        memory=law.SMC_MEMORY,
+        carried=law.SMC_CARRIED,
+        terms=("phi", "w"),
+        sliding=True,
+        surface_at=law.P_COEF,
+        table=ModelFreeTable,
+        build=_build,
+        batch_step=law.model_free_batch_step,
+        description="the model-free sliding mode law: time-delay estimation and a switching term (eq. 40-56)",
+    )
 
     def __init__(
         self,

@@ -6,12 +6,23 @@ from collections.abc import Callable
 
 import numpy as np
 
+from typing import Literal
+
 from mfsmc._validation import check_order, check_real
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.switching import Sign
+from mfsmc.controllers.registry import LawKind, register
+from mfsmc.tables import Table
 
 
+class ConstantTable(Table):
+    """``[controller]`` with ``law = "constant"``: hold ``u``."""
+
+    law: Literal["constant"]
+    u: float
+
+
+@register
 class ConstantInput(SampledLaw):
     """Hold u at a constant value: the plant's response to a fixed input.
 
@@ -28,14 +39,19 @@ class ConstantInput(SampledLaw):
     1.5
     """
 
-    lam = 1.0
-    eta = 1.0
-    u_limits = None
+    kind = LawKind(
+        name="constant",
+        memory=law.CONSTANT_MEMORY,
+        carried=(),
+        terms=(),
+        table=ConstantTable,
+        build=lambda t, order, resolve: ConstantInput(order, t.u),
+        description="a constant input: the plant's open-loop response",
+    )
 
     def __init__(self, order: int, u: float) -> None:
         self.order = check_order(order)
         self.value = check_real("u", u)
-        self.switching = Sign()
         super().__init__()
 
     def _parameters(self) -> np.ndarray:
@@ -47,9 +63,6 @@ class ConstantInput(SampledLaw):
 
     def kernel_key(self) -> tuple[object, ...]:
         return ("constant", law.constant_step)
-
-    def quasi_sliding_gain(self, w: np.ndarray) -> float:
-        return 0.0
 
     def __repr__(self) -> str:
         return f"ConstantInput(order={self.order}, u={self.value})"

@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable
+from typing import Literal
 
 import numba
 import numpy as np
@@ -16,8 +17,10 @@ import numpy as np
 from mfsmc._jit import fingerprint, jit_copy
 from mfsmc._validation import check_limits, check_order, check_positive
 from mfsmc.controllers import law
-from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.base import SlidingModeLaw
+from mfsmc.controllers.registry import LawKind, register
 from mfsmc.controllers.switching import Switching, make_switching
+from mfsmc.tables import Pair, Positive, Table
 
 Model = Callable[[float, np.ndarray], float]
 
@@ -72,7 +75,37 @@ def make_slotine_step(fhat: Model, bound: Model) -> Callable[..., float]:
     return slotine_step
 
 
-class SlotineSMC(SampledLaw):
+class SlotineTable(Table):
+    """``[controller]`` with ``law = "slotine"``: the model ``model = "slotine-li"``, or ``fhat`` and ``bound``."""
+
+    law: Literal["slotine"]
+    lam: Positive
+    eta: Positive
+    switching: Literal["sign", "sat", "boundary_layer"] = "sign"
+    phi: Positive | None = None
+    input_gain: Positive = 1.0
+    u_limits: Pair | None = None
+    model: Literal["slotine-li"] | None = None
+    fhat: str | None = None
+    bound: str | None = None
+
+
+def _build(t: SlotineTable, order: int, resolve: Callable[..., Model]) -> SlotineSMC:
+    if t.model == "slotine-li":
+        if t.fhat is not None or t.bound is not None:
+            raise ValueError("give either model or fhat and bound, not both")
+        fhat, bound = slotine_fhat, slotine_bound
+    elif t.fhat is not None and t.bound is not None:
+        fhat, bound = resolve(t.fhat, "controller.fhat"), resolve(t.bound, "controller.bound")
+    else:
+        raise ValueError("law = 'slotine' needs model = 'slotine-li', or fhat and bound ('module:name')")
+    limits = None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])
+    return SlotineSMC(order, fhat, bound, t.lam, t.eta, switching=t.switching, phi=t.phi, input_gain=t.input_gain,
+                      u_limits=limits)  # fmt: skip
+
+
+@register
+class SlotineSMC(SlidingModeLaw):
     """Model-based sliding mode controller of Slotine & Li (Applied Nonlinear Control, §7.1).
 
     Parameters
@@ -113,6 +146,18 @@ class SlotineSMC(SampledLaw):
     20.1
     """
 
+    kind = LawKind(
+        name="slotine",
+        memory=law.SMC_MEMORY,
+        carried=law.SMC_CARRIED,
+        terms=("phi", "w"),
+        sliding=True,
+        surface_at=law.P_COEF,
+        table=SlotineTable,
+        build=_build,
+        description="the model-based sliding mode law of Slotine & Li, with a model f̂ and a bound F (eq. 33-39)",
+    )
+
     def __init__(
         self,
         order: int,
@@ -136,7 +181,7 @@ class SlotineSMC(SampledLaw):
         self.switching = make_switching(switching, phi)
         self.input_gain = check_positive("input_gain", input_gain)
         self.u_limits = None if u_limits is None else check_limits("u_limits", u_limits)
-        self._compiled: Callable[..., float] | None = None
+        self._compiled = make_slotine_step(fhat, bound)  # compiled at its first call
         super().__init__()
 
     def _parameters(self) -> np.ndarray:
@@ -147,8 +192,6 @@ class SlotineSMC(SampledLaw):
 
     @property
     def compiled_step(self) -> Callable[..., float]:
-        if self._compiled is None:
-            self._compiled = make_slotine_step(self.fhat, self.bound)
         return self._compiled
 
     def kernel_key(self) -> tuple[object, ...]:

@@ -7,7 +7,7 @@ import os
 import sys
 import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -15,9 +15,8 @@ from typing import Any
 from pydantic import ValidationError
 
 from mfsmc.actuators.actuator import Actuator
+from mfsmc.controllers import LAWS, LawKind, register
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.model_free import ModelFreeSMC
-from mfsmc.controllers.slotine import SlotineSMC, slotine_bound, slotine_fhat
 from mfsmc.disturbances.disturbance import (
     BandLimitedNoise,
     Disturbance,
@@ -29,7 +28,6 @@ from mfsmc.plants.builtin import BUILTIN_PLANTS, builtin_plant
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Polynomial, Reference, Sine, SmoothStep
 from mfsmc.scenarios.schema import (
-    ControllerTable,
     PlantTable,
     PolynomialTable,
     PublishedTable,
@@ -75,6 +73,7 @@ class Scenario:
     disturbance: Disturbance | None = None
     computation_delay: int = 0
     variation: VariationTable | None = None
+    imported: dict[str, Callable[..., Any]] = field(default_factory=dict)  # the user functions the law imported
 
     def run(self, t_final: float | None = None, plant: Plant | None = None, record_every: int = 1) -> SimulationResult:
         """Simulate the scenario, optionally over another horizon (settle shrinks to fit) or another plant.
@@ -96,19 +95,18 @@ class Scenario:
 
     def functions(self) -> dict[str, Callable[..., Any]]:
         """The user's functions the scenario imports, by the key that names them (``plant.function``, …)."""
-        spec, found = self.spec, {}
-        if spec.plant.function is not None:
+        found = {}
+        if self.spec.plant.function is not None:
             found["plant.function"] = self.plant.drift
-        if isinstance(self.controller, SlotineSMC) and spec.controller.fhat is not None:
-            found["controller.fhat"], found["controller.bound"] = self.controller.fhat, self.controller.bound
+        found.update(self.imported)
         if isinstance(self.disturbance, FunctionDisturbance):
             found["disturbance.function"] = self.disturbance.fn
         return found
 
     @property
     def batchable(self) -> bool:
-        """Whether the scenario can run in the batched loop: a model-free law, no sensor, no computation delay."""
-        return isinstance(self.controller, ModelFreeSMC) and not (self.sensor or self.computation_delay)
+        """Whether the scenario can run in the batched loop: no sensor, no computation delay, a band known in advance."""
+        return not (self.sensor or self.computation_delay or self.controller.band_follows_w)
 
     def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
         """The ``[variation]`` Monte Carlo runs (None when the scenario has none).
@@ -193,7 +191,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
     except ValidationError as err:
         raise ScenarioError(source, *explain(err, data)) from None
     plant = _build("plant", source, lambda: _plant(spec.plant, source))
-    controller = _build("controller", source, lambda: _controller(spec.controller, plant.order, source))
+    imported: dict[str, Callable[..., Any]] = {}
+    controller = _build("controller", source, lambda: _controller(spec.controller, plant.order, source, imported))
     reference = _build("reference", source, lambda: _reference(spec.reference))
     sim = spec.simulation
     sensor = None if spec.sensor is None else _build("sensor", source, lambda: Sensor(**spec.sensor.model_dump()))
@@ -231,6 +230,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
         disturbance=disturbance,
         computation_delay=sim.computation_delay,
         variation=spec.variation,
+        imported=imported,
     )
 
 
@@ -320,31 +320,37 @@ def _plant(t: PlantTable, source: str) -> Plant:
     return Plant(t.order, drift, gain=1.0 if t.gain is None else t.gain, name=t.name, params=t.params or None)
 
 
-def _controller(t: ControllerTable, order: int, source: str) -> SampledLaw:
-    limits = None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])
-    if t.law == "model_free":
-        for key in ("model", "fhat", "bound"):
-            if getattr(t, key) is not None:
-                raise ScenarioError(source, f"controller.{key}", "applies to law = 'slotine' only")
-        return ModelFreeSMC(
-            order, t.lam, t.eta, K=t.K, switching=t.switching, phi=t.phi,
-            reaching_gain=0.0 if t.reaching_gain is None else t.reaching_gain,
-            input_gain=t.input_gain, u_limits=limits,
-        )  # fmt: skip
-    for key in ("K", "reaching_gain"):
-        if getattr(t, key) is not None:
-            raise ScenarioError(source, f"controller.{key}", "applies to law = 'model_free' only")
-    if t.model == "slotine-li":
-        if t.fhat is not None or t.bound is not None:
-            raise ScenarioError(source, "controller.model", "give either model or fhat and bound, not both")
-        fhat, bound = slotine_fhat, slotine_bound
-    elif t.fhat is not None and t.bound is not None:
-        fhat = import_function(t.fhat, source, "controller.fhat")
-        bound = import_function(t.bound, source, "controller.bound")
+def _controller(table: dict[str, Any], order: int, source: str, imported: dict[str, Callable[..., Any]]) -> SampledLaw:
+    """The law a ``[controller]`` table names (``law``, default ``"model_free"``), checked by that law's own table."""
+    name = table.get("law", "model_free")
+    by_module = isinstance(name, str) and ":" in name
+    if by_module:  # a law class of the user's own, "module:Class", registered by importing it
+        cls = import_function(name, source, "controller.law")
+        if not (isinstance(cls, type) and issubclass(cls, SampledLaw) and isinstance(getattr(cls, "kind", None), LawKind)):
+            raise ScenarioError(source, "controller.law", f"{name!r} is not an mfsmc law (a SampledLaw with a kind)")
+        register(cls)
+        kind = cls.kind
+        table = {**table, "law": kind.name}
     else:
-        raise ScenarioError(source, "controller", "law = 'slotine' needs model = 'slotine-li', or fhat and bound")
-    return SlotineSMC(order, fhat, bound, t.lam, t.eta, switching=t.switching, phi=t.phi,
-                      input_gain=t.input_gain, u_limits=limits)  # fmt: skip
+        kind = LAWS.find(name) if isinstance(name, str) else None
+        if kind is None:
+            raise ScenarioError(source, "controller.law", f"must be one of {sorted(LAWS)} or 'module:LawClass', "
+                                                          f"got {name!r}")  # fmt: skip
+    try:
+        checked = kind.table.model_validate(table)
+    except ValidationError as err:
+        where, message = explain(err, table)
+        raise ScenarioError(source, f"controller.{where}" if where else "controller", message) from None
+
+    def resolve(spec: str, key: str) -> Callable[..., Any]:
+        fn = import_function(spec, source, key)
+        imported[key] = fn
+        return fn
+
+    law = kind.build(checked, order, resolve)
+    if by_module:
+        imported["controller.law"] = law.compiled_step  # its code keys a sweep's checkpoints
+    return law  # type: ignore[no-any-return]
 
 
 def _disturbance(t: Any, source: str) -> Disturbance:

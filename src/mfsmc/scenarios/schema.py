@@ -7,9 +7,8 @@ to run::
                    # or a user's own: function = "my_plants:drift", order = 3, gain = 1.0
     [reference]    # kind = "sine" (amplitude, omega, phase, offset), "polynomial"
                    # (coefficients) or "smooth_step" (t0, t1, y0, y1, smoothness)
-    [controller]   # law = "model_free" | "slotine", lam, eta, K, switching, phi,
-                   # reaching_gain, input_gain, u_limits; slotine: model = "slotine-li"
-                   # or fhat = "module:name", bound = "module:name"
+    [controller]   # law = a registered law ("model_free", "slotine", …) and its own keys
+                   # (each law's table: mfsmc.controllers.registry)
     [simulation]   # t_final, ts, substeps, settle, x0, computation_delay
     [sensor]       # noise_std, seed, bias, quantization, delay_samples, measured_up_to,
                    # estimator = "difference" | "filtered" (cutoff) | "levant" (L)
@@ -23,20 +22,15 @@ The shipped thesis cases add a ``[published]`` table with the thesis's values.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-Number = float
-Positive = Annotated[float, Field(gt=0)]
-Pair = Annotated[list[float], Field(min_length=2, max_length=2)]
+from mfsmc.tables import NonNegative, Number, Pair, Positive, Table
 
 
-class _Table(BaseModel):
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
 
-
-class PlantTable(_Table):
+class PlantTable(Table):
     """``[plant]``: a built-in plant by id, or a user's drift function ``module:name``."""
 
     builtin: str | None = None
@@ -47,7 +41,7 @@ class PlantTable(_Table):
     name: str | None = None
 
 
-class SineTable(_Table):
+class SineTable(Table):
     """``[reference]`` with ``kind = "sine"``."""
 
     kind: Literal["sine"] = "sine"
@@ -57,14 +51,14 @@ class SineTable(_Table):
     offset: Number = 0.0
 
 
-class PolynomialTable(_Table):
+class PolynomialTable(Table):
     """``[reference]`` with ``kind = "polynomial"``: x_d = Σ coefficients[i]·t^i."""
 
     kind: Literal["polynomial"]
     coefficients: Annotated[list[float], Field(min_length=1)]
 
 
-class SmoothStepTable(_Table):
+class SmoothStepTable(Table):
     """``[reference]`` with ``kind = "smooth_step"``."""
 
     kind: Literal["smooth_step"]
@@ -78,24 +72,7 @@ class SmoothStepTable(_Table):
 ReferenceTable = Annotated[SineTable | PolynomialTable | SmoothStepTable, Field(discriminator="kind")]
 
 
-class ControllerTable(_Table):
-    """``[controller]``: the law and its gains."""
-
-    law: Literal["model_free", "slotine"] = "model_free"
-    lam: Positive
-    eta: Positive
-    K: Number | None = None
-    switching: Literal["sign", "sat", "boundary_layer"] = "sign"
-    phi: Positive | None = None
-    reaching_gain: Annotated[float, Field(ge=0)] | None = None
-    input_gain: Positive = 1.0
-    u_limits: Pair | None = None
-    model: Literal["slotine-li"] | None = None
-    fhat: str | None = None
-    bound: str | None = None
-
-
-class SimulationTable(_Table):
+class SimulationTable(Table):
     """``[simulation]``: horizon, sample period, integration and computation delay."""
 
     t_final: Positive
@@ -106,11 +83,10 @@ class SimulationTable(_Table):
     computation_delay: Annotated[int, Field(ge=0)] = 0
 
 
-NonNegative = Annotated[float, Field(ge=0)]
 PerChannel = NonNegative | list[NonNegative]
 
 
-class SensorTable(_Table):
+class SensorTable(Table):
     """``[sensor]``: noise, bias, quantisation, delay; which derivatives are measured and how the rest are estimated."""
 
     noise_std: PerChannel = 0.0
@@ -124,7 +100,7 @@ class SensorTable(_Table):
     L: Positive | None = None
 
 
-class ActuatorTable(_Table):
+class ActuatorTable(Table):
     """``[actuator]``: limits, rate limit, first-order lag, and which input the law feeds back."""
 
     limits: Pair | None = None
@@ -133,7 +109,7 @@ class ActuatorTable(_Table):
     feedback: Literal["applied", "commanded"] = "applied"
 
 
-class SineDisturbanceTable(_Table):
+class SineDisturbanceTable(Table):
     """``[disturbance]`` with ``kind = "sine"``: amplitude·sin(2π·frequency·t + phase)."""
 
     kind: Literal["sine"]
@@ -142,7 +118,7 @@ class SineDisturbanceTable(_Table):
     phase: Number = 0.0
 
 
-class StepDisturbanceTable(_Table):
+class StepDisturbanceTable(Table):
     """``[disturbance]`` with ``kind = "step"``: amplitude from ``time`` on."""
 
     kind: Literal["step"]
@@ -150,7 +126,7 @@ class StepDisturbanceTable(_Table):
     time: NonNegative = 0.0
 
 
-class NoiseDisturbanceTable(_Table):
+class NoiseDisturbanceTable(Table):
     """``[disturbance]`` with ``kind = "noise"``: band-limited Gaussian noise."""
 
     kind: Literal["noise"]
@@ -159,7 +135,7 @@ class NoiseDisturbanceTable(_Table):
     seed: Annotated[int, Field(ge=0)] = 0
 
 
-class FunctionDisturbanceTable(_Table):
+class FunctionDisturbanceTable(Table):
     """``[disturbance]`` with ``kind = "function"``: a user function d(t), ``module:name``."""
 
     kind: Literal["function"]
@@ -172,7 +148,7 @@ DisturbanceTable = Annotated[
 ]
 
 
-class DistributionTable(_Table):
+class DistributionTable(Table):
     """One parameter's distribution: uniform (low, high), normal (mean, std) or loguniform (low, high)."""
 
     dist: Literal["uniform", "normal", "loguniform"]
@@ -182,7 +158,7 @@ class DistributionTable(_Table):
     std: NonNegative | None = None
 
 
-class VariationTable(_Table):
+class VariationTable(Table):
     """``[variation]``: N seeded runs with plant parameters (and ``gain``) drawn from distributions."""
 
     runs: Annotated[int, Field(ge=1, le=100_000)]
@@ -190,7 +166,7 @@ class VariationTable(_Table):
     params: dict[str, DistributionTable]
 
 
-class PublishedTable(_Table):
+class PublishedTable(Table):
     """``[published]``: the thesis's values for a shipped case (error ranges lo, hi)."""
 
     figures: str
@@ -200,7 +176,7 @@ class PublishedTable(_Table):
     acceleration: Pair | None = None
 
 
-class ScenarioFile(_Table):
+class ScenarioFile(Table):
     """A whole scenario file."""
 
     id: str | None = None
@@ -208,7 +184,7 @@ class ScenarioFile(_Table):
     description: str | None = None
     plant: PlantTable
     reference: ReferenceTable = Field(default_factory=SineTable)
-    controller: ControllerTable
+    controller: dict[str, Any]  # the law's own table, checked by it (mfsmc.controllers.registry)
     simulation: SimulationTable
     sensor: SensorTable | None = None
     actuator: ActuatorTable | None = None

@@ -3,7 +3,7 @@
 The same sampled loop as ``_loop.py`` with the ideal sensor and the ideal
 actuator or an actuator without delay, run for many cells (plant parameters, gains, laws' parameters, initial states)
 that share a plant drift, a reference, a disturbance, a time grid and a
-switching function. Nothing is recorded: each cell keeps running maxima,
+law (its compiled step and variant: for a sliding mode law, the switching function). Nothing is recorded: each cell keeps running maxima,
 minima and sums of its errors and input, so memory grows with the number of
 cells, not with cells × steps.
 
@@ -23,18 +23,21 @@ cell: a diverged cell keeps being computed but its metrics stop changing
 (selects, not stores under a condition), and a block stops when all its cells
 have diverged.
 
-Like ``_loop.py`` it is copied per drift, switching function and sizes into
-the kernel cache, with ``drift``, ``ORDER``, ``MODE`` and the sizes bound
-before compiling. It calls the same law (``law.model_free_law``, the body of
-``law.model_free_step``), the same surface (``law.surface``) and the same RK4
-step (``_rk4.rk4_step``) as ``_loop.py``, on the same numbers in the same
-order, so each cell's metrics equal those of ``simulate`` for it.
+Like ``_loop.py`` it is copied per drift, law, variant and sizes into the
+kernel cache, with ``drift``, ``law_step``, ``ORDER``, ``VARIANT``, the law's
+memory layout and the sizes bound before compiling. The law's memory slots
+that its step reads (its descriptor's ``carried``) are kept per cell between
+samples, the others are only written. It calls the same law step (or its
+``batch_step``, the same arithmetic with the order and variant compiled in),
+the same surface (``law.surface``) and the same RK4 step (``_rk4.rk4_step``)
+as ``_loop.py``, on the same numbers in the same order, so each cell's
+metrics equal those of ``simulate`` for it.
 
 Output columns per cell (``OUT[c]``, see ``metric_columns``): the samples
 recorded (fewer than the samples of the run: it diverged at the next one);
 per derivative order j = 0 … n: max |x̃^(j)| before settling, then after
 settling Σ x̃², Σ |x̃|, min x̃ and max x̃; then max |u|, Σ|Δu| and the
-samples where the sliding condition held.
+samples where the sliding condition held (a law with a sliding variable only).
 """
 
 import math
@@ -44,13 +47,21 @@ import numpy as np
 
 from mfsmc._jit import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, SA_LAST, SA_RING, actuate_with_delay
-from mfsmc.controllers.law import P_COEF, P_ETA, S_PHI, S_PHI_NEXT, S_UPREV, SIGN, STATE_SIZE, model_free_law, surface
+from mfsmc.controllers.law import surface
 from mfsmc.simulation._rk4 import rk4_step
 
 # Bound in each copy before its first call (the values here are placeholders).
 drift = None  # drift(t, x, p) -> f
+law_step = None  # law_step(p, memory, meas, ref, t, dt, n, variant) -> u
 ORDER = 1  # plant order n
-MODE = 0  # switching function code of every cell (law.SIGN, SAT or BOUNDARY_LAYER)
+VARIANT = 0  # the law's variant code of every cell (a sliding law's switching function), compiled in
+MEMORY = 1  # the size of the law's memory (slot 0: u_{k-1})
+CARRIED = None  # the memory slots besides 0 that the step reads: kept per cell (an int64 array)
+NCARRY = 1  # max(1, len(CARRIED))
+SLIDING = False  # whether the law has a sliding variable (its surface at SURFACE_AT of its parameters)
+SURFACE_AT = 0
+SIGN_BAND = False  # whether its sliding condition counts the quasi-sliding band (a sign law) or |s| ≤ φ
+PHI_SLOT = 0  # the memory slot of φ (a sliding law)
 ACTUATED = False  # whether the cells have an actuator (limits, rate limit, lag; no delay)
 PA_SIZE = 6  # parameters of the actuator per cell (layout actuators.steps.PA_*)
 BLOCK = 64  # cells per block
@@ -63,6 +74,7 @@ BLOCK_P = 704  # BLOCK · PC
 BLOCK_PP = 64  # BLOCK · PP
 BLOCK_M = 896  # BLOCK · NCOL
 BLOCK_A = 384  # BLOCK · PA_SIZE
+BLOCK_C = 64  # BLOCK · NCARRY
 
 
 def metric_columns(order: int) -> int:
@@ -71,12 +83,12 @@ def metric_columns(order: int) -> int:
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle, band, dist, P_act, decay, OUT):
+def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle, band, eta, dist, P_act, decay, OUT):
     """Run every cell; ``OUT`` (cells × NCOL, initialised by the caller) receives the metrics.
 
-    ``phi0`` is each law's initial ``S_PHI_NEXT`` (the only memory the law
-    carries from one sample to the next besides u_{k-1}), ``band`` the sign
-    law's quasi-sliding band 2·K·Ts per cell, ``dist`` the disturbance every
+    ``MEM0`` is each law's memory at k = 0 (cells × MEMORY; the slots in
+    ``CARRIED`` are read), ``band`` and ``eta`` a sign law's quasi-sliding band
+    2·K·Ts and η per cell, ``dist`` the disturbance every
     cell shares on the half-step grid (as in ``_loop.py``; empty: none).
     With ``ACTUATED``, ``P_act`` holds each cell's actuator parameters and
     ``decay`` its lag's decay over h/2 and h (0 for no lag); else both are unused.
@@ -94,7 +106,8 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
         M = stack_empty(BLOCK_M, 0)
         BB = stack_empty(BLOCK, 0)
         BAND = stack_empty(BLOCK, 0)
-        PHI = stack_empty(BLOCK, 0)  # S_PHI_NEXT of each law
+        ETA = stack_empty(BLOCK, 0)
+        CM = stack_empty(BLOCK_C, 0)  # the carried memory of each law
         UO = stack_empty(BLOCK, 0)  # the input acting at the sample
         PAB = stack_empty(BLOCK_A, 0)  # the actuator: its parameters,
         SAL = stack_empty(BLOCK, 0)  # its last command after the limits,
@@ -107,7 +120,7 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
         xs = stack_empty(ORDER, 0)
         p = stack_empty(PC, 0)
         pp = stack_empty(PP, 0)
-        st = stack_empty(STATE_SIZE, 0)
+        st = stack_empty(MEMORY, 0)
         pa = stack_empty(PA_SIZE, 0)
         sa = stack_empty(SA_RING, 1)  # the actuator's memory, without a delay line
         meas = stack_empty(ORDER, 1)
@@ -130,7 +143,9 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 M[i * BLOCK + j] = OUT[c, i]
             BB[j] = B[c]
             BAND[j] = band[c]
-            PHI[j] = phi0[c]
+            ETA[j] = eta[c]
+            for i in range(CARRIED.shape[0]):
+                CM[i * BLOCK + j] = MEM0[c, CARRIED[i]]
             UO[j] = 0.0  # u_{-1} = 0
             if ACTUATED:
                 for i in range(PA_SIZE):
@@ -140,7 +155,7 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 ULAW[j] = 0.0
                 EH[j] = decay[c, 0]
                 EF[j] = decay[c, 1]
-        for i in range(STATE_SIZE):
+        for i in range(MEMORY):
             st[i] = 0.0
         for i in range(SA_RING + 1):
             sa[i] = 0.0
@@ -169,16 +184,18 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 for i in range(ORDER):
                     meas[i] = xs[i]
                 meas[ORDER] = f0 + b * u_prev + d0
-                st[S_UPREV] = u_prev  # u_{k-1}: the input that produced the measurement
+                st[0] = u_prev  # u_{k-1}: the input that produced the measurement
                 if ACTUATED:
-                    st[S_UPREV] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
-                st[S_PHI_NEXT] = PHI[j]
-                u_cmd = model_free_law(p, st, meas, ref_k, ts, ORDER, MODE)
-                PHI[j] = st[S_PHI_NEXT]
+                    st[0] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
+                for i in range(CARRIED.shape[0]):
+                    st[CARRIED[i]] = CM[i * BLOCK + j]
+                u_cmd = law_step(p, st, meas, ref_k, t, ts, ORDER, VARIANT)
+                for i in range(CARRIED.shape[0]):
+                    CM[i * BLOCK + j] = st[CARRIED[i]]
                 # 2. the actuator (as in _loop.py): the input starts at u and relaxes to c
                 u, c, eh, ef, u_last = u_cmd, u_cmd, 0.0, 0.0, u_prev
                 if ACTUATED:
-                    ULAW[j] = st[S_UPREV]
+                    ULAW[j] = st[0]
                     for i in range(PA_SIZE):
                         pa[i] = PAB[i * BLOCK + j]
                     sa[SA_LAST] = SAL[j]
@@ -196,7 +213,6 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 M[j] += 1.0 if live else 0.0
                 # 3. the metrics (columns: see the module docstring)
                 meas[ORDER] = hd
-                s, sd = surface(p, P_COEF, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
                 rec = live & after
                 # np.fmax/np.fmin, not max/min: those lower to a compare and a store of either
                 # value, which LLVM turns into a masked store (slow); these store unconditionally.
@@ -212,11 +228,13 @@ def batch_loop(P_plant, B, P_ctrl, phi0, ref, X0, ts, substeps, bound, k_settle,
                 col = (NCOL - 3) * BLOCK + j
                 M[col] = np.fmax(M[col], abs(u) if live else 0.0)
                 M[col + BLOCK] += abs(u - u_last) if live & (k > 0) else 0.0
-                if MODE == SIGN:
-                    held = (abs(s) <= BAND[j]) | (s * sd <= -p[P_ETA] * abs(s))
-                else:
-                    held = abs(s) <= st[S_PHI]  # |s| ≤ φ
-                M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
+                if SLIDING:
+                    s, sd = surface(p, SURFACE_AT, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
+                    if SIGN_BAND:
+                        held = (abs(s) <= BAND[j]) | (s * sd <= -ETA[j] * abs(s))
+                    else:
+                        held = abs(s) <= st[PHI_SLOT]  # |s| ≤ φ
+                    M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
                 # 4. the first RK4 step of the interval (after the last sample too: never read)
                 UO[j] = rk4_step(drift, xs, pp, t, h, ORDER, b, u, c, eh, ef, d0, dh, de, f0, xt, k1, k2, k3, k4)
                 for i in range(ORDER):

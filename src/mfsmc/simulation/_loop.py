@@ -21,8 +21,9 @@ Per sample k (t_k = k·Ts):
 3. the law returns the command u_k; the actuator step turns it into the
    input over [t_k, t_k+1): held (zero-order hold), or relaxing through a lag;
 4. recorded: t_k, the state, the highest derivative f + b·u(t_k⁺) + d, the
-   applied and the commanded input, the true s and ṡ (the rate during the
-   interval), φ and w;
+   applied and the commanded input, the law's terms (the memory slots its
+   descriptor names: φ and w for a sliding mode law) and, for a law with a
+   sliding variable, the true s and ṡ (the rate during the interval);
 5. the plant is integrated over the interval with ``substeps`` classic RK4
    steps, the input and the disturbance read at every stage time.
 
@@ -45,22 +46,25 @@ import numba
 
 from mfsmc._jit import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
-from mfsmc.controllers.law import S_PHI, S_UPREV, S_W, STATE_SIZE, surface
+from mfsmc.controllers.law import surface
 from mfsmc.simulation._rk4 import rk4_interval
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
-control = None  # control(p, state, meas, ref, t, dt) -> u
+control = None  # control(p, memory, meas, ref, t, dt) -> u
 sense = None  # sense(ps, ss, k, true_meas, u_fb, noise_row, out) -> u_fb
 estimate = None  # estimate(pe, se, k, meas, u_fb, ts) -> u_fb
 actuate = None  # actuate(pa, sa, k, u_cmd, u_out, ts) -> (u0, c)
 ORDER = 1  # the plant order n, a compile-time constant in each copy
+record_terms = None  # record_terms(memory, TERMS, k): the law's terms into row k (kernels.term_recorder)
+MEMORY = 1  # the size of the law's memory; slot 0 is u_{k-1}
+SLIDING = False  # whether the law has a sliding variable: then s and ṡ are recorded
 
 
 @numba.njit(cache=True, error_model="numpy")
 def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
                 ps, ss, noise, pe, se, pa, sa, dist, k0, last, carry,
-                T, X, U, UC, S, SD, PHI, W):  # fmt: skip
+                T, X, U, UC, S, SD, TERMS):  # fmt: skip
     n = ORDER
     samples = ref.shape[0]
     # Work vectors on the stack, so that they live in registers.
@@ -73,10 +77,10 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
     true_meas = stack_empty(ORDER, 1)
     meas = stack_empty(ORDER, 1)
     ref_k = stack_empty(ORDER, 1)
-    state = stack_empty(STATE_SIZE, 0)  # the law's memory, copied back on return
+    state = stack_empty(MEMORY, 0)  # the law's memory, copied back on return
     for i in range(n):
         x[i] = x0[i]
-    for i in range(STATE_SIZE):
+    for i in range(MEMORY):
         state[i] = memory[i]
     h = ts / substeps
     tau = pa[PA_TAU]
@@ -96,7 +100,7 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         u_fb = sense(ps, ss, kg, true_meas, u_out, noise[k], meas)
         u_fb = estimate(pe, se, kg, meas, u_fb, ts)
         if feedback_applied:
-            state[S_UPREV] = u_fb  # u_{k-1}: the input that produced the measurement
+            state[0] = u_fb  # u_{k-1}: the input that produced the measurement
         for i in range(n + 1):
             ref_k[i] = ref[k, i]
         u_cmd = control(p_ctrl, state, meas, ref_k, t, ts)
@@ -108,18 +112,18 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         if not ok:
             memory[:] = state
             return k
-        true_meas[n] = hd
-        s, sd = surface(coef, 0, true_meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)
         T[k] = t
         for i in range(n):
             X[k, i] = x[i]
         X[k, n] = hd
         U[k] = u0
         UC[k] = u_cmd
-        S[k] = s
-        SD[k] = sd
-        PHI[k] = state[S_PHI]
-        W[k] = state[S_W]
+        if SLIDING:
+            true_meas[n] = hd
+            s, sd = surface(coef, 0, true_meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)
+            S[k] = s
+            SD[k] = sd
+        record_terms(state, TERMS, k)
         if kg == last:
             break
         # Classic RK4 over the sample interval; input and disturbance at each stage time.

@@ -16,7 +16,7 @@ from mfsmc._jit import fingerprint, python_function
 from mfsmc._resources import check_fits
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
-from mfsmc.controllers import law
+from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.disturbances.disturbance import Disturbance
@@ -36,7 +36,7 @@ def fingerprint_of_drift(plant: Plant) -> str:
 
 def simulate_batch(
     plants: Sequence[Plant],
-    controllers: Sequence[ModelFreeSMC],
+    controllers: Sequence[SampledLaw],
     reference: Reference,
     t_final: float,
     ts: float,
@@ -52,9 +52,11 @@ def simulate_batch(
     """Run many cells at once and return each one's :attr:`~mfsmc.SimulationResult.metrics`.
 
     The cells share the plant's drift function and order, the reference, the
-    disturbance, the time grid and the settling time; each has its own plant parameters and
-    gain, its own model-free law (any parameters, any switching) and initial
-    state. The loop keeps no trajectory: it streams the metrics, so memory
+    disturbance, the time grid and the settling time, and their laws are of one
+    kind with one compiled step (any registered law: the model-free law with any
+    parameters and switching functions, Slotine & Li's with one model, a law of
+    your own); each cell has its own plant parameters and gain, its own law's
+    parameters and its own initial state. The loop keeps no trajectory: it streams the metrics, so memory
     grows with the cells, not with cells × steps. Each cell's metrics equal
     those of :func:`mfsmc.simulate` for it (maxima exactly, sums to rounding).
 
@@ -88,9 +90,12 @@ def simulate_batch(
         raise ValueError(f"give one controller per plant, at least one cell; got {cells} plants, {len(controllers)} controllers")
     first = plants[0]
     key = fingerprint_of_drift(first)
+    law_key = controllers[0].kernel_key() if isinstance(controllers[0], SampledLaw) else None
     for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
-        if not isinstance(c, ModelFreeSMC):
-            raise TypeError(f"controllers[{i}] must be a ModelFreeSMC, got {type(c).__name__}")
+        if not isinstance(c, SampledLaw):
+            raise TypeError(f"controllers[{i}] must be an mfsmc law (ModelFreeSMC, …), got {type(c).__name__}")
+        if c.kernel_key() != law_key:
+            raise ValueError(f"controllers[{i}] must be of the first law's kind and step ({controllers[0].kind.name!r})")
         same_drift = p.drift is first.drift and p.takes_params == first.takes_params
         if not (same_drift or fingerprint_of_drift(p) == key) or p.order != first.order or c.order != first.order:
             raise ValueError(f"plants[{i}] must share the first plant's drift and order ({first.name!r}, {first.order})")
@@ -126,8 +131,15 @@ def simulate_batch(
         P_plant[i, : p.param_array.shape[0]] = p.param_array
     B = np.array([p.gain for p in plants])
     P_ctrl = np.stack([c.parameters for c in controllers])
-    phi0 = np.array([c.initial_state()[law.S_PHI_NEXT] for c in controllers])
-    band = np.array([2.0 * c.quasi_sliding_gain(np.zeros(0)) * ts for c in controllers])
+    if len({p.shape for p in P_ctrl}) > 1:
+        raise ValueError("the laws' parameter arrays must have one size (laws of one order)")
+    MEM0 = np.stack([c.initial_state() for c in controllers])
+    sliding = controllers[0].kind.sliding
+    if sliding and controllers[0].band_follows_w:
+        raise ValueError(f"a {type(controllers[0]).__name__}'s quasi-sliding band follows the run's max |w|, which "
+                         "the batched loop does not know in advance: run its cells through simulate")  # fmt: skip
+    band = np.array([2.0 * c.quasi_sliding_gain(np.zeros(0)) * ts if sliding else 0.0 for c in controllers])
+    eta = np.array([c.eta if sliding else 0.0 for c in controllers])  # type: ignore[attr-defined]
     k_settle = int(np.argmax(np.arange(samples) * ts >= settle - 1e-9 * ts))
     bound = check_positive("bound", bound)
     OUT = np.zeros((cells, metric_columns(n)))
@@ -135,16 +147,17 @@ def simulate_batch(
         OUT[:, 1 + 5 * j + 3] = np.inf  # running min of x̃^(j)
         OUT[:, 1 + 5 * j + 4] = -np.inf  # running max
     threads = available_cpus() if threads is None else check_count("threads", threads)
-    kinds = P_ctrl[:, law.P_MODE] * 2 + np.array([a is not None for a in acts])
-    for kind in np.unique(kinds):  # one kernel per switching function, with or without an actuator
+    kinds = np.array([c.variant for c in controllers]) * 2 + np.array([a is not None for a in acts])
+    for kind in np.unique(kinds):  # one kernel per variant (switching function), with or without an actuator
         rows = np.flatnonzero(kinds == kind)
         loop = batch_kernel(first, controllers[rows[0]], actuated=acts[rows[0]] is not None)
-        pl, b, pc, phi, x, bw, pa, dc = P_plant[rows], B[rows], P_ctrl[rows], phi0[rows], starts[rows], band[rows], P_act[rows], decay[rows]
+        pl, b, pc, mem, x, bw, et, pa, dc = (P_plant[rows], B[rows], P_ctrl[rows], MEM0[rows], starts[rows], band[rows],
+                                             eta[rows], P_act[rows], decay[rows])  # fmt: skip
         part = OUT[rows]
 
         def run(lo: int, hi: int) -> None:
-            loop(pl[lo:hi], b[lo:hi], pc[lo:hi], phi[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
-                 bw[lo:hi], dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
+            loop(pl[lo:hi], b[lo:hi], pc[lo:hi], mem[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
+                 bw[lo:hi], et[lo:hi], dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
 
         try:
             _run_on_threads(run, len(rows), threads)
@@ -155,9 +168,10 @@ def simulate_batch(
                                  actuator=acts[i], bound=bound).metrics
                         for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
         OUT[rows] = part
-    out = [_metrics(OUT[i], n, ts, samples, k_settle) for i in range(cells)]
-    for m, c, bw in zip(out, controllers, band, strict=True):
-        m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None
+    out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding) for i in range(cells)]
+    if sliding:
+        for m, c, bw in zip(out, controllers, band, strict=True):
+            m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None  # type: ignore[attr-defined]
     return out
 
 
@@ -169,9 +183,11 @@ def _lag_decay(actuator: Actuator | None, h: float) -> tuple[float, float]:
     return half, half * half
 
 
-def _warn_if_unstable(plants: Sequence[Plant], controllers: Sequence[ModelFreeSMC]) -> None:
-    """One warning for all the cells whose b/b̄ is outside (0, 2), as simulate gives one per run."""
-    ratios = np.array([p.gain / c.input_gain for p, c in zip(plants, controllers, strict=True)])
+def _warn_if_unstable(plants: Sequence[Plant], controllers: Sequence[SampledLaw]) -> None:
+    """One warning for all the cells whose b/b̄ is outside (0, 2), as simulate gives one per run (model-free laws)."""
+    if not isinstance(controllers[0], ModelFreeSMC):
+        return
+    ratios = np.array([p.gain / c.input_gain for p, c in zip(plants, controllers, strict=True)])  # type: ignore[attr-defined]
     bad = ratios[(ratios <= 0.0) | (ratios >= 2.0)]
     if bad.size:
         warnings.warn(
@@ -205,7 +221,7 @@ def _run_on_threads(run: Callable[[int, int], None], cells: int, threads: int) -
             pass
 
 
-def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int) -> dict[str, Any]:
+def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int, sliding: bool) -> dict[str, Any]:
     """A cell's metrics from its output columns (layout: ``_batch.py``), as ``compute_metrics`` gives them."""
     count = int(row[0])
     after = max(0, count - k_settle)
@@ -227,9 +243,10 @@ def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int) ->
         "iae": per(lambda j: col(j, 2) * ts),
         "u_max": float(row[tail]) if count else None,
         "u_total_variation": float(row[tail + 1]),
-        "sliding_condition": float(row[tail + 2] / count) if count else None,
-        "sliding_violations": int(count - row[tail + 2]),
     }
+    if sliding:
+        m["sliding_condition"] = float(row[tail + 2] / count) if count else None
+        m["sliding_violations"] = int(count - row[tail + 2])
     diverged = count < samples
     m["samples"] = count
     m["diverged"] = diverged

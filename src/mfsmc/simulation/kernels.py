@@ -38,7 +38,6 @@ from numba.core.registry import CPUDispatcher
 from mfsmc import __version__
 from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, jit_copy, pure_python, python_function, stack_empty
 from mfsmc.actuators.steps import ideal_actuate
-from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.plants.plant import Plant
 from mfsmc.sensors.steps import ideal_sense, no_estimate
@@ -135,6 +134,40 @@ class Pieces:
 IDEAL = Pieces()
 
 
+def law_constants(controller: SampledLaw) -> dict[str, Any]:
+    """What a loop copy compiles in of the law: its memory size, how to record its terms, whether it slides."""
+    kind = controller.kind
+    return {"MEMORY": kind.memory.size, "record_terms": term_recorder(kind.term_slots), "SLIDING": kind.sliding}
+
+
+@functools.cache
+def term_recorder(slots: tuple[int, ...]) -> Callable[..., None]:
+    """A compiled ``record(memory, TERMS, k)`` setting ``TERMS[k, j] = memory[slots[j]]``.
+
+    Built as a chain of closures, each with its j and slot as compile-time
+    constants, so the memory stays in registers (an index read from an array
+    would force it to the stack).
+    """
+
+    @numba.njit(error_model="numpy", inline="always")
+    def record_none(memory, terms, k):  # type: ignore[no-untyped-def]
+        return
+
+    record = record_none
+    for j, slot in enumerate(slots):
+        record = _record_one_more(record, j, slot)
+    return record  # type: ignore[no-any-return]
+
+
+def _record_one_more(previous: Callable[..., None], j: int, slot: int) -> Callable[..., None]:
+    @numba.njit(error_model="numpy", inline="always")
+    def record(memory, terms, k):  # type: ignore[no-untyped-def]
+        previous(memory, terms, k)
+        terms[k, j] = memory[slot]
+
+    return record  # type: ignore[no-any-return]
+
+
 def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
     """The fingerprint of the loop for this plant, law and sensor/estimator/actuator steps."""
     return fingerprint(
@@ -145,6 +178,9 @@ def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> 
         plant.takes_params,
         python_function(plant.drift),
         controller.kernel_key(),
+        controller.kind.memory.size,
+        controller.kind.term_slots,
+        controller.kind.sliding,
         (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__),
     )
 
@@ -181,6 +217,7 @@ def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, 
     namespace["estimate"] = pure_python(pieces.estimate)
     namespace["actuate"] = pure_python(pieces.actuate)
     namespace["ORDER"] = plant.order
+    namespace.update(law_constants(controller))
     namespace["stack_empty"] = PYTHON_TWINS[id(stack_empty)]
     for name, value in list(namespace.items()):  # the template's compiled helpers (surface, RK4) in Python too
         if isinstance(value, CPUDispatcher) and name != "closed_loop":
@@ -220,6 +257,8 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
         module.estimate = pieces.estimate
         module.actuate = pieces.actuate
         module.ORDER = plant.order
+        for name, value in law_constants(controller).items():
+            setattr(module, name, value)
     loop = module.closed_loop
 
     def run(*args: Any) -> int:
@@ -233,26 +272,45 @@ BLOCK = 64  # cells per block of the batched loop: many vector instructions' wor
 
 
 def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -> Callable[..., None]:
-    """The compiled batched loop for cells sharing this plant's drift and this law's kind and switching.
+    """The compiled batched loop for cells sharing this plant's drift and this law's step and variant.
 
-    The switching function (``law.P_MODE``) and whether the cells have an
-    actuator are compiled in: other switching functions, or cells with and
+    The law's variant (a sliding law's switching function) and whether the
+    cells have an actuator are compiled in: other variants, or cells with and
     without an actuator, need other kernels.
     """
+    kind = controller.kind
     pc = controller.parameters.shape[0]
     pp = max(1, plant.param_array.shape[0])
-    mode = int(controller.parameters[law.P_MODE])
-    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, mode, actuated)
+    variant = controller.variant
+    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, variant, actuated)
     module = _load_copy(key, _BATCH_TEMPLATE, "mfsmc_batch")
     if module.drift is None:
         ncol = module.metric_columns(plant.order)
-        sizes = {"ORDER": plant.order, "MODE": mode, "ACTUATED": actuated, "BLOCK": BLOCK, "PC": pc, "PP": pp,
-                 "NCOL": ncol, "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp,
-                 "BLOCK_M": BLOCK * ncol, "BLOCK_A": BLOCK * module.PA_SIZE}  # fmt: skip
+        carried = np.array([i for i in kind.carried_slots if i != 0], dtype=np.int64)  # slot 0 the loop sets
+        sign_band = kind.sliding and controller.switching.name == "sign"  # type: ignore[attr-defined]
+        sizes = {"ORDER": plant.order, "VARIANT": variant, "ACTUATED": actuated, "BLOCK": BLOCK, "PC": pc, "PP": pp,
+                 "NCOL": ncol, "MEMORY": kind.memory.size, "CARRIED": carried, "NCARRY": max(1, carried.shape[0]),
+                 "SLIDING": kind.sliding, "SURFACE_AT": kind.surface_at or 0, "SIGN_BAND": sign_band,
+                 "PHI_SLOT": kind.memory.index("phi") if kind.sliding else 0,
+                 "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp,
+                 "BLOCK_M": BLOCK * ncol, "BLOCK_A": BLOCK * module.PA_SIZE,
+                 "BLOCK_C": BLOCK * max(1, carried.shape[0])}  # fmt: skip
         for name, value in sizes.items():
             setattr(module, name, value)
+        module.law_step = kind.batch_step or _batch_step(controller.compiled_step)
         module.drift = _drift3(plant)
     return module.batch_loop  # type: ignore[no-any-return]
+
+
+@functools.cache
+def _batch_step(step: Callable[..., float]) -> Callable[..., float]:
+    """A law's step in the batched loop's signature, for a law that has no ``batch_step`` of its own."""
+
+    @numba.njit(error_model="numpy", inline="always")
+    def batch_step(p, memory, meas, ref, t, dt, n, variant):  # type: ignore[no-untyped-def]
+        return step(p, memory, meas, ref, t, dt)
+
+    return batch_step  # type: ignore[no-any-return]
 
 
 def run_kernel(

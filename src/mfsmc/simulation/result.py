@@ -45,12 +45,15 @@ class SimulationResult:
         The input applied at t_k⁺ (held over [t_k, t_k+1), or the start of a lag's response).
     u_commanded : ndarray, shape (N,)
         The law's command at t_k, before the actuator.
-    s, sdot : ndarray, shape (N,)
-        The sliding variable and its rate during the interval.
-    phi : ndarray, shape (N,)
-        The boundary-layer width (0 for the sign law).
-    w : ndarray, shape (N,)
-        The switching term.
+    terms : dict of str to ndarray, shape (N,)
+        The law's terms at every sample, by name: for a sliding mode law ``s``
+        and ``sdot`` (the true sliding variable and its rate during the
+        interval), ``phi`` (the boundary-layer width, 0 for the sign law) and
+        ``w`` (the switching term), also as the attributes ``s``, ``sdot``,
+        ``phi``, ``w``; for another law what its descriptor names.
+    eta, switching, quasi_sliding_gain : float, str, float or None
+        η, the switching function and the gain of the quasi-sliding band of a
+        sliding mode law (None for a law without a sliding variable).
     diverged : bool
         True when the run stopped early because the state left the bound or
         turned non-finite; the arrays then hold only the samples before.
@@ -67,20 +70,48 @@ class SimulationResult:
     x_d: np.ndarray
     u: np.ndarray
     u_commanded: np.ndarray
-    s: np.ndarray
-    sdot: np.ndarray
-    phi: np.ndarray
-    w: np.ndarray
+    terms: dict[str, np.ndarray]
     ts: float
     settle: float
-    eta: float
-    switching: str
-    quasi_sliding_gain: float
+    eta: float | None = None
+    switching: str | None = None
+    quasi_sliding_gain: float | None = None
     diverged: bool = False
     t_diverged: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
     record_every: int = 1
     streamed_metrics: dict[str, Any] | None = field(default=None, repr=False)
+
+    @property
+    def sliding(self) -> bool:
+        """Whether the law has a sliding variable (then ``terms`` holds s, ṡ, φ and w)."""
+        return "s" in self.terms
+
+    def _term(self, name: str) -> np.ndarray:
+        try:
+            return self.terms[name]
+        except KeyError:
+            raise AttributeError(f"this run's law has no {name!r}; its terms are {list(self.terms)}") from None
+
+    @property
+    def s(self) -> np.ndarray:
+        """The sliding variable s (eq. 41) at every sample."""
+        return self._term("s")
+
+    @property
+    def sdot(self) -> np.ndarray:
+        """ṡ during the interval that starts at each sample."""
+        return self._term("sdot")
+
+    @property
+    def phi(self) -> np.ndarray:
+        """The boundary-layer width φ (0 for the sign law)."""
+        return self._term("phi")
+
+    @property
+    def w(self) -> np.ndarray:
+        """The switching term w."""
+        return self._term("w")
 
     @property
     def order(self) -> int:
@@ -132,7 +163,7 @@ class SimulationResult:
         return compute_metrics(self)
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The signals as named columns: t, x0 … xn, xd0 … xdn, u, u_cmd, s, sdot, phi, w.
+        """The signals as named columns: t, x0 … xn, xd0 … xdn, u, u_cmd, then the law's terms (s, sdot, phi, w).
 
         ``xj`` is the j-th derivative of x and ``xdj`` that of x_d.
         """
@@ -141,7 +172,7 @@ class SimulationResult:
             cols[f"x{j}"] = self.x[:, j]
         for j in range(self.order + 1):
             cols[f"xd{j}"] = self.x_d[:, j]
-        cols.update(u=self.u, u_cmd=self.u_commanded, s=self.s, sdot=self.sdot, phi=self.phi, w=self.w)
+        cols.update(u=self.u, u_cmd=self.u_commanded, **self.terms)
         return cols
 
     def to_csv(self, path: str | Path) -> Path:
@@ -188,7 +219,8 @@ class SimulationResult:
     def __repr__(self) -> str:
         end = f"diverged at t = {self.t_diverged:g} s" if self.diverged else "completed"
         every = "" if self.record_every == 1 else f", record_every={self.record_every}"
-        return f"SimulationResult(order={self.order}, samples={len(self.t)}{every}, ts={self.ts:g}, {self.switching}, {end})"
+        law = f", {self.switching}" if self.switching else ""
+        return f"SimulationResult(order={self.order}, samples={len(self.t)}{every}, ts={self.ts:g}{law}, {end})"
 
 
 class MetricStream:
@@ -207,17 +239,19 @@ class MetricStream:
     ts, settle, eta : float
         The sample period, the time from which the steady-state metrics are
         taken, and η of the sliding condition.
-    switching : str
-        The law's switching function (``"sign"`` or another).
+    switching : str or None
+        The law's switching function (``"sign"`` or another); None for a law
+        without a sliding variable, whose runs have no sliding metrics.
     band_gain : callable
         ``band_gain(max |w|)`` → the gain of the quasi-sliding band 2·gain·Ts.
     band_known : bool
         Whether ``band_gain`` ignores its argument (the band is known before the run).
     """
 
-    def __init__(self, order: int, ts: float, settle: float, eta: float, switching: str,
-                 band_gain: Any, band_known: bool = True) -> None:  # fmt: skip
+    def __init__(self, order: int, ts: float, settle: float, eta: float | None = None, switching: str | None = None,
+                 band_gain: Any = None, band_known: bool = True) -> None:  # fmt: skip
         self.n, self.ts, self.settle, self.eta, self.sign = order, ts, settle, eta, switching == "sign"
+        self.sliding = switching is not None
         self.band_gain, self.band_known = band_gain, band_known
         n1 = order + 1
         self.samples = self.after = self.held = 0
@@ -230,9 +264,8 @@ class MetricStream:
         self.w_max = 0.0
         self.off_strict: list[np.ndarray] = []  # |s| where s·ṡ > −η|s|, while the band is not known
 
-    def add(self, t: np.ndarray, error: np.ndarray, u: np.ndarray, s: np.ndarray, sdot: np.ndarray,
-            phi: np.ndarray, w: np.ndarray) -> None:  # fmt: skip
-        """Take the next samples: times, errors x̃^(j) (rows), input, s, ṡ, φ and w."""
+    def add(self, t: np.ndarray, error: np.ndarray, u: np.ndarray, terms: dict[str, np.ndarray]) -> None:
+        """Take the next samples: times, errors x̃^(j) (rows), input, and the law's terms (s, ṡ, φ, w if sliding)."""
         if t.shape[0] == 0:
             return
         self.samples += t.shape[0]
@@ -254,6 +287,9 @@ class MetricStream:
             tv += abs(float(u[0]) - self.u_last)  # the step between this piece and the last
         self.tv += tv
         self.u_last = float(u[-1])
+        if not self.sliding:
+            return
+        s, sdot, phi, w = terms["s"], terms["sdot"], terms["phi"], terms["w"]
         self.w_max = max(self.w_max, float(np.max(np.abs(w))))
         if self.sign:
             strict = s * sdot <= -self.eta * np.abs(s)
@@ -282,17 +318,17 @@ class MetricStream:
             "u_max": self.u_max if self.samples else None,
             "u_total_variation": self.tv,
         }
-        held = self.held
-        if self.sign:
-            # In discrete time the sign law keeps s in a quasi-sliding band of width ~K·Ts, where
-            # s·ṡ changes sign every step: there the condition counts as held.
-            band = 2.0 * self.band_gain(self.w_max) * self.ts
-            held += sum(int(np.count_nonzero(a <= band)) for a in self.off_strict)
-            m["quasi_sliding_band"] = band
-        else:
+        if self.sliding:  # a law without a sliding variable has no sliding metrics (absent, not faked)
+            held = self.held
             m["quasi_sliding_band"] = None
-        m["sliding_condition"] = held / self.samples if self.samples else None
-        m["sliding_violations"] = self.samples - held
+            if self.sign:
+                # In discrete time the sign law keeps s in a quasi-sliding band of width ~K·Ts, where
+                # s·ṡ changes sign every step: there the condition counts as held.
+                band = 2.0 * self.band_gain(self.w_max) * self.ts
+                held += sum(int(np.count_nonzero(a <= band)) for a in self.off_strict)
+                m["quasi_sliding_band"] = band
+            m["sliding_condition"] = held / self.samples if self.samples else None
+            m["sliding_violations"] = self.samples - held
         m["samples"] = self.samples
         m["diverged"] = bool(diverged)
         m["t_diverged"] = t_diverged
@@ -301,6 +337,7 @@ class MetricStream:
 
 def compute_metrics(r: SimulationResult) -> dict[str, Any]:
     """The figures of merit of :attr:`SimulationResult.metrics`, from the recorded samples."""
-    stream = MetricStream(r.order, r.ts, r.settle, r.eta, r.switching, lambda w_max: r.quasi_sliding_gain)
-    stream.add(r.t, r.error, r.u, r.s, r.sdot, r.phi, r.w)
+    stream = MetricStream(r.order, r.ts, r.settle, r.eta, r.switching if r.sliding else None,
+                          lambda w_max: r.quasi_sliding_gain)  # fmt: skip
+    stream.add(r.t, r.error, r.u, r.terms)
     return stream.metrics(r.diverged, r.t_diverged)

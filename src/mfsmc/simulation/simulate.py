@@ -47,7 +47,7 @@ def _bytes_needed(samples: int, n: int, substeps: int, every: int, sensor: Senso
     total = row * kept + per_span * span
     if disturbance is not None and not disturbance.pointwise and every != 1:
         total += 16.0 * substeps * samples
-    if every != 1 and controller.band_follows_w and controller.switching.name == "sign":
+    if every != 1 and controller.band_follows_w and _switching(controller) == "sign":
         total += 8.0 * samples  # |s| off the strict condition, until the band is known
     return total
 
@@ -187,16 +187,24 @@ def simulate(
     kernel = compiled_kernel(plant, controller, pieces) if compiled else python_kernel(plant, controller, pieces)
 
     span = samples if every == 1 else min(SEGMENT, samples)  # samples per call of the loop
+    kind = controller.kind
+    names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     X = np.empty((span, n + 1))
-    # One block for the scalar signals: large enough for transparent huge pages.
-    T, U, UC, S, SD, PHI, W = np.empty((7, span))
+    # One block for the scalar signals (t, u, u_cmd, the true s and ṡ of a sliding law, the law's terms):
+    # large enough for transparent huge pages, which spares most of the page faults of new arrays.
+    block = np.empty((3 + 2 * kind.sliding + len(kind.terms), span))
+    T, U, UC = block[:3]
+    S, SD = block[3:5] if kind.sliding else np.empty((2, 0))
+    TERMS = block[3 + 2 * kind.sliding :].T  # (samples, terms)
     state = controller.initial_state()
     p_ctrl = controller.parameters.copy()
     x, carry = start.copy(), np.zeros(1)  # the state and the input acting at each piece's first sample
-    stream = None if every == 1 else MetricStream(
-        n, ts, settle, controller.eta, controller.switching.name,
-        lambda w_max: controller.quasi_sliding_gain(np.array([w_max])), not controller.band_follows_w)  # fmt: skip
-    kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece
+    stream = None
+    if every != 1:
+        stream = MetricStream(n, ts, settle, getattr(controller, "eta", None), _switching(controller),
+                              lambda w_max: controller.quasi_sliding_gain(np.array([w_max])),
+                              not controller.band_follows_w)  # fmt: skip
+    kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece: t, x, x_d, u, u_cmd, terms…
     done = 0
     for k0 in range(0, samples, span):
         m = min(span, samples - k0)
@@ -209,14 +217,13 @@ def simulate(
             dist = np.zeros(0) if disturbance is None else disturbance.table(ts, m + more, substeps, k0)
         args = (plant.param_array, plant.gain, p_ctrl, state, controller.coefficients, ref, x, ts, substeps, bound,
                 sens.ps, sens.ss, noise, sens.pe, sens.se, pa, sa, dist, k0, samples - 1, carry,
-                T[:m], X[:m], U[:m], UC[:m], S[:m], SD[:m], PHI[:m], W[:m])  # fmt: skip
+                T[:m], X[:m], U[:m], UC[:m], S[:m], SD[:m], TERMS[:m])  # fmt: skip
         count, kernel = run_kernel(kernel, plant, controller, args, pieces)
         done += count
-        signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], S[:count], SD[:count], PHI[:count],
-                   W[:count])  # fmt: skip
+        columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, j] for j in range(len(kind.terms))]
+        signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], *columns)
         if stream is not None:
-            t_k, x_k, xd_k, u_k, _, s_k, sd_k, phi_k, w_k = signals
-            stream.add(t_k, x_k - xd_k, u_k, s_k, sd_k, phi_k, w_k)
+            stream.add(signals[0], signals[1] - signals[2], signals[3], dict(zip(names, columns, strict=True)))
             if every:
                 kept.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
         else:
@@ -231,29 +238,30 @@ def simulate(
     elif kept:
         recorded = [np.concatenate(parts) for parts in zip(*kept, strict=True)]
     else:  # record_every = 0
-        recorded = [np.zeros((0, n + 1)) if i in (1, 2) else np.zeros(0) for i in range(9)]
-    t_, x_, xd_, u_, uc_, s_, sd_, phi_, w_ = recorded
-    gain = controller.quasi_sliding_gain(w_ if stream is None else np.array([stream.w_max]))
+        recorded = [np.zeros((0, n + 1)) if i in (1, 2) else np.zeros(0) for i in range(5 + len(names))]
+    t_, x_, xd_, u_, uc_, *term_arrays = recorded
+    terms = dict(zip(names, term_arrays, strict=True))
+    gain = None
+    if kind.sliding:
+        gain = controller.quasi_sliding_gain(terms["w"] if stream is None else np.array([stream.w_max]))
     return SimulationResult(
         t=t_,
         x=x_,
         x_d=xd_,
         u=u_,
         u_commanded=uc_,
-        s=s_,
-        sdot=sd_,
-        phi=phi_,
-        w=w_,
+        terms=terms,
         ts=ts,
         settle=settle,
-        eta=controller.eta,
-        switching=controller.switching.name,
+        eta=getattr(controller, "eta", None) if kind.sliding else None,
+        switching=_switching(controller),
         quasi_sliding_gain=gain,
         diverged=diverged,
         t_diverged=t_diverged,
         info={
             "plant": plant.name,
             "controller": repr(controller),
+            "law": kind.name,
             "substeps": substeps,
             "compiled": kernel.compiled,
             "sensor": repr(sensor),
@@ -266,6 +274,11 @@ def simulate(
         record_every=every,
         streamed_metrics=None if stream is None else stream.metrics(diverged, t_diverged),
     )
+
+
+def _switching(controller: SampledLaw) -> str | None:
+    """The switching function's name of a law with a sliding variable, else None."""
+    return controller.switching.name if controller.kind.sliding else None  # type: ignore[attr-defined]
 
 
 def _check_drift(plant: Plant, x0: np.ndarray) -> float:

@@ -83,7 +83,7 @@ def _chunk_path(out: Path, index: int) -> Path:
 def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) -> tuple[int, int]:
     """Simulate one chunk's cells and checkpoint their metrics; returns (chunk, trajectory-steps).
 
-    Cells that share a plant drift, a model-free law's kind, a reference, a disturbance and a time
+    Cells that share a plant drift, a law's kind and step, a reference, a disturbance and a time
     grid, with no sensor or computation delay, run together in the batched loop (each with its own
     actuator, if any), which streams the metrics; the others run one by one through :func:`mfsmc.simulate`. Both give the same metrics.
     The batched loop runs on ``threads`` threads (default: every CPU; 1 inside a worker pool,
@@ -124,8 +124,8 @@ def _batch_key(sc: Any) -> tuple[Any, ...] | None:
         return None
     d = sc.disturbance
     disturbance = None if d is None else fingerprint(type(d).__qualname__, tuple(sorted(vars(d).items())))
-    return (fingerprint_of_drift(sc.plant), sc.plant.param_array.shape[0], repr(sc.reference), sc.t_final, sc.ts,
-            sc.substeps, sc.settle, disturbance)  # fmt: skip
+    return (fingerprint_of_drift(sc.plant), sc.plant.param_array.shape[0], sc.controller.kernel_key(),
+            repr(sc.reference), sc.t_final, sc.ts, sc.substeps, sc.settle, disturbance)  # fmt: skip
 
 
 MANIFEST = Path("chunks") / "sweep.json"
@@ -302,7 +302,7 @@ def assemble(sweep: Sweep, out: Path) -> Any:
     ordered = [rows[i] for i in range(sweep.cells)]
     data_vars["diverged"] = (dims, grid([m["diverged"] for m in ordered], np.int8),
                              {"description": "1 if the run left the bound or turned non-finite"})  # fmt: skip
-    for key in SCALARS:
+    for key in (k for k in SCALARS if k in first):  # a law without a sliding variable has no sliding metrics
         values = [math.nan if m[key] is None else m[key] for m in ordered]
         attrs = {"description": f"metrics['{key}']"}
         if key == "t_diverged":
