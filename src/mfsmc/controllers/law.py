@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import math
 from math import comb
+from typing import Any
 
 import numba
 import numpy as np
 
-from mfsmc.controllers.registry import Layout
+from mfsmc.controllers.registry import LawKind, Layout
 
 # Switching function codes (see mfsmc.controllers.switching).
 SIGN = 0
@@ -67,6 +68,13 @@ S_PHIDOT = SMC_MEMORY.index("phidot")
 S_W = SMC_MEMORY.index("w")
 S_UCMD = SMC_MEMORY.index("u_cmd")
 STATE_SIZE = SMC_MEMORY.size
+
+
+
+def sliding_mode_kind(**kind: Any) -> LawKind:
+    """The descriptor of a sliding mode law over these layouts (name, table, build, … in ``kind``)."""
+    return LawKind(memory=SMC_MEMORY, carried=SMC_CARRIED, terms=("phi", "w"), sliding=True, surface_at=P_COEF, **kind)
+
 
 # The constant input (open loop).
 CONSTANT_MEMORY = Layout(("u_prev", "u_cmd"))

@@ -11,7 +11,7 @@ from pydantic import Field
 from mfsmc._validation import check_limits, check_order, check_positive, check_real
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
-from mfsmc.controllers.registry import LawKind, register
+from mfsmc.controllers.registry import register
 from mfsmc.controllers.switching import Switching, make_switching
 from mfsmc.tables import Pair, Positive, Table
 
@@ -90,13 +90,8 @@ class ModelFreeSMC(SlidingModeLaw):
     0.0
     """
 
-    kind = LawKind(
+    kind = law.sliding_mode_kind(
         name="model_free",
-        memory=law.SMC_MEMORY,
-        carried=law.SMC_CARRIED,
-        terms=("phi", "w"),
-        sliding=True,
-        surface_at=law.P_COEF,
         table=ModelFreeTable,
         build=_build,
         batch_step=law.model_free_batch_step,

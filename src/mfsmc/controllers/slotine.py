@@ -18,7 +18,7 @@ from mfsmc._jit import fingerprint, jit_copy
 from mfsmc._validation import check_limits, check_order, check_positive
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
-from mfsmc.controllers.registry import LawKind, register
+from mfsmc.controllers.registry import register
 from mfsmc.controllers.switching import Switching, make_switching
 from mfsmc.tables import Pair, Positive, Table
 
@@ -146,13 +146,8 @@ class SlotineSMC(SlidingModeLaw):
     20.1
     """
 
-    kind = LawKind(
+    kind = law.sliding_mode_kind(
         name="slotine",
-        memory=law.SMC_MEMORY,
-        carried=law.SMC_CARRIED,
-        terms=("phi", "w"),
-        sliding=True,
-        surface_at=law.P_COEF,
         table=SlotineTable,
         build=_build,
         description="the model-based sliding mode law of Slotine & Li, with a model f̂ and a bound F (eq. 33-39)",

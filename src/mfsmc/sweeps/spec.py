@@ -27,9 +27,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError
+from pydantic import Discriminator, Field, Tag, ValidationError
 
 from mfsmc._resources import check_fits
+from mfsmc.tables import Table
 from mfsmc.scenarios.loader import THESIS_CASES, Scenario, ScenarioError, explain, parse_scenario, read_toml
 
 
@@ -40,11 +41,7 @@ class SweepError(ScenarioError):
     """A sweep file that cannot be run (same one-line form as a scenario error)."""
 
 
-class _Table(BaseModel):
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class Range(_Table):
+class Range(Table):
     """An axis as a range: ``num`` points from ``start`` to ``stop`` (geometric with ``log = true``)."""
 
     start: float
@@ -53,7 +50,7 @@ class Range(_Table):
     log: bool = False
 
 
-class Sampling(_Table):
+class Sampling(Table):
     """``[sampling]``: a grid (default), or random / Latin-hypercube points in the axes' [start, stop]."""
 
     method: Literal["grid", "random", "latin_hypercube"] = "grid"
@@ -61,7 +58,7 @@ class Sampling(_Table):
     seed: Annotated[int, Field(ge=0)] = 0
 
 
-class RunTable(_Table):
+class RunTable(Table):
     """``[run]``: cells per checkpoint chunk."""
 
     chunk: Annotated[int, Field(ge=1, le=100_000)] = 16
@@ -79,7 +76,7 @@ Axis = Annotated[
 ]
 
 
-class SweepFile(_Table):
+class SweepFile(Table):
     """A whole sweep file."""
 
     scenario: str
