@@ -99,7 +99,8 @@ def test_reproduce_reports_are_readable(short_report: Path) -> None:
     assert "| mf-lin2-sign | eq. 60 | position |" in md
     assert "## Claims" in md and "departs from the thesis" in md
     html = (short_report / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == sum(10 if not c.startswith(("mf-lin1", "mf-non1")) else 8 for c in THESIS_CASES)
+    per_case = sum(10 if not c.startswith(("mf-lin1", "mf-non1")) else 8 for c in THESIS_CASES)
+    assert html.count("data:image/png;base64,") == per_case + 3  # and one figure for each of three claims
     assert "src=\"figures/" not in html  # self-contained
 
 
@@ -125,7 +126,8 @@ def test_reproduce_replaces_an_old_report_only_on_success(tmp_path: Path) -> Non
     assert main_exit(*args, "--cases", "mf-lin1-bl", "--no-figures") == 0
     assert json.loads((out / "summary.json").read_text())["cases"].keys() == {"mf-lin1-bl"}
     assert not (out / "figures").exists()  # the old report's figures were mfsmc's: replaced, none stale
-    assert sorted(p.name for p in out.iterdir()) == [".mfsmc-manifest.json", "report.html", "report.md", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".mfsmc-manifest.json", "method.md", "report.html", "report.md",
+                                                   "summary.json"]
     assert [p.name for p in tmp_path.iterdir()] == ["r"]  # no temporary directory left behind
 
 

@@ -1,4 +1,4 @@
-"""The model-free law against steps computed by hand (SPEC §1, thesis eq. 40–56)."""
+"""The model-free law against steps computed by hand (docs/method.md §1, thesis eq. 40–56)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Sensors, estimators, actuators, delays and disturbances (SPEC §4), each shown by real runs."""
+"""Sensors, estimators, actuators, delays and disturbances (docs/method.md §4), each shown by real runs."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The sampled closed loop (SPEC §2): integrator, sampling semantics, divergence, exports."""
+"""The sampled closed loop (docs/method.md §2): integrator, sampling semantics, divergence, exports."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def test_rk4_is_fourth_order() -> None:
 
 
 def test_sampling_semantics_of_the_first_samples_by_hand() -> None:
-    # First-order plant ẋ = −a·x + b·u, one sample by hand (SPEC §2).
+    # First-order plant ẋ = −a·x + b·u, one sample by hand (docs/method.md §2).
     a, b, ts = 5.0, 1.5, 0.01
     plant = Plant(1, lambda t, x: -a * x[0], gain=b)
     ctrl = ModelFreeSMC(1, lam=20.0, eta=0.1, reaching_gain=20.0)
@@ -99,7 +99,7 @@ def test_simulate_leaves_the_controller_untouched() -> None:
 
 
 def test_divergence_stops_the_run_and_says_so() -> None:
-    # b/b̄ = 2.5 > 2: time-delay estimation is unstable whatever K is (SPEC §4).
+    # b/b̄ = 2.5 > 2: time-delay estimation is unstable whatever K is (docs/method.md §4).
     plant = mfsmc.mck_linear().with_gain(2.5)
     with np.errstate(all="raise"), pytest.warns(mfsmc.TDEStabilityWarning, match=r"b/b̄ = 2.5, outside \(0, 2\)"):
         r = simulate(plant, ModelFreeSMC(2, 20.0, 0.1), Sine(), 30.0, 1e-4, settle=0.0)

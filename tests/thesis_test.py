@@ -1,4 +1,4 @@
-"""Regression against the thesis's published table (SPEC §3; thesis figures cited per case).
+"""Regression against the thesis's published table (docs/method.md §3; thesis figures cited per case).
 
 Each case runs its full 30 s at the thesis's settings (Ts = 1e-4 s, λ = 20, η = K = 0.1,
 x_d = sin(πt/2)). The published values come from Simulink runs whose solver details are lost:

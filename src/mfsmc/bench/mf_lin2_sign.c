@@ -3,7 +3,7 @@
  * Plant 2ẍ + 0.8ẋ + 2x = u (b = 1/m = 0.5), model-free sign law with λ = 20,
  * η = K = 0.1, k_s = 0, b̄ = 1, x_d = sin(πt/2), Ts = 1e-4 s, 300,000 steps,
  * RK4 with the input held, every signal recorded: the algorithm of
- * mfsmc.simulate (SPEC §2), written the way one writes it in C.
+ * mfsmc.simulate (docs/method.md §2), written the way one writes it in C.
  *
  * Build: gcc -O2 -o mf_lin2_sign mf_lin2_sign.c -lm
  * Run:   ./mf_lin2_sign [repeats] [fresh|reuse]   prints the best ns per step and x(t_final).

@@ -49,6 +49,8 @@ def user_errors(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+FIGURE_FORMAT = click.option("--format", "figure_format", type=click.Choice(["png", "svg", "pdf"]), default="png",
+                             show_default=True, help="The figures' file format.")  # fmt: skip
 FORCE = click.option("--force", is_flag=True,
                      help="Write into OUT even when it holds files mfsmc did not write (beside them; none is touched).")  # fmt: skip
 
@@ -96,10 +98,11 @@ def _split_cases(values: Sequence[str]) -> list[str]:
 @click.option("--no-figures", is_flag=True, help="Skip the figures (summary.json and the reports only).")
 @click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
               help="Worker processes for the cases (default: one per core, at most 2).")  # fmt: skip
+@FIGURE_FORMAT
 @FORCE
 @user_errors
 def reproduce(out: Path, cases: Sequence[str], case_ids: Sequence[str], t_final: float | None, no_figures: bool,
-              jobs: int | None, force: bool) -> None:  # fmt: skip
+              jobs: int | None, figure_format: str, force: bool) -> None:  # fmt: skip
     """Reproduce the thesis's simulation study and write a report.
 
     Runs the thesis's ten cases at its settings (Ts = 1e-4 s, 30 s, λ = 20,
@@ -117,7 +120,7 @@ def reproduce(out: Path, cases: Sequence[str], case_ids: Sequence[str], t_final:
     with click.progressbar(length=len(ids), label="cases", file=sys.stderr, show_eta=True,
                            item_show_func=lambda c: c or "") as bar:  # fmt: skip
         summary = reproduce_report(out, ids, t_final, not no_figures, progress=lambda c: bar.update(1, c), jobs=jobs,
-                                   force=force)  # fmt: skip
+                                   force=force, figure_format=figure_format)  # fmt: skip
     click.echo(f"wrote {out}/report.html, report.md, summary.json: {len(summary['cases'])} cases, "
                f"{claims_line(summary['claims'])}")  # fmt: skip
     for line in summary["outside_an_order_of_magnitude"]:
@@ -254,9 +257,10 @@ def _spread_table(spread: dict[str, Any]) -> str:
               help="Directory for study.json and the figures (default ./mfsmc-studies/NAME).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {study, finding, data} on stdout.")
 @click.option("--quick", is_flag=True, help="Fewer points over shorter runs: a smoke check, not the study.")
+@FIGURE_FORMAT
 @FORCE
 @user_errors
-def study(name: str, out: Path | None, as_json: bool, quick: bool, force: bool) -> None:
+def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format: str, force: bool) -> None:
     """Run one study of where the law breaks, on the thesis's mf-lin2 case.
 
     \b
@@ -274,7 +278,7 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, force: bool) 
     target = out if out is not None else Path("mfsmc-studies") / name
     preflight(target, force)
     result = run_study(name, quick=quick)
-    write_study(result, target, force)
+    write_study(result, target, force, figure_format)
     if as_json:
         click.echo(json.dumps(result.as_dict(), allow_nan=False))
     else:
@@ -295,10 +299,11 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, force: bool) 
               help="Print one JSON object {cells, diverged, wall_s, throughput, …} on stdout.")  # fmt: skip
 @click.option("--restart", is_flag=True,
               help="Discard checkpoints computed with other values or code (else such checkpoints stop the run).")  # fmt: skip
+@FIGURE_FORMAT
 @FORCE
 @user_errors
 def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None, dask_address: str | None,
-          as_json: bool, restart: bool, force: bool) -> None:  # fmt: skip
+          as_json: bool, restart: bool, figure_format: str, force: bool) -> None:  # fmt: skip
     """Run a parameter sweep and map where the loop breaks.
 
     SWEEP_FILE is a sweep file, or a shipped sweep: gain-ts (b/b̄ against Ts) or lam-k
@@ -335,9 +340,10 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
     with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar:
         if dask_local is not None or dask_address is not None:
             outcome = run_sweep_on_dask(spec, target, dask_address, dask_local, progress=bar.update, force=force,
-                                        restart=restart)  # fmt: skip
+                                        restart=restart, figure_format=figure_format)  # fmt: skip
         else:
-            outcome = run_sweep(spec, target, jobs=jobs, progress=bar.update, force=force, restart=restart)
+            outcome = run_sweep(spec, target, jobs=jobs, progress=bar.update, force=force, restart=restart,
+                                figure_format=figure_format)  # fmt: skip
     if as_json:
         click.echo(json.dumps(outcome.as_dict(), allow_nan=False))
     elif outcome.already_done:

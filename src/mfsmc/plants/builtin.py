@@ -1,4 +1,4 @@
-"""The thesis's five plants (SPEC §3), as named built-ins with settable parameters.
+"""The thesis's five plants (docs/method.md §3), as named built-ins with settable parameters.
 
 Each drift takes its parameters as ``p`` so that one compiled loop serves
 every parameter value.

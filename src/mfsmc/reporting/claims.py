@@ -1,4 +1,4 @@
-"""The thesis's five claims (SPEC §3), each decided from the runs' numbers.
+"""The thesis's five claims (docs/method.md §3), each decided from the runs' numbers.
 
 A claim holds or not by a rule on the metrics, stated in its ``rule``; the
 evidence is the numbers the rule read. A claim whose cases were not run is

@@ -1,4 +1,4 @@
-"""Our figures against the thesis's published values (SPEC §3)."""
+"""Our figures against the thesis's published values (docs/method.md §3)."""
 
 from __future__ import annotations
 

@@ -13,7 +13,8 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -23,12 +24,14 @@ from mfsmc import __version__
 from mfsmc._output import output_directory
 from mfsmc._processes import default_jobs, worker_pool
 from mfsmc._validation import check_count
-from mfsmc.reporting.claims import chatter_indices, evaluate_claims
+from mfsmc.reporting.claim_figures import ClaimFigure, Series, claim_figures, envelopes
+from mfsmc.reporting.claims import HELD, chatter_indices, evaluate_claims
 from mfsmc.reporting.compare import SIGNALS, compare
-from mfsmc.reporting.figures import write_figures
+from mfsmc.reporting.figures import figure_set, write_figures
+from mfsmc.reporting.style import FORMATS
 from mfsmc.scenarios.loader import THESIS_CASES, thesis_case
 
-# Where this implementation departs from the printed thesis, as SPEC resolves it.
+# Where this implementation departs from the printed thesis, and why (docs/method.md §3).
 DEPARTURES = (
     "The reaching gain k_s is set per case as the printed law has it: k_s = λ in the first-order laws "
     "(eq. 58, 62, 70, 74), k_s = 0 in the second-order ones (eq. 60, 66, 72, 78).",
@@ -62,13 +65,15 @@ class CaseRun:
     wall_s: float
     figures_of_thesis: str
     law: str
+    captions: list[str] = field(default_factory=list)
+    series: Series = field(default_factory=dict, repr=False)  # decimated signals for the claim figures
 
 
 Progress = Callable[[str], None]
 
 
-def run_case(case_id: str, t_final: float | None, figures_dir: Path | None) -> CaseRun:
-    """Simulate one thesis case and, with ``figures_dir``, draw its figure set."""
+def run_case(case_id: str, t_final: float | None, figures_dir: Path | None, fmt: str = "png") -> CaseRun:
+    """Simulate one thesis case and, with ``figures_dir``, draw its figure set (as ``fmt``)."""
     case = thesis_case(case_id)
     start = time.perf_counter()
     result = case.run(t_final)
@@ -77,9 +82,12 @@ def run_case(case_id: str, t_final: float | None, figures_dir: Path | None) -> C
     if case.published is None:
         raise ValueError(f"case {case_id!r} carries no [published] table")
     cmp = compare(result, case.published)
-    figures = []
+    figures, captions = [], []
     if figures_dir is not None:
-        figures = [str(p.relative_to(figures_dir.parent)) for p in write_figures(result, case_id, figures_dir / case_id)]
+        paths = write_figures(result, case_id, figures_dir / case_id, fmt)
+        figures = [str(p.relative_to(figures_dir.parent)) for p in paths]
+        captions = [f"{spec.caption} Thesis figures {case.published.figures} show this case."
+                    for spec in figure_set(result)]  # fmt: skip
     return CaseRun(
         id=case_id,
         title=case.title,
@@ -92,12 +100,17 @@ def run_case(case_id: str, t_final: float | None, figures_dir: Path | None) -> C
         wall_s=wall,
         figures_of_thesis=case.published.figures,
         law=case.published.law,
+        captions=captions,
+        series=envelopes(result),
     )
 
 
-def build_summary(runs: Sequence[CaseRun], t_final: float | None) -> dict[str, Any]:
+def build_summary(runs: Sequence[CaseRun], t_final: float | None, claim_figures: Sequence[ClaimFigure] = ()
+                  ) -> dict[str, Any]:  # fmt: skip
     """summary.json: cases (metrics, published, ratio), claims (decided from the numbers), settings."""
     claims = evaluate_claims({r.id: r.metrics for r in runs})
+    for figure in claim_figures:
+        claims[figure.claim]["figure"] = {"path": figure.path, "caption": figure.caption}
     outside = [
         f"{r.id} {signal}: ours/published = {ratio:.3g}"
         for r in runs
@@ -116,7 +129,7 @@ def build_summary(runs: Sequence[CaseRun], t_final: float | None) -> dict[str, A
                 "published": r.published,
                 "ratio": r.ratio,
                 "ours_range": r.ours_range,
-                "figures": r.figures,
+                "figures": [{"path": f, "caption": c} for f, c in zip(r.figures, r.captions, strict=True)],
                 "wall_s": r.wall_s,
             }
             for r in runs
@@ -139,9 +152,7 @@ def _range(pair: Sequence[float | None] | None) -> str:
     if not pair:
         return "–"
     lo, hi = pair
-    if lo is not None and hi is not None and math.isclose(-lo, hi):
-        return f"±{_fmt(hi)}"
-    return f"{_fmt(lo)} … {_fmt(hi)}"
+    return f"{_fmt(lo)} … {_fmt(hi)}"  # one form for every range: lo … hi
 
 
 def _environment() -> jinja2.Environment:
@@ -161,8 +172,12 @@ def render(summary: dict[str, Any], root: Path) -> tuple[str, str]:
     """report.md and report.html (figures embedded) from the summary."""
     env = _environment()
 
-    def embed(rel: str) -> str:
-        return "data:image/png;base64," + base64.b64encode((root / rel).read_bytes()).decode("ascii")
+    def embed(rel: str) -> str | None:
+        """The figure as a data URL (PNG or SVG); None for a PDF, which the page links instead."""
+        mime = {".png": "image/png", ".svg": "image/svg+xml"}.get(Path(rel).suffix)
+        if mime is None:
+            return None
+        return f"data:{mime};base64," + base64.b64encode((root / rel).read_bytes()).decode("ascii")
 
     context = {"s": summary, "signals": SIGNALS, "embed": embed}
     return env.get_template("report.md.j2").render(**context), env.get_template("report.html.j2").render(**context)
@@ -189,6 +204,7 @@ def reproduce(
     progress: Progress | None = None,
     jobs: int | None = 1,
     force: bool = False,
+    figure_format: str = "png",
 ) -> dict[str, Any]:
     """Run the thesis's cases and write ``out``: summary.json, report.md, report.html, figures/.
 
@@ -212,29 +228,39 @@ def reproduce(
         The workers die with this process.
     force : bool
         Write into ``out`` even when it holds other files (beside them, never over them).
+    figure_format : {"png", "svg", "pdf"}
+        The figures' format; report.html embeds PNG and SVG, and links PDF.
     """
     ids = check_request(cases, t_final)
     jobs = default_jobs() if jobs is None else check_count("jobs", jobs)
+    if figure_format not in FORMATS:
+        raise ValueError(f"figure format must be one of {FORMATS}, got {figure_format!r}")
     with output_directory(Path(out), force) as tmp:
         figures_dir = tmp / "figures" if figures else None
         if jobs == 1:
             runs = []
             for case_id in ids:
-                runs.append(run_case(case_id, t_final, figures_dir))
+                runs.append(run_case(case_id, t_final, figures_dir, figure_format))
                 if progress is not None:
                     progress(case_id)
         else:
             with worker_pool(jobs) as pool:  # torn down before the staging directory, on any exit
-                futures = {pool.submit(run_case, case_id, t_final, figures_dir): case_id for case_id in ids}
+                futures = {pool.submit(run_case, case_id, t_final, figures_dir, figure_format): case_id for case_id in ids}
                 for done in as_completed(futures):
                     done.result()
                     if progress is not None:
                         progress(futures[done])
                 runs = [f.result() for f in futures]
-        summary = build_summary(runs, t_final)
+        drawn: list[ClaimFigure] = []
+        if figures_dir is not None:
+            settle = min(1.0, (t_final if t_final is not None else 30.0) / 2)
+            drawn = claim_figures({r.id: r.series for r in runs}, {r.id: r.metrics for r in runs}, settle, HELD,
+                                  figures_dir / "claims", figure_format)  # fmt: skip
+        summary = build_summary(runs, t_final, drawn)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
         md, html = render(summary, tmp)
         (tmp / "report.md").write_text(md, encoding="utf-8")
+        (tmp / "method.md").write_bytes(resources.files("mfsmc.reporting").joinpath("method.md").read_bytes())
         (tmp / "report.html").write_text(html, encoding="utf-8")
     return summary
 

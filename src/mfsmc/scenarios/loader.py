@@ -386,7 +386,7 @@ def thesis_case_ids() -> list[str]:
 
 
 def thesis_case(case_id: str) -> Scenario:
-    """A shipped thesis case by its SPEC id (e.g. ``"mf-lin2-sign"``)."""
+    """A shipped thesis case by its id (e.g. ``"mf-lin2-sign"``)."""
     if case_id not in THESIS_CASES:
         raise ValueError(f"unknown case {case_id!r}; the thesis cases are {THESIS_CASES}")
     with resources.as_file(resources.files("mfsmc.scenarios").joinpath("thesis", f"{case_id}.toml")) as path:

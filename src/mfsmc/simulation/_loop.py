@@ -1,4 +1,4 @@
-"""Template of the compiled closed loop (SPEC §2).
+"""Template of the compiled closed loop (docs/method.md §2).
 
 This file is the one implementation of the sampled closed loop. It is never
 compiled as it stands: for each plant drift, control law and choice of

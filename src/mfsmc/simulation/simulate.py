@@ -1,4 +1,4 @@
-"""simulate(): a sampled controller on a continuous plant, exactly as SPEC §2 defines it."""
+"""simulate(): a sampled controller on a continuous plant, exactly as docs/method.md §2 defines it."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Studies of where the law breaks: input gain, noise, sampling, delay, saturation (SPEC §4)."""
+"""Studies of where the law breaks: input gain, noise, sampling, delay, saturation (docs/method.md §4)."""
 
 from mfsmc.studies.studies import STUDIES, StudyResult, run_study, write_study
 

@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from mfsmc._output import output_directory
+from mfsmc.reporting import style
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
@@ -49,10 +49,7 @@ def _law(switching: str = "sign", **kw: Any) -> ModelFreeSMC:
 
 
 def _figure() -> tuple[Figure, Any]:
-    fig = Figure(figsize=(6.4, 4.2), dpi=100)
-    FigureCanvasAgg(fig)
-    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.9)
-    ax = fig.add_subplot()
+    fig, (ax,) = style.new_figure(rows=1)
     ax.grid(True, which="both", linewidth=0.3, alpha=0.6)
     return fig, ax
 
@@ -84,15 +81,15 @@ def gain_study(quick: bool = False) -> StudyResult:
     ok = [row for row in rows if not row["diverged"]]
     ax.semilogy([r_["ratio"] for r_ in ok], [r_["max_abs_error"] for r_ in ok], "o-", label="max |x − x_d|")
     ax2 = ax.twinx()
-    ax2.semilogy([r_["ratio"] for r_ in ok], [r_["u_total_variation"] for r_ in ok], "s--", color="C1", label="TV(u)")
+    ax2.semilogy([r_["ratio"] for r_ in ok], [r_["u_total_variation"] for r_ in ok], "s--", color=style.ORANGE, label="TV(u)")
     for row in rows:
         if row["diverged"]:
-            ax.axvline(row["ratio"], color="C3", alpha=0.25, linewidth=3)
-    ax.axvline(2.0, color="k", linestyle=":", label="b/b̄ = 2")
-    ax.set_xlabel("b / b̄")
-    ax.set_ylabel("max |x − x_d| after 1 s")
-    ax2.set_ylabel("u total variation")
-    ax.set_title("Input-gain mismatch (red: diverged)")
+            ax.axvline(row["ratio"], color=style.VERMILION, alpha=0.25, linewidth=3)
+    ax.axvline(2.0, color="k", linestyle=":", label=r"$b/\bar{b} = 2$")
+    ax.set_xlabel(r"$b/\bar{b}$")
+    ax.set_ylabel(r"$\max|\tilde{x}|$ after 1 s")
+    ax2.set_ylabel(r"$\sum|\Delta u|$ (total variation of u)")
+    ax.set_title("mf-lin2: input-gain mismatch (shaded: diverged)")
     ax.legend(loc="upper left")
     return StudyResult("gain", finding, {"horizon": horizon, "rows": rows, "last_stable": last_stable,
                                          "first_unstable": first_unstable}, {"gain": fig})  # fmt: skip
@@ -130,10 +127,10 @@ def noise_study(quick: bool = False) -> StudyResult:
         for name in ESTIMATORS:
             pts = [(row["sigma"], row[metric]) for row in rows if row["estimator"] == name and row[metric] is not None]
             ax.loglog(*zip(*pts, strict=True), "o-", label=name) if pts else None
-        ax.set_xlabel("noise σ on ẋ")
+        ax.set_xlabel(r"noise $\sigma$ on $\dot{x}$")
         ax.set_ylabel(label)
-        ax.set_title("Measurement noise on ẋ, ẍ estimated: " + ("tracking" if metric == "max_abs_error" else "chattering"))
-        ax.legend()
+        ax.set_title("mf-lin2: noise on ẋ, ẍ estimated: " + ("tracking" if metric == "max_abs_error" else "chattering"))
+        style.legend_outside(ax)
         figs[f"noise_{metric}"] = fig
     return StudyResult("noise", finding, {"horizon": horizon, "rows": rows}, figs)
 
@@ -156,10 +153,10 @@ def sampling_study(quick: bool = False) -> StudyResult:
         slopes[switching] = float(slope)
         ax.loglog([p[0] for p in pts], [p[1] for p in pts], "o", label=f"{switching}: slope {slope:.2f}")
         ax.loglog([p[0] for p in pts], 10 ** (intercept + slope * x), "-", color=ax.lines[-1].get_color(), alpha=0.6)
-    ax.set_xlabel("sample period Ts (s)")
-    ax.set_ylabel("max |x − x_d| after 1 s")
-    ax.set_title("Sampling: error against Ts (log–log fit)")
-    ax.legend()
+    ax.set_xlabel(r"sample period $T_s$ (s)")
+    ax.set_ylabel(r"$\max|\tilde{x}|$ after 1 s")
+    ax.set_title("mf-lin2: error against the sample period (log–log fit)")
+    style.legend_outside(ax)
     finding = (f"max |x − x_d| grows as Ts^{slopes['sign']:.2f} under the sign law and Ts^{slopes['boundary_layer']:.2f} "
                "with the boundary layer")  # fmt: skip
     return StudyResult("sampling", finding, {"horizon": horizon, "rows": rows, "slopes": slopes}, {"sampling": fig})
@@ -184,10 +181,10 @@ def delay_study(quick: bool = False) -> StudyResult:
     for (switching, delay), r in runs.items():
         t, e = minmax_decimate(r.t, np.abs(r.error[:, 0]), 1200)
         ax.semilogy(t, np.maximum(e, 1e-12), linewidth=0.7, label=f"{switching}, delay {delay}")
-    ax.set_xlabel("Time (s)")
-    ax.set_ylabel("|x − x_d|")
-    ax.set_title("Computation delay of one sample")
-    ax.legend(fontsize=8)
+    ax.set_xlabel("$t$ (s)")
+    ax.set_ylabel(r"$|\tilde{x}|$")
+    ax.set_title("mf-lin2: one sample of computation delay")
+    style.legend_outside(ax)
     return StudyResult("delay", finding, {"horizon": horizon, "rows": rows, "factor": factor}, {"delay": fig})
 
 
@@ -215,20 +212,20 @@ def saturation_study(quick: bool = False) -> StudyResult:
     for fb, r in runs.items():
         t, e = minmax_decimate(r.t, np.abs(r.error[:, 0]), 1200)
         ax.semilogy(t, np.maximum(e, 1e-12), linewidth=0.8, label=f"{fb} input fed back")
-    ax.axvspan(2.0, 2.5, color="C3", alpha=0.15, label="push")
-    ax.set_xlabel("Time (s)")
-    ax.set_ylabel("|x − x_d|")
-    ax.set_title("Actuator saturation and anti-windup")
-    ax.legend(fontsize=8)
+    ax.axvspan(2.0, 2.5, color=style.VERMILION, alpha=0.15, label="push")
+    ax.set_xlabel("$t$ (s)")
+    ax.set_ylabel(r"$|\tilde{x}|$")
+    ax.set_title("mf-lin2: actuator saturation and anti-windup")
+    style.legend_outside(ax)
     figs["saturation_error"] = fig
     fig, ax = _figure()
     for fb, r in runs.items():
         t, u = minmax_decimate(r.t, r.u, 1200)
         ax.plot(t, u, linewidth=0.8, label=f"applied u ({fb} fed back)")
-    ax.set_xlabel("Time (s)")
-    ax.set_ylabel("u")
-    ax.set_title("Applied input under limits ±8")
-    ax.legend(fontsize=8)
+    ax.set_xlabel("$t$ (s)")
+    ax.set_ylabel("$u$")
+    ax.set_title("mf-lin2: the applied input under limits ±8")
+    style.legend_outside(ax)
     figs["saturation_input"] = fig
     return StudyResult("saturation", finding, data, figs)
 
@@ -249,10 +246,12 @@ def run_study(name: str, quick: bool = False) -> StudyResult:
     return STUDIES[name](quick)
 
 
-def write_study(result: StudyResult, out: Path, force: bool = False) -> list[Path]:
-    """Write study.json and the figures into ``out`` (whole, or not at all; only over mfsmc's own files)."""
+def write_study(result: StudyResult, out: Path, force: bool = False, fmt: str = "png") -> list[Path]:
+    """Write study.json and the figures (png, svg or pdf) into ``out`` (whole, or not at all; only over mfsmc's own)."""
+    if fmt not in style.FORMATS:
+        raise ValueError(f"figure format must be one of {style.FORMATS}, got {fmt!r}")
     with output_directory(out, force) as tmp:
         (tmp / "study.json").write_text(json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n", encoding="utf-8")
         for name, fig in result.figures.items():
-            fig.savefig(tmp / f"{name}.png")
-    return [out / "study.json", *(out / f"{n}.png" for n in result.figures)]
+            style.save(fig, tmp / f"{name}.{fmt}", fmt)
+    return [out / "study.json", *(out / f"{n}.{fmt}" for n in result.figures)]

@@ -12,9 +12,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
+from mfsmc.reporting import style
 
-def boundary_map(ds: Any, path: Path) -> Path:
-    """Draw log10 max |x − x_d| over the first two axes, diverged cells in red; faceted over a third.
+
+def boundary_map(ds: Any, path: Path, fmt: str = "png") -> Path:
+    """Write :func:`draw_boundary_map` of the dataset to ``path`` as ``fmt`` (png, svg or pdf)."""
+    return style.save(draw_boundary_map(ds), path, fmt)
+
+
+def draw_boundary_map(ds: Any) -> Figure:
+    """log10 max |x − x_d| over the first two axes, diverged cells in vermilion; faceted over a third.
 
     A sampled sweep is drawn as a scatter over its first two axes.
     """
@@ -22,7 +29,7 @@ def boundary_map(ds: Any, path: Path) -> Path:
     dims = [a.replace(".", "__") for a in axes]
     err = ds["max_abs_error"].isel(derivative=0)
     div = ds["diverged"]
-    fig = Figure(figsize=(7.0, 5.0), dpi=100)
+    fig = Figure(figsize=(7.0, 5.0), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     if ds.attrs["method"] != "grid":
         ax = fig.add_subplot()
@@ -30,11 +37,12 @@ def boundary_map(ds: Any, path: Path) -> Path:
         y = ds[dims[1]].values if len(dims) > 1 else np.zeros_like(x)
         ok = div.values == 0
         sc = ax.scatter(x[ok], y[ok], c=np.log10(err.values[ok]), s=14, cmap="viridis")
-        ax.scatter(x[~ok], y[~ok], c="red", marker="x", s=18, label="diverged")
-        fig.colorbar(sc, ax=ax, label="log10 max |x − x_d|")
+        ax.scatter(x[~ok], y[~ok], c=style.VERMILION, marker="x", s=18, label="diverged")
+        fig.colorbar(sc, ax=ax, label=r"$\log_{10}\max|\tilde{x}|$")
         ax.set_xlabel(axes[0])
         ax.set_ylabel(axes[1] if len(axes) > 1 else "")
-        ax.legend(loc="upper right")
+        ax.set_title(f"{ds.attrs['base_scenario']}: where the loop breaks (×: diverged)")
+        style.legend_outside(ax)
     else:
         facets = [None] if len(dims) < 3 else list(range(ds.sizes[dims[2]]))
         cols = min(3, len(facets))
@@ -59,9 +67,9 @@ def boundary_map(ds: Any, path: Path) -> Path:
             with np.errstate(divide="ignore"):
                 log_e = np.where(grid_d == 0, np.log10(grid_e), np.nan)
             mesh = ax.pcolormesh(_edges(x), _edges(y), log_e, cmap="viridis", shading="flat")
-            ax.pcolormesh(_edges(x), _edges(y), np.where(grid_d == 1, 1.0, np.nan), cmap=ListedColormap(["#d62728"]),
+            ax.pcolormesh(_edges(x), _edges(y), np.where(grid_d == 1, 1.0, np.nan), cmap=ListedColormap([style.VERMILION]),
                           shading="flat")  # fmt: skip
-            fig.colorbar(mesh, ax=ax, label="log10 max |x − x_d|")
+            fig.colorbar(mesh, ax=ax, label=r"$\log_{10}\max|\tilde{x}|$")
             ax.set_xlabel(axes[0])
             ax.set_ylabel(axes[1] if len(axes) > 1 else "")
             if _is_log(x):
@@ -70,9 +78,8 @@ def boundary_map(ds: Any, path: Path) -> Path:
                 ax.set_yscale("log")
             if facet is not None:
                 ax.set_title(f"{axes[2]} = {ds[dims[2]].values[facet]:g}", fontsize=9)
-        fig.suptitle(f"Boundary map of {ds.attrs['base_scenario']}: red = diverged", fontsize=11)
-    fig.savefig(path)
-    return path
+        fig.suptitle(f"{ds.attrs['base_scenario']}: boundary map (vermilion: diverged)", fontsize=11)
+    return fig
 
 
 def _edges(v: np.ndarray) -> np.ndarray:

@@ -129,14 +129,14 @@ def _batch_key(sc: Any) -> tuple[Any, ...] | None:
 
 
 MANIFEST = Path("chunks") / "sweep.json"
-OUTPUTS = ("sweep.nc", "boundary_map.png")
+OUTPUTS = ("sweep.nc", "boundary_map.png", "boundary_map.svg", "boundary_map.pdf")
 
 
 def _owned(out: Path, rel: Path) -> bool:
     """Whether ``rel`` inside a sweep directory is a file a sweep writes."""
     parts = rel.parts
     if len(parts) == 1:
-        return parts[0] in OUTPUTS or parts[0].startswith((".sweep.nc-", ".boundary_map.png-"))
+        return parts[0] in OUTPUTS or parts[0].startswith((".sweep.nc-", ".boundary_map."))
     return len(parts) == 2 and parts[0] == "chunks" and (
         parts[1] == "sweep.json" or parts[1].startswith(("chunk-", ".chunk-", ".sweep.json-")))  # fmt: skip
 
@@ -208,6 +208,7 @@ def run_sweep(
     *,
     force: bool = False,
     restart: bool = False,
+    figure_format: str = "png",
 ) -> SweepOutcome:
     """Run (or resume) a sweep into ``out``.
 
@@ -228,6 +229,8 @@ def run_sweep(
     restart : bool
         Discard checkpoints that were computed with other values or other code
         (without it, such checkpoints stop the run with a ValueError saying what differs).
+    figure_format : {"png", "svg", "pdf"}
+        The boundary map's format.
 
     Checkpoints are served only when the scenario's values, the axes, mfsmc's
     source and the code of every user function the scenario imports are those
@@ -254,7 +257,7 @@ def run_sweep(
     _write_dataset(ds, dataset_path)
     from mfsmc.sweeps.boundary import boundary_map
 
-    boundary_map(ds, out / "boundary_map.png")
+    boundary_map(ds, out / f"boundary_map.{figure_format}", figure_format)
     return SweepOutcome(sweep.cells, int(ds["diverged"].sum()), wall, steps / wall if wall > 0 else 0.0,
                         len(todo), False, dataset_path)  # fmt: skip
 
@@ -356,6 +359,7 @@ def run_sweep_on_dask(
     *,
     force: bool = False,
     restart: bool = False,
+    figure_format: str = "png",
 ) -> SweepOutcome:
     """:func:`run_sweep` with the chunks as Dask tasks: on a running scheduler at ``address``,
     or on a ``distributed.LocalCluster`` of ``local_workers`` processes on loopback.
@@ -373,6 +377,8 @@ def run_sweep_on_dask(
     if local_workers is not None:
         with LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
-            return run_sweep(path, out, pool=client.get_executor(), progress=progress, force=force, restart=restart)
+            return run_sweep(path, out, pool=client.get_executor(), progress=progress, force=force, restart=restart,
+                             figure_format=figure_format)
     with Client(address) as client:
-        return run_sweep(path, out, pool=client.get_executor(), progress=progress, force=force, restart=restart)
+        return run_sweep(path, out, pool=client.get_executor(), progress=progress, force=force, restart=restart,
+                             figure_format=figure_format)
