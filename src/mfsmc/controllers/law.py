@@ -31,6 +31,7 @@ from mfsmc.controllers.registry import LawKind, Layout
 SIGN = 0
 SAT = 1
 BOUNDARY_LAYER = 2
+NO_SWITCHING = 3  # w = 0: time-delay control (TDC)
 
 # The sliding mode laws' parameters and memory: the layouts are named, their indices generated.
 SMC_PARAMETERS = Layout(("order", "lam", "eta", "K", "k_s", "inv_bbar", "mode", "phi", "u_lo", "u_hi"))
@@ -196,6 +197,7 @@ def switching_term(
     """The switching term w(s), its layer rate φ̇ and the next width φ.
 
     sign:            w = K·sgn(s)                                  (eq. 47)
+    none:            w = 0 (time-delay control)
     sat:             w = K·sat(s/φ), φ fixed
     boundary layer:  w = (K − φ̇)·sat(s/φ), φ̇ = −λφ + drive         (eq. 54–56)
                      φ advanced over one sample by the exact solution
@@ -206,6 +208,8 @@ def switching_term(
     """
     if mode == SIGN:
         return K * sgn(s), 0.0, phi
+    if mode == NO_SWITCHING:
+        return 0.0, 0.0, phi
     if mode == SAT:
         return K * sat(s / phi), 0.0, phi
     phidot = -lam * phi + drive  # eq. 55

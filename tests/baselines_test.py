@@ -1,0 +1,113 @@
+"""The laws a user would pick instead: TDC, the intelligent PID and a PID, by hand, by identity, against simple-pid."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+from simple_pid import PID as SimplePID
+
+import mfsmc
+from mfsmc.scenarios import parse_scenario
+from mfsmc.simulation.batch import simulate_batch
+
+PLANT = mfsmc.mck_linear()
+
+
+def test_tdc_is_the_model_free_law_without_its_switching_term() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        lam, ks, bbar = rng.uniform(1, 40), rng.uniform(0, 10), rng.uniform(0.2, 3)
+        meas, ref = rng.normal(size=3), rng.normal(size=3)
+        tdc = mfsmc.TDC(2, lam, reaching_gain=ks, input_gain=bbar)
+        smc = mfsmc.ModelFreeSMC(2, lam, 0.1, K=0.7, reaching_gain=ks, input_gain=bbar)
+        u_tdc, u_smc = tdc.step(meas, ref), smc.step(meas, ref)
+        assert u_tdc - u_smc == pytest.approx(smc.terms.w / bbar, rel=1e-12, abs=1e-12)  # u_smc = u_tdc − w/b̄
+        assert tdc.terms.s == smc.terms.s and tdc.terms.sdot == smc.terms.sdot
+
+
+def test_ipid_with_these_gains_is_tdc_over_a_run() -> None:
+    lam, ks, bbar = 20.0, 5.0, 1.0
+    tdc = mfsmc.simulate(PLANT, mfsmc.TDC(2, lam, ks, bbar), mfsmc.Sine(), 3.0, 1e-4, x0=(0.05, 0.0))
+    ipid = mfsmc.simulate(PLANT, mfsmc.IntelligentPID(2, alpha=bbar, kp=lam * ks, ki=0.0, kd=lam + ks),
+                          mfsmc.Sine(), 3.0, 1e-4, x0=(0.05, 0.0))  # fmt: skip
+    np.testing.assert_allclose(ipid.u, tdc.u, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ipid.x, tdc.x, rtol=1e-12, atol=1e-12)
+
+
+def test_ipid_second_order_step_by_hand() -> None:
+    ctrl = mfsmc.IntelligentPID(2, alpha=0.5, kp=4.0, ki=2.0, kd=3.0)
+    # F̂ = 1.0 − 0.5·0 = 1; u = (−1 + 0.2 − 4·0.1 − 2·0 − 3·(0.3 − 0.1))/0.5 = −3.6
+    assert ctrl.step((0.1, 0.3, 1.0), (0.0, 0.1, 0.2), dt=0.01) == pytest.approx(-3.6)
+    assert ctrl.terms.integral == pytest.approx(0.001) and ctrl.terms.F_hat == pytest.approx(1.0)
+    # next: F̂ = 1.0 − 0.5·(−3.6) = 2.8; u = (−2.8 + 0.2 − 0.4 − 2·0.001 − 0.6)/0.5
+    assert ctrl.step((0.1, 0.3, 1.0), (0.0, 0.1, 0.2), dt=0.01) == pytest.approx((-2.8 + 0.2 - 0.4 - 0.002 - 0.6) / 0.5)
+
+
+@pytest.mark.parametrize("limits", [None, (-1.5, 2.0)])
+def test_pid_equals_simple_pid_sample_by_sample(limits: tuple[float, float] | None) -> None:
+    rng = np.random.default_rng(3)
+    ours = mfsmc.PID(kp=3.0, ki=20.0, kd=0.05, output_limits=limits, derivative="difference")
+    theirs = SimplePID(3.0, 20.0, 0.05, setpoint=0.0, sample_time=None, output_limits=limits or (None, None))
+    dt = 1e-3
+    x = np.cumsum(rng.normal(scale=0.05, size=2000))
+    xd = np.sin(np.arange(2000) * dt * 3.0)
+    for xk, xdk in zip(x, xd, strict=True):
+        theirs.setpoint = xdk
+        expected = theirs(xk, dt=dt)
+        assert ours.step((xk, 0.0, 0.0), (xdk, 0.0, 0.0), dt=dt) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_pid_measured_derivative_and_filter() -> None:
+    pid = mfsmc.PID(kp=0.0, kd=2.0)
+    assert pid.step((0.0, 0.5, 0.0), (0.0, 0.1, 0.0)) == pytest.approx(-0.8)  # kd·(ẋ_d − ẋ)
+    filtered = mfsmc.PID(kp=0.0, kd=1.0, derivative_filter=10.0)
+    first = filtered.step((0.0, 1.0, 0.0), (0.0, 0.0, 0.0), dt=0.01)
+    second = filtered.step((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), dt=0.01)
+    a = 0.01 / (0.01 + 1 / (2 * np.pi * 10.0))
+    assert first == -1.0 and second == pytest.approx(-1.0 + a * (0.0 + 1.0))
+
+
+LAWS = [
+    mfsmc.TDC(2, 20.0, 5.0),
+    mfsmc.IntelligentPID(2, alpha=1.0, kp=100.0, ki=50.0, kd=25.0),
+    mfsmc.PID(kp=60.0, ki=30.0, kd=12.0, output_limits=(-20.0, 20.0)),
+    mfsmc.PID(kp=60.0, ki=30.0, kd=12.0, derivative="difference", derivative_filter=50.0),
+]
+
+
+@pytest.mark.parametrize("law", LAWS, ids=lambda c: type(c).__name__)
+def test_each_law_batched_equals_its_single_run(law: mfsmc.SampledLaw) -> None:
+    laws = [law, law.replace()]  # two cells of the law, on two plants
+    plants = [PLANT, mfsmc.mck_linear(m=2.5)]
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 2.0, 1e-3)
+    for plant, ctrl, b in zip(plants, laws, batched, strict=True):
+        single = mfsmc.simulate(plant, ctrl, mfsmc.Sine(), 2.0, 1e-3).metrics
+        assert single.keys() == b.keys() and "sliding_condition" not in b
+        assert b["max_abs_error"] == single["max_abs_error"] and b["u_max"] == single["u_max"]
+        np.testing.assert_allclose(b["rms_error"], single["rms_error"], rtol=1e-12)
+
+
+@pytest.mark.parametrize(("table", "kind"), [
+    ('law = "tdc"\nlam = 20.0\nreaching_gain = 5.0', mfsmc.TDC),
+    ('law = "ipid"\nalpha = 1.0\nkp = 100.0\nkd = 25.0', mfsmc.IntelligentPID),
+    ('law = "pid"\nkp = 60.0\nki = 30.0\nkd = 12.0\noutput_limits = [-20.0, 20.0]', mfsmc.PID),
+])  # fmt: skip
+def test_scenario_files_name_each_law(table: str, kind: type) -> None:
+    case = parse_scenario(tomllib.loads(f'[plant]\nbuiltin = "mck-linear"\n[controller]\n{table}\n'
+                                        "[simulation]\nt_final = 2.0\nts = 1e-3\n"))  # fmt: skip
+    assert isinstance(case.controller, kind)
+    assert case.run().metrics["max_abs_error"][0] < 0.05
+
+
+@pytest.mark.parametrize(("make", "match"), [
+    (lambda: mfsmc.PID(kp=-1.0), "kp must be >= 0"),
+    (lambda: mfsmc.IntelligentPID(2, alpha=0.0, kp=1.0), "alpha must be non-zero"),
+    (lambda: mfsmc.IntelligentPID(3, alpha=1.0, kp=1.0), "order must be 1 or 2"),
+    (lambda: mfsmc.PID(kp=1.0, derivative="central"), "derivative must be 'measured' or 'difference'"),
+    (lambda: mfsmc.TDC(2, lam=-1.0), "lam must be > 0"),
+])  # fmt: skip
+def test_bad_gains_are_refused(make, match: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValueError, match=match):
+        make()
