@@ -111,3 +111,34 @@ def test_scenario_files_name_each_law(table: str, kind: type) -> None:
 def test_bad_gains_are_refused(make, match: str) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def _mck_f(t: float, x: np.ndarray) -> float:
+    return -(0.8 * x[1] + 2.0 * x[0]) / 2.0
+
+
+def _mck_g(t: float, x: np.ndarray) -> float:
+    return 0.5
+
+
+def test_computed_torque_with_the_exact_model_gives_the_designed_error_dynamics() -> None:
+    lam, e0 = 10.0, 0.05
+    r = mfsmc.simulate(PLANT, mfsmc.ComputedTorque(2, _mck_f, _mck_g, lam), mfsmc.Sine(), 2.0, 1e-4, x0=(e0, 1.5707963267948966))
+    t = r.t
+    designed = e0 * (1 + lam * t) * np.exp(-lam * t)  # (d/dt + λ)² e = 0 with e(0) = e0, ė(0) = 0
+    np.testing.assert_allclose(r.error[:, 0], designed, atol=2e-3 * e0)  # the held input costs O(Ts)
+    wrong = mfsmc.simulate(PLANT, mfsmc.ComputedTorque(2, _mck_f, lambda t, x: 0.35, lam), mfsmc.Sine(), 2.0, 1e-4)
+    exact = mfsmc.simulate(PLANT, mfsmc.ComputedTorque(2, _mck_f, _mck_g, lam), mfsmc.Sine(), 2.0, 1e-4)
+    assert wrong.metrics["max_abs_error"][0] > 100 * exact.metrics["max_abs_error"][0]  # a 30 % wrong ĝ costs
+
+
+def test_computed_torque_in_a_scenario_file(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    (tmp_path / "mck_model.py").write_text("def f(t, x):\n    return -(0.8 * x[1] + 2.0 * x[0]) / 2.0\n\n"
+                                           "def g(t, x):\n    return 0.5\n")  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    case = parse_scenario(tomllib.loads('[plant]\nbuiltin = "mck-linear"\n[controller]\nlaw = "computed_torque"\n'
+                                        'fhat = "mck_model:f"\nghat = "mck_model:g"\nlam = 10.0\n'
+                                        "[simulation]\nt_final = 2.0\nts = 1e-4\n"))  # fmt: skip
+    assert isinstance(case.controller, mfsmc.ComputedTorque)
+    assert set(case.functions()) == {"controller.fhat", "controller.ghat"}  # they key a sweep's checkpoints
+    assert case.run().metrics["max_abs_error"][0] < 1e-5

@@ -2,6 +2,7 @@
 
 from mfsmc.controllers.base import SampledLaw, SlidingModeLaw, Terms
 from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.computed_torque import ComputedTorque
 from mfsmc.controllers.ipid import IntelligentPID
 from mfsmc.controllers.open_loop import ConstantInput
 from mfsmc.controllers.pid import PID
@@ -12,6 +13,7 @@ from mfsmc.controllers.tdc import TDC
 
 __all__ = [
     "BoundaryLayer",
+    "ComputedTorque",
     "ConstantInput",
     "IntelligentPID",
     "LAWS",
