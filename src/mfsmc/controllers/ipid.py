@@ -16,7 +16,7 @@ from typing import Literal
 import numba
 import numpy as np
 
-from mfsmc._validation import check_limits, check_order, check_real
+from mfsmc._validation import check_limits, check_nonnegative, check_order, check_real
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.registry import LawKind, Layout, register
@@ -97,10 +97,7 @@ class IntelligentPID(SampledLaw):
         self.alpha = check_real("alpha", alpha)
         if self.alpha == 0.0:
             raise ValueError("alpha must be non-zero (the input's gain in y^(n) = F + α·u)")
-        self.kp, self.ki, self.kd = check_real("kp", kp), check_real("ki", ki), check_real("kd", kd)
-        for name, gain in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
-            if gain < 0:
-                raise ValueError(f"{name} must be >= 0, got {gain}")
+        self.kp, self.ki, self.kd = (check_nonnegative(n, v) for n, v in (("kp", kp), ("ki", ki), ("kd", kd)))
         self.u_limits = None if u_limits is None else check_limits("u_limits", u_limits)
         super().__init__()
 

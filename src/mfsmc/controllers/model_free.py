@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from mfsmc._validation import check_limits, check_order, check_positive, check_real
+from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive, check_real
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
 from mfsmc.controllers.registry import register
@@ -117,9 +117,7 @@ class ModelFreeSMC(SlidingModeLaw):
         if self.K < self.eta:
             raise ValueError(f"K must be >= eta = {self.eta} (the proof needs K >= eta), got {self.K}")
         self.switching = make_switching(switching, phi)
-        self.reaching_gain = check_real("reaching_gain", reaching_gain)
-        if self.reaching_gain < 0:
-            raise ValueError(f"reaching_gain must be >= 0, got {self.reaching_gain}")
+        self.reaching_gain = check_nonnegative("reaching_gain", reaching_gain)
         self.input_gain = check_positive("input_gain", input_gain)
         self.u_limits = None if u_limits is None else check_limits("u_limits", u_limits)
         super().__init__()

@@ -23,7 +23,7 @@ from typing import Literal
 import numba
 import numpy as np
 
-from mfsmc._validation import check_limits, check_positive, check_real
+from mfsmc._validation import check_limits, check_nonnegative, check_positive
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.registry import LawKind, Layout, register
 from mfsmc.tables import Pair, Positive, Table
@@ -120,10 +120,7 @@ class PID(SampledLaw):
         self.order = int(order)
         if self.order < 1:
             raise ValueError(f"order must be an integer >= 1, got {order!r}")
-        self.kp, self.ki, self.kd = check_real("kp", kp), check_real("ki", ki), check_real("kd", kd)
-        for name, gain in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
-            if gain < 0:
-                raise ValueError(f"{name} must be >= 0, got {gain}")
+        self.kp, self.ki, self.kd = (check_nonnegative(n, v) for n, v in (("kp", kp), ("ki", ki), ("kd", kd)))
         self.output_limits = None if output_limits is None else check_limits("output_limits", output_limits)
         self.u_limits = self.output_limits
         if derivative not in ("measured", "difference"):

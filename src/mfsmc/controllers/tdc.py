@@ -15,7 +15,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import Field
 
-from mfsmc._validation import check_limits, check_order, check_positive, check_real
+from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.registry import LawKind, register
@@ -78,9 +78,7 @@ class TDC(SampledLaw):
                  u_limits: tuple[float, float] | None = None) -> None:  # fmt: skip
         self.order = check_order(order)
         self.lam = check_positive("lam", lam)
-        self.reaching_gain = check_real("reaching_gain", reaching_gain)
-        if self.reaching_gain < 0:
-            raise ValueError(f"reaching_gain must be >= 0, got {self.reaching_gain}")
+        self.reaching_gain = check_nonnegative("reaching_gain", reaching_gain)
         self.input_gain = check_positive("input_gain", input_gain)
         self.u_limits = None if u_limits is None else check_limits("u_limits", u_limits)
         super().__init__()
