@@ -142,3 +142,35 @@ def test_computed_torque_in_a_scenario_file(tmp_path, monkeypatch) -> None:  # t
     assert isinstance(case.controller, mfsmc.ComputedTorque)
     assert set(case.functions()) == {"controller.fhat", "controller.ghat"}  # they key a sweep's checkpoints
     assert case.run().metrics["max_abs_error"][0] < 1e-5
+
+
+def test_super_twisting_steps_by_hand() -> None:
+    ctrl = mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="super_twisting", k1=0.5, k2=2.0)
+    # s = λ·x̃ = 0.2, ṡ = 0: w = 0.5·√0.2 + v(= 0), v ← 0 + 1e-3·2·sgn(0.2)
+    assert ctrl.step((0.01, 0.0, 0.0), (0.0, 0.0, 0.0), dt=1e-3) == pytest.approx(-0.5 * 0.2**0.5)
+    assert ctrl.terms.v == pytest.approx(2e-3)
+    # then u = u_prev − (0 + 0.5·√0.2 + 0.002)
+    assert ctrl.step((0.01, 0.0, 0.0), (0.0, 0.0, 0.0), dt=1e-3) == pytest.approx(-2 * 0.5 * 0.2**0.5 - 2e-3)
+
+
+def test_super_twisting_tracks_without_chattering_batched_as_single() -> None:
+    laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="super_twisting", k1=k1, k2=k2) for k1, k2 in ((0.5, 2.0), (1.0, 8.0))]
+    sign = mfsmc.simulate(PLANT, mfsmc.ModelFreeSMC(2, 20.0, 0.1), mfsmc.Sine(), 3.0, 1e-4).metrics
+    batched = simulate_batch([PLANT] * 2, laws, mfsmc.Sine(), 3.0, 1e-4)
+    for law, b in zip(laws, batched, strict=True):
+        single = mfsmc.simulate(PLANT, law, mfsmc.Sine(), 3.0, 1e-4).metrics
+        assert b["max_abs_error"] == single["max_abs_error"] and b["sliding_condition"] == single["sliding_condition"]
+        assert single["quasi_sliding_band"] == pytest.approx(2 * law.switching.k1 * 1e-4)
+        assert single["u_total_variation"] < sign["u_total_variation"] / 50  # continuous w: no chattering
+        assert single["max_abs_error"][0] < sign["max_abs_error"][0]
+
+
+def test_super_twisting_needs_its_gains() -> None:
+    with pytest.raises(ValueError, match="k1 and k2 are required"):
+        mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="super_twisting")
+    with pytest.raises(ValueError, match="k1 and k2 apply to switching='super_twisting' only"):
+        mfsmc.ModelFreeSMC(2, 20.0, 0.1, k1=1.0)
+    case = parse_scenario(tomllib.loads('[plant]\nbuiltin = "mck-linear"\n[controller]\nlam = 20.0\neta = 0.1\n'
+                                        'switching = "super_twisting"\nk1 = 0.5\nk2 = 2.0\n'
+                                        "[simulation]\nt_final = 1.0\nts = 1e-4\n"))  # fmt: skip
+    assert case.controller.switching.k2 == 2.0

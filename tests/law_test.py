@@ -119,17 +119,20 @@ def test_surface_coefficients_are_binomial() -> None:
     np.testing.assert_array_equal(law.surface_coefficients(1, 7.0), [1.0])
 
 
-@pytest.mark.parametrize("switching", ["sign", "sat", "boundary_layer"])
-def test_the_law_carries_only_u_prev_and_the_next_layer_width(switching: str) -> None:
-    # The batched loop keeps only S_UPREV and S_PHI_NEXT of each law's memory between samples.
+@pytest.mark.parametrize("switching", ["sign", "sat", "boundary_layer", "super_twisting"])
+def test_the_law_reads_only_the_memory_it_declares_carried(switching: str) -> None:
+    # The batched loop keeps only the carried slots (u_prev, phi_next, v) of each law's memory between samples.
     rng = np.random.default_rng(11)
-    ctrl = ModelFreeSMC(2, lam=20.0, eta=0.1, K=0.3, switching=switching, phi=0.01 if switching == "sat" else None)
+    gains = {"k1": 0.5, "k2": 2.0} if switching == "super_twisting" else {"K": 0.3}
+    ctrl = ModelFreeSMC(2, lam=20.0, eta=0.1, switching=switching, phi=0.01 if switching == "sat" else None, **gains)
+    carried = list(ctrl.kind.carried_slots)
+    assert carried == [law.S_UPREV, law.S_PHI_NEXT, law.S_V]
     p = ctrl.parameters
     kept, full = ctrl.initial_state(), ctrl.initial_state()
     for _ in range(50):
         meas, ref = rng.normal(size=3), rng.normal(size=3)
         scrambled = rng.normal(size=law.STATE_SIZE)  # what the batched loop does not keep
-        scrambled[[law.S_UPREV, law.S_PHI_NEXT]] = kept[[law.S_UPREV, law.S_PHI_NEXT]]
+        scrambled[carried] = kept[carried]
         u_kept = law.model_free_step(p, scrambled, meas, ref, 0.0, 1e-3)
         u_full = law.model_free_step(p, full, meas, ref, 0.0, 1e-3)
         assert u_kept == u_full

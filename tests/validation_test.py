@@ -26,7 +26,7 @@ def f1(t: float, x: np.ndarray) -> float:
         ({"lam": math.nan}, ValueError, r"lam must be finite"),
         ({"eta": 0.0}, ValueError, r"eta must be > 0, got 0.0"),
         ({"K": 0.05}, ValueError, r"K must be >= eta = 0.1 \(the proof needs K >= eta\), got 0.05"),
-        ({"switching": "tanh"}, ValueError, r"switching must be one of \('sign', 'sat', 'boundary_layer'\).*'tanh'"),
+        ({"switching": "tanh"}, ValueError, r"switching must be one of \('sign', 'sat', 'boundary_layer', 'super_twisting'\).*'tanh'"),
         ({"switching": "sat"}, ValueError, r"phi is required for switching='sat'"),
         ({"switching": "sat", "phi": 0.0}, ValueError, r"phi must be > 0, got 0.0"),
         ({"switching": "boundary_layer", "phi": -0.1}, ValueError, r"phi must be > 0, got -0.1"),

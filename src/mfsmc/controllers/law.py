@@ -32,9 +32,10 @@ SIGN = 0
 SAT = 1
 BOUNDARY_LAYER = 2
 NO_SWITCHING = 3  # w = 0: time-delay control (TDC)
+SUPER_TWISTING = 4  # w = k1·|s|^½·sgn(s) + v, v_{k+1} = v_k + Ts·k2·sgn(s) (Levant 1993)
 
 # The sliding mode laws' parameters and memory: the layouts are named, their indices generated.
-SMC_PARAMETERS = Layout(("order", "lam", "eta", "K", "k_s", "inv_bbar", "mode", "phi", "u_lo", "u_hi"))
+SMC_PARAMETERS = Layout(("order", "lam", "eta", "K", "k_s", "inv_bbar", "mode", "phi", "u_lo", "u_hi", "k2"))
 SMC_MEMORY = Layout((
     "u_prev",  # u_{k-1}: the input actually applied at the last sample
     "phi_next",  # φ to use at the next sample
@@ -44,9 +45,10 @@ SMC_MEMORY = Layout((
     "phidot",  # φ̇ at the last sample
     "w",  # switching term w at the last sample
     "u_cmd",  # commanded u before the actuator limits
+    "v",  # the super-twisting integral term v_k
 ))  # fmt: skip
-# The model-free law reads only u_prev and phi_next; it writes the others as its record of the sample.
-SMC_CARRIED = ("u_prev", "phi_next")
+# The model-free law reads only u_prev, phi_next and v; it writes the others as its record of the sample.
+SMC_CARRIED = ("u_prev", "phi_next", "v")
 
 P_ORDER = SMC_PARAMETERS.index("order")
 P_LAM = SMC_PARAMETERS.index("lam")
@@ -58,6 +60,7 @@ P_MODE = SMC_PARAMETERS.index("mode")
 P_PHI = SMC_PARAMETERS.index("phi")  # fixed layer width (sat) or initial width (boundary layer)
 P_ULO = SMC_PARAMETERS.index("u_lo")
 P_UHI = SMC_PARAMETERS.index("u_hi")
+P_K2 = SMC_PARAMETERS.index("k2")  # the super-twisting gain k2 (its k1 is K)
 P_COEF = SMC_PARAMETERS.size  # then n coefficients C(n-1, i)·λ^i, i = 0 … n-1
 
 S_UPREV = SMC_MEMORY.index("u_prev")
@@ -68,6 +71,7 @@ S_PHI = SMC_MEMORY.index("phi")
 S_PHIDOT = SMC_MEMORY.index("phidot")
 S_W = SMC_MEMORY.index("w")
 S_UCMD = SMC_MEMORY.index("u_cmd")
+S_V = SMC_MEMORY.index("v")
 STATE_SIZE = SMC_MEMORY.size
 
 
@@ -128,6 +132,7 @@ def pack_parameters(
     mode: int,
     phi: float,
     u_limits: tuple[float, float] | None,
+    k2: float = 0.0,
 ) -> np.ndarray:
     """The parameter array (layout ``P_*``) of a sliding mode law.
 
@@ -149,6 +154,7 @@ def pack_parameters(
     head[P_PHI] = phi
     head[P_ULO] = lo
     head[P_UHI] = hi
+    head[P_K2] = k2
     return np.concatenate([head, surface_coefficients(order, lam)])
 
 
@@ -280,7 +286,12 @@ def model_free_law(
     """
     s, sdot = surface(p, P_COEF, meas, ref, n)  # eq. 41
     phi = state[S_PHI_NEXT]
-    w, phidot, phi_next = switching_term(mode, s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
+    if mode == SUPER_TWISTING:  # a second-order sliding mode on the same estimate (Levant 1993)
+        v = state[S_V]
+        w, phidot, phi_next = p[P_K] * math.sqrt(abs(s)) * sgn(s) + v, 0.0, phi
+        state[S_V] = v + dt * p[P_K2] * sgn(s)  # v_{k+1} = v_k + Ts·k2·sgn(s)
+    else:
+        w, phidot, phi_next = switching_term(mode, s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
     u_cmd = state[S_UPREV] - (sdot + p[P_KS] * s + w) * p[P_INV_BBAR]  # eq. 43
     u = apply_limits(u_cmd, p[P_ULO], p[P_UHI])
     state[S_UPREV] = u

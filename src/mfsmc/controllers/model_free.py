@@ -12,7 +12,7 @@ from mfsmc._validation import check_limits, check_nonnegative, check_order, chec
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
 from mfsmc.controllers.registry import register
-from mfsmc.controllers.switching import Switching, make_switching
+from mfsmc.controllers.switching import SuperTwisting, Switching, make_switching
 from mfsmc.tables import Pair, Positive, Table
 
 
@@ -23,8 +23,10 @@ class ModelFreeTable(Table):
     lam: Positive
     eta: Positive
     K: float | None = None
-    switching: Literal["sign", "sat", "boundary_layer"] = "sign"
+    switching: Literal["sign", "sat", "boundary_layer", "super_twisting"] = "sign"
     phi: Positive | None = None
+    k1: Positive | None = None
+    k2: Positive | None = None
     reaching_gain: Annotated[float, Field(ge=0)] = 0.0
     input_gain: Positive = 1.0
     u_limits: Pair | None = None
@@ -33,7 +35,7 @@ class ModelFreeTable(Table):
 def _build(t: ModelFreeTable, order: int, resolve: Callable[..., Callable[..., float]]) -> ModelFreeSMC:
     limits = None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])
     return ModelFreeSMC(order, t.lam, t.eta, K=t.K, switching=t.switching, phi=t.phi, reaching_gain=t.reaching_gain,
-                        input_gain=t.input_gain, u_limits=limits)  # fmt: skip
+                        input_gain=t.input_gain, u_limits=limits, k1=t.k1, k2=t.k2)  # fmt: skip
 
 
 @register
@@ -54,10 +56,11 @@ class ModelFreeSMC(SlidingModeLaw):
         η > 0 of the sliding condition s·ṡ ≤ −η|s|.
     K : float, optional
         Switching gain, K ≥ η (the proof needs it). Default η.
-    switching : {"sign", "sat", "boundary_layer"} or switching object
+    switching : {"sign", "sat", "boundary_layer", "super_twisting"} or switching object
         ``"sign"``: K·sgn(s). ``"sat"``: K·sat(s/φ) with the fixed width
         ``phi``. ``"boundary_layer"``: (K − φ̇)·sat(s/φ), φ̇ = −λφ + η,
-        φ(0) = ``phi`` or η/λ.
+        φ(0) = ``phi`` or η/λ. ``"super_twisting"``: k1·|s|^½·sgn(s) + v,
+        v_{k+1} = v_k + Ts·k2·sgn(s) (Levant), with ``k1`` and ``k2``.
     phi : float, optional
         Layer width (``"sat"``, required) or initial width (``"boundary_layer"``).
     reaching_gain : float, optional
@@ -69,6 +72,8 @@ class ModelFreeSMC(SlidingModeLaw):
     u_limits : (float, float), optional
         Actuator limits (lo, hi), lo < hi. The u_{k-1} the law uses is the
         input actually applied, so the estimate does not wind up.
+    k1, k2 : float, optional
+        The super-twisting gains (``switching="super_twisting"`` only).
 
     Notes
     -----
@@ -109,6 +114,8 @@ class ModelFreeSMC(SlidingModeLaw):
         reaching_gain: float = 0.0,
         input_gain: float = 1.0,
         u_limits: tuple[float, float] | None = None,
+        k1: float | None = None,
+        k2: float | None = None,
     ) -> None:
         self.order = check_order(order)
         self.lam = check_positive("lam", lam)
@@ -116,7 +123,7 @@ class ModelFreeSMC(SlidingModeLaw):
         self.K = self.eta if K is None else check_real("K", K)
         if self.K < self.eta:
             raise ValueError(f"K must be >= eta = {self.eta} (the proof needs K >= eta), got {self.K}")
-        self.switching = make_switching(switching, phi)
+        self.switching = make_switching(switching, phi, k1, k2)
         self.reaching_gain = check_nonnegative("reaching_gain", reaching_gain)
         self.input_gain = check_positive("input_gain", input_gain)
         self.u_limits = None if u_limits is None else check_limits("u_limits", u_limits)
@@ -124,8 +131,9 @@ class ModelFreeSMC(SlidingModeLaw):
 
     def _parameters(self) -> np.ndarray:
         sw = self.switching
-        return law.pack_parameters(self.order, self.lam, self.eta, self.K, self.reaching_gain, self.input_gain,
-                                   sw.code, sw.initial_phi(self.lam, self.eta), self.u_limits)  # fmt: skip
+        gain, k2 = (sw.k1, sw.k2) if isinstance(sw, SuperTwisting) else (self.K, 0.0)
+        return law.pack_parameters(self.order, self.lam, self.eta, gain, self.reaching_gain, self.input_gain,
+                                   sw.code, sw.initial_phi(self.lam, self.eta), self.u_limits, k2)  # fmt: skip
 
     @property
     def compiled_step(self) -> Callable[..., float]:
@@ -135,7 +143,8 @@ class ModelFreeSMC(SlidingModeLaw):
         return ("model_free", law.model_free_step)
 
     def quasi_sliding_gain(self, w: np.ndarray) -> float:
-        return self.K
+        sw = self.switching
+        return sw.k1 if isinstance(sw, SuperTwisting) else self.K
 
     def __repr__(self) -> str:
         sw = self.switching

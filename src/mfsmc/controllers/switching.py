@@ -76,12 +76,42 @@ class BoundaryLayer:
         return float(self.phi0) if self.phi0 is not None else eta / lam
 
 
-Switching = Sign | Saturation | BoundaryLayer
+@dataclass(frozen=True)
+class SuperTwisting:
+    """w = k1·|s|^½·sgn(s) + v with v_{k+1} = v_k + Ts·k2·sgn(s): Levant's super-twisting on the same estimate.
 
-SWITCHING_NAMES = ("sign", "sat", "boundary_layer")
+    A second-order sliding mode: s and ṡ are driven to zero with a continuous
+    w, the discontinuity hidden in v's integral. Its sliding condition is the
+    sign law's, with the quasi-sliding band 2·k1·Ts.
+
+    Parameters
+    ----------
+    k1, k2 : float
+        The gains > 0.
+    """
+
+    k1: float
+    k2: float
+    name = "super_twisting"
+    code = law.SUPER_TWISTING
+
+    def __post_init__(self) -> None:
+        check_positive("k1", self.k1)
+        check_positive("k2", self.k2)
+
+    def initial_phi(self, lam: float, eta: float) -> float:
+        """The layer width carried in the controller memory (unused: 0)."""
+        return 0.0
 
 
-def make_switching(switching: str | Switching, phi: float | None) -> Switching:
+Switching = Sign | Saturation | BoundaryLayer | SuperTwisting
+
+SWITCHING_NAMES = ("sign", "sat", "boundary_layer", "super_twisting")
+BAND_CONDITION = ("sign", "super_twisting")  # sliding condition s·ṡ ≤ −η|s| but for a quasi-sliding band; else |s| ≤ φ
+
+
+def make_switching(switching: str | Switching, phi: float | None, k1: float | None = None,
+                   k2: float | None = None) -> Switching:  # fmt: skip
     """Build a switching object from a name and an optional width.
 
     Parameters
@@ -97,10 +127,18 @@ def make_switching(switching: str | Switching, phi: float | None) -> Switching:
     >>> make_switching("sat", 0.1)
     Saturation(phi=0.1)
     """
-    if isinstance(switching, Sign | Saturation | BoundaryLayer):
-        if phi is not None:
-            raise ValueError("phi must be None when switching is given as an object")
+    if isinstance(switching, Sign | Saturation | BoundaryLayer | SuperTwisting):
+        if phi is not None or k1 is not None or k2 is not None:
+            raise ValueError("phi, k1 and k2 must be None when switching is given as an object")
         return switching
+    if switching == "super_twisting":
+        if phi is not None:
+            raise ValueError(f"phi applies to 'sat' and 'boundary_layer', not to 'super_twisting' (got phi={phi})")
+        if k1 is None or k2 is None:
+            raise ValueError("k1 and k2 are required for switching='super_twisting' (both > 0)")
+        return SuperTwisting(float(k1), float(k2))
+    if k1 is not None or k2 is not None:
+        raise ValueError(f"k1 and k2 apply to switching='super_twisting' only, not to {switching!r}")
     if switching == "sign":
         if phi is not None:
             raise ValueError(f"phi applies to 'sat' and 'boundary_layer', not to 'sign' (got phi={phi})")

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.reporting import style
 from mfsmc.reporting.decimate import minmax_decimate
 from mfsmc.simulation.result import SimulationResult
@@ -55,7 +56,7 @@ def figure_set(result: SimulationResult) -> list[FigureSpec]:
         ]  # fmt: skip
     specs.append(FigureSpec("control_effort", "control effort u",
                             "The input u: a chattering band under the sign law, a smooth signal under the layer."))
-    if result.switching == "sign":
+    if result.switching in BAND_CONDITION:
         specs.append(FigureSpec("sliding_condition", "sliding condition",
                                 "s·ṡ against −η|s|: the condition holds where s·ṡ lies below −η|s|, but for the "
                                 "quasi-sliding band of the sampled law."))  # fmt: skip
@@ -171,7 +172,7 @@ def draw(result: SimulationResult, spec: FigureSpec, case_id: str) -> Figure:
         ax.set_ylabel(f"${SYMBOLS[j]}$ and ${SYMBOLS[j]}_d$")
         style.legend_outside(ax)
     elif name == "phase_plane_sliding":
-        if result.switching == "sign":
+        if result.switching in BAND_CONDITION:
             # One pixel per sample, rasterised: the chattering (s, ṡ) cloud renders fast and stays small.
             ax.plot(result.s, result.sdot, ",", color=style.BLUE, rasterized=True)
         else:

@@ -18,6 +18,7 @@ from mfsmc._validation import check_count, check_positive, check_real, check_vec
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.plant import Plant
@@ -171,7 +172,7 @@ def simulate_batch(
     out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding) for i in range(cells)]
     if sliding:
         for m, c, bw in zip(out, controllers, band, strict=True):
-            m["quasi_sliding_band"] = float(bw) if c.switching.name == "sign" else None  # type: ignore[attr-defined]
+            m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
     return out
 
 

@@ -39,6 +39,7 @@ from mfsmc import __version__
 from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, jit_copy, pure_python, python_function, stack_empty
 from mfsmc.actuators.steps import ideal_actuate
 from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.plants.plant import Plant
 from mfsmc.sensors.steps import ideal_sense, no_estimate
 
@@ -287,7 +288,7 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
     if module.drift is None:
         ncol = module.metric_columns(plant.order)
         carried = np.array([i for i in kind.carried_slots if i != 0], dtype=np.int64)  # slot 0 the loop sets
-        sign_band = kind.sliding and controller.switching.name == "sign"  # type: ignore[attr-defined]
+        sign_band = kind.sliding and controller.switching.name in BAND_CONDITION  # type: ignore[attr-defined]
         sizes = {"ORDER": plant.order, "VARIANT": variant, "ACTUATED": actuated, "BLOCK": BLOCK, "PC": pc, "PP": pp,
                  "NCOL": ncol, "MEMORY": kind.memory.size, "CARRIED": carried, "NCARRY": max(1, carried.shape[0]),
                  "SLIDING": kind.sliding, "SURFACE_AT": kind.surface_at or 0, "SIGN_BAND": sign_band,

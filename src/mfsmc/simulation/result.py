@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from mfsmc.controllers.switching import BAND_CONDITION
+
 METRIC_KEYS = (
     "max_abs_error",
     "max_abs_error_all",
@@ -250,7 +252,7 @@ class MetricStream:
 
     def __init__(self, order: int, ts: float, settle: float, eta: float | None = None, switching: str | None = None,
                  band_gain: Any = None, band_known: bool = True) -> None:  # fmt: skip
-        self.n, self.ts, self.settle, self.eta, self.sign = order, ts, settle, eta, switching == "sign"
+        self.n, self.ts, self.settle, self.eta, self.sign = order, ts, settle, eta, switching in BAND_CONDITION
         self.sliding = switching is not None
         self.band_gain, self.band_known = band_gain, band_known
         n1 = order + 1

@@ -13,6 +13,7 @@ from mfsmc._validation import check_count, check_nonnegative_int, check_positive
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.controllers.tde import warn_if_unstable
 from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.plant import Plant
@@ -47,7 +48,7 @@ def _bytes_needed(samples: int, n: int, substeps: int, every: int, sensor: Senso
     total = row * kept + per_span * span
     if disturbance is not None and not disturbance.pointwise and every != 1:
         total += 16.0 * substeps * samples
-    if every != 1 and controller.band_follows_w and _switching(controller) == "sign":
+    if every != 1 and controller.band_follows_w and _switching(controller) in BAND_CONDITION:
         total += 8.0 * samples  # |s| off the strict condition, until the band is known
     return total
 
