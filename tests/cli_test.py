@@ -193,7 +193,7 @@ BAD = [
     ("missing field", SCENARIO.replace("ts = 1e-4\n", ""), "simulation.ts: missing (required)"),
     ("out of range", SCENARIO.replace("eta = 0.1", "eta = -0.1"), "controller.eta: input should be greater than 0"),
     ("K below eta", SCENARIO.replace("eta = 0.1", "eta = 0.1\nK = 0.01"), "controller: K must be >= eta"),
-    ("bad switching", SCENARIO.replace('"boundary_layer"', '"tanh"'), "controller.switching: input should be 'sign', 'sat' or 'boundary_layer'"),
+    ("bad switching", SCENARIO.replace('"boundary_layer"', '"tanh"'), "controller.switching: input should be 'sign', 'sat', 'boundary_layer' or 'super_twisting'"),
     ("toml syntax", SCENARIO.replace("lam = 20.0", "lam = = 20"), "re:TOML syntax error: .*line 12, column 7"),
     ("no import", SCENARIO.replace('builtin = "mck-linear"', 'function = "no_such_module:f"\norder = 2').replace(
         "params = {m = 2.0, c = 0.8, k = 2.0}\n", ""), "plant.function: cannot import module 'no_such_module'"),

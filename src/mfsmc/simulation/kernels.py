@@ -253,7 +253,7 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     module = _load_copy(key)
     if module.drift is None:
         module.drift = _drift3(plant)
-        module.control = controller.compiled_step
+        module.control = inline_step(controller.compiled_step)
         module.sense = pieces.sense
         module.estimate = pieces.estimate
         module.actuate = pieces.actuate
@@ -304,8 +304,20 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
 
 
 @functools.cache
+def inline_step(step: Callable[..., float]) -> Callable[..., float]:
+    """The law's step compiled to be inlined into a loop, as the drift is.
+
+    A loop that calls a step of a module Python cannot import again (a
+    notebook, code run with exec) would otherwise keep a reference to that
+    module in its cached machine code, and a later process could not load it.
+    """
+    return jit_copy(python_function(step), error_model="numpy", inline="always")  # type: ignore[no-any-return]
+
+
+@functools.cache
 def _batch_step(step: Callable[..., float]) -> Callable[..., float]:
     """A law's step in the batched loop's signature, for a law that has no ``batch_step`` of its own."""
+    step = inline_step(step)
 
     @numba.njit(error_model="numpy", inline="always")
     def batch_step(p, memory, meas, ref, t, dt, n, variant):  # type: ignore[no-untyped-def]
