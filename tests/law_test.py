@@ -125,8 +125,8 @@ def test_the_law_reads_only_the_memory_it_declares_carried(switching: str) -> No
     rng = np.random.default_rng(11)
     gains = {"k1": 0.5, "k2": 2.0} if switching == "super_twisting" else {"K": 0.3}
     ctrl = ModelFreeSMC(2, lam=20.0, eta=0.1, switching=switching, phi=0.01 if switching == "sat" else None, **gains)
-    carried = list(ctrl.kind.carried_slots)
-    assert carried == [law.S_UPREV, law.S_PHI_NEXT, law.S_V]
+    carried = list(ctrl.carried_slots)  # what the batched loop keeps for this switching function
+    assert carried == [law.S_UPREV, law.S_PHI_NEXT] + ([law.S_V] if switching == "super_twisting" else [])
     p = ctrl.parameters
     kept, full = ctrl.initial_state(), ctrl.initial_state()
     for _ in range(50):
@@ -136,5 +136,6 @@ def test_the_law_reads_only_the_memory_it_declares_carried(switching: str) -> No
         u_kept = law.model_free_step(p, scrambled, meas, ref, 0.0, 1e-3)
         u_full = law.model_free_step(p, full, meas, ref, 0.0, 1e-3)
         assert u_kept == u_full
-        np.testing.assert_array_equal(scrambled, full)
+        untouched = [] if switching == "super_twisting" else [law.S_V]  # v: neither read nor written here
+        np.testing.assert_array_equal(np.delete(scrambled, untouched), np.delete(full, untouched))
         kept = scrambled

@@ -143,6 +143,11 @@ class SampledLaw(ABC):
         """A code the batched loop compiles in (the switching function of a sliding law; else 0)."""
         return 0
 
+    @property
+    def carried_slots(self) -> tuple[int, ...]:
+        """The memory slots this law's step reads (its kind's; a law may name fewer for its variant)."""
+        return self.kind.carried_slots
+
     def quasi_sliding_gain(self, w: np.ndarray) -> float:
         """The switching gain that sets the width 2·gain·Ts of a sign law's quasi-sliding band.
 

@@ -142,6 +142,12 @@ class ModelFreeSMC(SlidingModeLaw):
     def kernel_key(self) -> tuple[object, ...]:
         return ("model_free", law.model_free_step)
 
+    @property
+    def carried_slots(self) -> tuple[int, ...]:
+        """u_{k-1} and the next φ; and v only under super-twisting (the other switching functions never read it)."""
+        slots = self.kind.carried_slots
+        return slots if isinstance(self.switching, SuperTwisting) else tuple(i for i in slots if i != law.S_V)
+
     def quasi_sliding_gain(self, w: np.ndarray) -> float:
         sw = self.switching
         return sw.k1 if isinstance(sw, SuperTwisting) else self.K

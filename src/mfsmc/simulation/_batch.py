@@ -56,8 +56,9 @@ law_step = None  # law_step(p, memory, meas, ref, t, dt, n, variant) -> u
 ORDER = 1  # plant order n
 VARIANT = 0  # the law's variant code of every cell (a sliding law's switching function), compiled in
 MEMORY = 1  # the size of the law's memory (slot 0: u_{k-1})
-CARRIED = None  # the memory slots besides 0 that the step reads: kept per cell (an int64 array)
-NCARRY = 1  # max(1, len(CARRIED))
+load_carried = None  # load_carried(memory, CM, j): the slots besides 0 the step reads, from cell j's store
+store_carried = None  # store_carried(memory, CM, j): and back (kernels.carried_movers: constant slots)
+NCARRY = 1  # max(1, the number of those slots)
 SLIDING = False  # whether the law has a sliding variable (its surface at SURFACE_AT of its parameters)
 SURFACE_AT = 0
 SIGN_BAND = False  # whether its sliding condition counts the quasi-sliding band (a sign law) or |s| ≤ φ
@@ -144,8 +145,9 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
             BB[j] = B[c]
             BAND[j] = band[c]
             ETA[j] = eta[c]
-            for i in range(CARRIED.shape[0]):
-                CM[i * BLOCK + j] = MEM0[c, CARRIED[i]]
+            for i in range(MEMORY):
+                st[i] = MEM0[c, i]
+            store_carried(st, CM, j)
             UO[j] = 0.0  # u_{-1} = 0
             if ACTUATED:
                 for i in range(PA_SIZE):
@@ -187,11 +189,9 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                 st[0] = u_prev  # u_{k-1}: the input that produced the measurement
                 if ACTUATED:
                     st[0] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
-                for i in range(CARRIED.shape[0]):
-                    st[CARRIED[i]] = CM[i * BLOCK + j]
+                load_carried(st, CM, j)
                 u_cmd = law_step(p, st, meas, ref_k, t, ts, ORDER, VARIANT)
-                for i in range(CARRIED.shape[0]):
-                    CM[i * BLOCK + j] = st[CARRIED[i]]
+                store_carried(st, CM, j)
                 # 2. the actuator (as in _loop.py): the input starts at u and relaxes to c
                 u, c, eh, ef, u_last = u_cmd, u_cmd, 0.0, 0.0, u_prev
                 if ACTUATED:

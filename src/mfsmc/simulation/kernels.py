@@ -160,6 +160,43 @@ def term_recorder(slots: tuple[int, ...]) -> Callable[..., None]:
     return record  # type: ignore[no-any-return]
 
 
+@functools.cache
+def carried_movers(slots: tuple[int, ...], block: int) -> tuple[Callable[..., None], Callable[..., None]]:
+    """Compiled ``load(memory, CM, j)`` and ``store(memory, CM, j)`` of the memory slots a step reads.
+
+    ``CM[i·block + j]`` holds slot ``slots[i]`` of cell j (structure of arrays).
+    Chains of closures with the slots as constants, as :func:`term_recorder`:
+    the memory stays in registers.
+    """
+
+    @numba.njit(error_model="numpy", inline="always")
+    def move_none(memory, store, j):  # type: ignore[no-untyped-def]
+        return
+
+    load, save = move_none, move_none
+    for i, slot in enumerate(slots):
+        load, save = _move_one_more(load, i * block, slot, True), _move_one_more(save, i * block, slot, False)
+    return load, save
+
+
+def _move_one_more(previous: Callable[..., None], at: int, slot: int, loading: bool) -> Callable[..., None]:
+    if loading:
+
+        @numba.njit(error_model="numpy", inline="always")
+        def move(memory, store, j):  # type: ignore[no-untyped-def]
+            previous(memory, store, j)
+            memory[slot] = store[at + j]
+
+    else:
+
+        @numba.njit(error_model="numpy", inline="always")
+        def move(memory, store, j):  # type: ignore[no-untyped-def]
+            previous(memory, store, j)
+            store[at + j] = memory[slot]
+
+    return move  # type: ignore[no-any-return]
+
+
 def _record_one_more(previous: Callable[..., None], j: int, slot: int) -> Callable[..., None]:
     @numba.njit(error_model="numpy", inline="always")
     def record(memory, terms, k):  # type: ignore[no-untyped-def]
@@ -283,21 +320,22 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
     pc = controller.parameters.shape[0]
     pp = max(1, plant.param_array.shape[0])
     variant = controller.variant
-    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, variant, actuated)
+    key = fingerprint(kernel_key(plant, controller), "batch", BLOCK, pc, pp, variant, actuated, controller.carried_slots)
     module = _load_copy(key, _BATCH_TEMPLATE, "mfsmc_batch")
     if module.drift is None:
         ncol = module.metric_columns(plant.order)
-        carried = np.array([i for i in kind.carried_slots if i != 0], dtype=np.int64)  # slot 0 the loop sets
+        carried = tuple(i for i in controller.carried_slots if i != 0)  # slot 0 the loop sets
         sign_band = kind.sliding and controller.switching.name in BAND_CONDITION  # type: ignore[attr-defined]
         sizes = {"ORDER": plant.order, "VARIANT": variant, "ACTUATED": actuated, "BLOCK": BLOCK, "PC": pc, "PP": pp,
-                 "NCOL": ncol, "MEMORY": kind.memory.size, "CARRIED": carried, "NCARRY": max(1, carried.shape[0]),
+                 "NCOL": ncol, "MEMORY": kind.memory.size, "NCARRY": max(1, len(carried)),
                  "SLIDING": kind.sliding, "SURFACE_AT": kind.surface_at or 0, "SIGN_BAND": sign_band,
                  "PHI_SLOT": kind.memory.index("phi") if kind.sliding else 0,
                  "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp,
                  "BLOCK_M": BLOCK * ncol, "BLOCK_A": BLOCK * module.PA_SIZE,
-                 "BLOCK_C": BLOCK * max(1, carried.shape[0])}  # fmt: skip
+                 "BLOCK_C": BLOCK * max(1, len(carried))}  # fmt: skip
         for name, value in sizes.items():
             setattr(module, name, value)
+        module.load_carried, module.store_carried = carried_movers(carried, BLOCK)
         module.law_step = kind.batch_step or _batch_step(controller.compiled_step)
         module.drift = _drift3(plant)
     return module.batch_loop  # type: ignore[no-any-return]
