@@ -152,8 +152,10 @@ def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_
       [plant]       builtin = "mck-linear", params = {m = 2.0, c = 0.8, k = 2.0}
                     or function = "my_plants:drift", order = 3, gain = 1.0
       [reference]   kind = "sine" | "polynomial" | "smooth_step" and its parameters
-      [controller]  law = "model_free" | "slotine", lam, eta, K, switching, phi,
-                    reaching_gain, input_gain, u_limits
+      [controller]  law = "model_free" (lam, eta, K, switching, phi, k1, k2,
+                    reaching_gain, input_gain, u_limits) | "slotine" | "tdc" | "ipid" |
+                    "pid" | "computed_torque" | "constant" | "module:LawClass";
+                    `mfsmc list` names every law's keys
       [simulation]  t_final, ts, substeps, settle, x0, computation_delay
     and optionally
       [sensor]      noise_std, seed, bias, quantization, delay_samples,
