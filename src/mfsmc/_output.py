@@ -88,10 +88,15 @@ def owned_files(out: Path) -> set[str]:
     return set(files)
 
 
+def _parent_dirs(files: set[str]) -> set[str]:
+    """The folders (relative, POSIX) that hold the given files, at every depth."""
+    return {p.as_posix() for f in files for p in Path(f).parents if p != Path(".")}
+
+
 def foreign_files(out: Path, owned: set[str], limit: int = 3) -> list[str]:
     """Up to ``limit`` entries of ``out`` that mfsmc did not write (staging directories and the manifest aside)."""
     found: list[str] = []
-    own_dirs = {p.as_posix() for f in owned for p in Path(f).parents if p != Path(".")}
+    own_dirs = _parent_dirs(owned)
     for root, dirs, files in os.walk(out):
         rel_root = Path(root).relative_to(out)
         if rel_root == Path("."):
@@ -248,7 +253,7 @@ def _commit(out: Path, staging: Path) -> None:
         for rel in sorted(old - new):
             with contextlib.suppress(FileNotFoundError):
                 (out / rel).unlink()
-        for rel in sorted({str(p) for f in old - new for p in Path(f).parents if str(p) != "."}, key=len, reverse=True):
+        for rel in sorted(_parent_dirs(old - new), key=len, reverse=True):
             with contextlib.suppress(OSError):
                 (out / rel).rmdir()  # only an emptied directory of mfsmc's
         _write_manifest(out, new)

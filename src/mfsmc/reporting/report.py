@@ -67,6 +67,7 @@ class CaseRun:
     law: str
     captions: list[str] = field(default_factory=list)
     series: Series = field(default_factory=dict, repr=False)  # decimated signals for the claim figures
+    settle: float = 1.0  # where the run's steady-state metrics start
 
 
 Progress = Callable[[str], None]
@@ -102,6 +103,7 @@ def run_case(case_id: str, t_final: float | None, figures_dir: Path | None, fmt:
         law=case.published.law,
         captions=captions,
         series=envelopes(result),
+        settle=result.settle,
     )
 
 
@@ -253,8 +255,7 @@ def reproduce(
                 runs = [f.result() for f in futures]
         drawn: list[ClaimFigure] = []
         if figures_dir is not None:
-            settle = min(1.0, (t_final if t_final is not None else 30.0) / 2)
-            drawn = claim_figures({r.id: r.series for r in runs}, {r.id: r.metrics for r in runs}, settle, HELD,
+            drawn = claim_figures({r.id: r.series for r in runs}, {r.id: r.metrics for r in runs}, runs[0].settle, HELD,
                                   figures_dir / "claims", figure_format)  # fmt: skip
         summary = build_summary(runs, t_final, drawn)
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")

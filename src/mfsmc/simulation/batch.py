@@ -91,10 +91,11 @@ def simulate_batch(
         raise ValueError(f"give one controller per plant, at least one cell; got {cells} plants, {len(controllers)} controllers")
     first = plants[0]
     key = fingerprint_of_drift(first)
-    law_key = controllers[0].kernel_key() if isinstance(controllers[0], SampledLaw) else None
-    for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
+    for i, c in enumerate(controllers):
         if not isinstance(c, SampledLaw):
             raise TypeError(f"controllers[{i}] must be an mfsmc law (ModelFreeSMC, …), got {type(c).__name__}")
+    law_key = controllers[0].kernel_key()
+    for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
         if c.kernel_key() != law_key:
             raise ValueError(f"controllers[{i}] must be of the first law's kind and step ({controllers[0].kind.name!r})")
         same_drift = p.drift is first.drift and p.takes_params == first.takes_params

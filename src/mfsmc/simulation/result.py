@@ -231,8 +231,9 @@ class MetricStream:
     Each :meth:`add` takes the next consecutive samples of one run; memory
     does not grow with the samples (but for a law whose quasi-sliding band
     follows max |w|, which keeps |s| of the samples off the strict condition
-    until the band is known). Fed a whole run at once, it gives the metrics
-    bit for bit; fed in pieces, maxima and counts exactly and sums to rounding.
+    until the band is known). Fed a whole run at once it is
+    :func:`compute_metrics`; fed in pieces, it gives the same maxima and counts
+    exactly and the same sums to rounding.
 
     Parameters
     ----------

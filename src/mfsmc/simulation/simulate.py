@@ -41,7 +41,7 @@ def default_settle(t_final: float) -> float:
 def _bytes_needed(samples: int, n: int, substeps: int, every: int, sensor: Sensor | None,
                   disturbance: Disturbance | None, controller: SampledLaw) -> float:  # fmt: skip
     """What a run allocates: the recorded samples, the pieces' working tables, the noise and disturbance tables."""
-    row = 8.0 * (2 * (n + 1) + 7)  # x and x_d (n + 1 each) and seven scalar signals
+    row = 8.0 * (2 * (n + 1) + 7)  # x and x_d (n + 1 each) and up to seven scalar signals (t, u, u_cmd, terms)
     kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
     span = samples if every == 1 else min(SEGMENT, samples)
     per_span = row + (8.0 * (n + 1) if sensor is not None else 0.0) + (16.0 * substeps if disturbance else 0.0)
@@ -189,6 +189,7 @@ def simulate(
 
     span = samples if every == 1 else min(SEGMENT, samples)  # samples per call of the loop
     kind = controller.kind
+    eta = controller.eta if kind.sliding else None  # type: ignore[attr-defined]
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     X = np.empty((span, n + 1))
     # One block for the scalar signals (t, u, u_cmd, the true s and ṡ of a sliding law, the law's terms):
@@ -202,7 +203,7 @@ def simulate(
     x, carry = start.copy(), np.zeros(1)  # the state and the input acting at each piece's first sample
     stream = None
     if every != 1:
-        stream = MetricStream(n, ts, settle, getattr(controller, "eta", None), _switching(controller),
+        stream = MetricStream(n, ts, settle, eta, _switching(controller),
                               lambda w_max: controller.quasi_sliding_gain(np.array([w_max])),
                               not controller.band_follows_w)  # fmt: skip
     kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece: t, x, x_d, u, u_cmd, terms…
@@ -254,7 +255,7 @@ def simulate(
         terms=terms,
         ts=ts,
         settle=settle,
-        eta=getattr(controller, "eta", None) if kind.sliding else None,
+        eta=eta,
         switching=_switching(controller),
         quasi_sliding_gain=gain,
         diverged=diverged,
