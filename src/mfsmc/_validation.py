@@ -90,3 +90,59 @@ def check_limits(name: str, value: object) -> tuple[float, float]:
     if not lo < hi:
         raise ValueError(f"{name} must have lo < hi, got ({lo}, {hi})")
     return lo, hi
+
+
+def is_channels(order: object) -> bool:
+    """Whether ``order`` names many channels (a sequence of orders) rather than one (an integer)."""
+    return isinstance(order, Sequence | np.ndarray) and not isinstance(order, str | bytes)
+
+
+def check_orders(value: object, name: str = "order") -> tuple[int, ...]:
+    """Return the channels' orders (n_1, …, n_m), each an int ≥ 1, or raise."""
+    if not is_channels(value) or len(value) == 0:  # type: ignore[arg-type]
+        raise TypeError(f"{name} must be an integer >= 1 or a non-empty list of them (one per channel), got {value!r}")
+    return tuple(check_order(v, f"{name}[{i}]") for i, v in enumerate(value))  # type: ignore[union-attr]
+
+
+def per_channel(name: str, value: object, m: int) -> list[object]:
+    """``value`` for each of m channels: a scalar (or None) broadcast, or a sequence of exactly m.
+
+    Examples
+    --------
+    >>> per_channel("lam", 2.0, 3), per_channel("lam", [1, 2], 2)
+    ([2.0, 2.0, 2.0], [1, 2])
+    """
+    if value is None or isinstance(value, str | bytes | numbers.Real):
+        return [value] * m
+    if not isinstance(value, Sequence | np.ndarray):
+        raise TypeError(f"{name} must be a number or a list of {m} (one per channel), got {value!r}")
+    if len(value) != m:
+        raise ValueError(f"{name} must have one value per channel ({m}), got {len(value)}: {list(value)!r}")
+    return list(value)
+
+
+def check_gain_matrix(name: str, value: object, m: int, invertible: bool = False) -> np.ndarray:
+    """An m×m finite matrix from a scalar (s·I), a list of m (a diagonal) or an m×m matrix, or raise.
+
+    Examples
+    --------
+    >>> check_gain_matrix("input_gain", [1.0, 2.0], 2).tolist()
+    [[1.0, 0.0], [0.0, 2.0]]
+    """
+    if isinstance(value, bool) or isinstance(value, str | bytes):
+        raise TypeError(f"{name} must be a number, a list of {m} or an {m}×{m} matrix, got {value!r}")
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a number, a list of {m} or an {m}×{m} matrix, got {value!r}") from None
+    if arr.ndim == 0:
+        arr = arr * np.eye(m)
+    elif arr.ndim == 1 and arr.shape[0] == m:
+        arr = np.diag(arr)
+    if arr.shape != (m, m):
+        raise ValueError(f"{name} must be a number, a list of {m} or an {m}×{m} matrix, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    if invertible and (not np.any(arr) or np.linalg.cond(arr) > 1e12):
+        raise ValueError(f"{name} must be invertible, got the singular {arr.tolist()}")
+    return np.ascontiguousarray(arr)

@@ -284,6 +284,24 @@ def model_free_law(
     cells in one vector instruction. ``p[P_ORDER]`` and ``p[P_MODE]`` must agree
     with ``n`` and ``mode``.
     """
+    correction = sliding_correction(p, state, meas, ref, dt, n, mode)
+    u_cmd = state[S_UPREV] - correction * p[P_INV_BBAR]  # eq. 43
+    u = apply_limits(u_cmd, p[P_ULO], p[P_UHI])
+    state[S_UPREV] = u
+    state[S_UCMD] = u_cmd
+    return u
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def sliding_correction(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, n: int, mode: float
+) -> float:
+    """ṡ + k_s·s + w(s) of one channel, the bracket of eq. 43, and its record in ``state``.
+
+    Both forms of the law take it: u_k = u_{k-1} − (1/b̄)·[…] for one channel
+    and u_k = u_{k-1} − B̄⁻¹·[…] for many. It writes s, ṡ, φ, φ̇ and w of the
+    sample, and the φ (or the super-twisting v) of the next one.
+    """
     s, sdot = surface(p, P_COEF, meas, ref, n)  # eq. 41
     phi = state[S_PHI_NEXT]
     if mode == SUPER_TWISTING:  # a second-order sliding mode on the same estimate (Levant 1993)
@@ -292,17 +310,13 @@ def model_free_law(
         state[S_V] = v + dt * p[P_K2] * sgn(s)  # v_{k+1} = v_k + Ts·k2·sgn(s)
     else:
         w, phidot, phi_next = switching_term(mode, s, p[P_K], p[P_LAM], p[P_ETA], phi, dt)  # drive η
-    u_cmd = state[S_UPREV] - (sdot + p[P_KS] * s + w) * p[P_INV_BBAR]  # eq. 43
-    u = apply_limits(u_cmd, p[P_ULO], p[P_UHI])
-    state[S_UPREV] = u
     state[S_PHI_NEXT] = phi_next
     state[S_S] = s
     state[S_SDOT] = sdot
     state[S_PHI] = phi
     state[S_PHIDOT] = phidot
     state[S_W] = w
-    state[S_UCMD] = u_cmd
-    return u
+    return sdot + p[P_KS] * s + w
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -322,3 +336,67 @@ def constant_step(
     state[0] = u  # CONSTANT_MEMORY: u_prev, u_cmd
     state[1] = u
     return u
+
+
+# The many-channel form: u_k = u_{k-1} − B̄⁻¹·[ṡ + K_s·s + w(s)], one bracket per channel (docs/method.md §6).
+# Parameters: [m, stride, block_0, …, block_{m-1}, B̄⁻¹ row by row]; block c holds channel c's
+# SMC_PARAMETERS and surface coefficients, padded to the stride. Memory: m blocks of SMC_MEMORY.
+V_CHANNELS = 0
+V_STRIDE = 1
+V_BLOCKS = 2
+
+
+def pack_vector_parameters(blocks: list[np.ndarray], inv_bbar: np.ndarray) -> np.ndarray:
+    """The parameter array of the many-channel law from its channels' blocks and B̄⁻¹.
+
+    Examples
+    --------
+    >>> b0 = pack_parameters(1, 2.0, 0.1, 0.1, 0.0, 1.0, SIGN, 0.0, None)
+    >>> b1 = pack_parameters(2, 3.0, 0.1, 0.1, 0.0, 1.0, SIGN, 0.0, None)
+    >>> p = pack_vector_parameters([b0, b1], np.eye(2))
+    >>> int(p[V_CHANNELS]), int(p[V_STRIDE]), p.size == 2 + 2 * (P_COEF + 2) + 4
+    (2, 13, True)
+    """
+    m = len(blocks)
+    stride = max(b.size for b in blocks)
+    head = np.array([float(m), float(stride)])
+    padded = [np.concatenate([b, np.zeros(stride - b.size)]) for b in blocks]
+    return np.concatenate([head, *padded, np.ascontiguousarray(inv_bbar, dtype=np.float64).ravel()])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def model_free_vector_step(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float, u: np.ndarray
+) -> None:
+    """One sample of the many-channel model-free law; writes the m inputs u_k into ``u``.
+
+    ``meas`` and ``ref`` hold each channel's (x_i, …, x_i^(n_i)) one after
+    the other. Each channel's bracket is :func:`sliding_correction`, the same
+    arithmetic as the single-channel law; then
+
+    .. math:: u_k = u_{k-1} - \\bar B^{-1}\\,[\\dot s + K_s s + w(s)]
+
+    and each input is clipped to its channel's limits (the u_{k-1} fed back is
+    the input applied). With one channel this is :func:`model_free_law` exactly.
+    """
+    m = int(p[V_CHANNELS])
+    stride = int(p[V_STRIDE])
+    size = STATE_SIZE
+    o = 0
+    for c in range(m):  # the brackets, held in u until the inputs are mixed
+        pc = p[V_BLOCKS + c * stride : V_BLOCKS + (c + 1) * stride]
+        n = int(pc[P_ORDER])
+        u[c] = sliding_correction(pc, state[c * size : (c + 1) * size], meas[o : o + n + 1], ref[o : o + n + 1],
+                                  dt, n, pc[P_MODE])  # fmt: skip
+        o += n + 1
+    inv = V_BLOCKS + m * stride
+    for j in range(m):  # u_cmd = u_{k-1} − B̄⁻¹·bracket
+        acc = p[inv + j * m] * u[0]
+        for i in range(1, m):
+            acc += p[inv + j * m + i] * u[i]
+        state[j * size + S_UCMD] = state[j * size + S_UPREV] - acc
+    for j in range(m):
+        at = V_BLOCKS + j * stride
+        uj = apply_limits(state[j * size + S_UCMD], p[at + P_ULO], p[at + P_UHI])
+        state[j * size + S_UPREV] = uj
+        u[j] = uj

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field
 
-from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive, check_real
+from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive, check_real, is_channels
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
 from mfsmc.controllers.registry import register
@@ -48,8 +48,12 @@ class ModelFreeSMC(SlidingModeLaw):
 
     Parameters
     ----------
-    order : int
-        Plant order n ≥ 1.
+    order : int or sequence of int
+        Plant order n ≥ 1. A sequence (n_1, …, n_m) makes the law over m
+        channels, u_k = u_{k-1} − B̄⁻¹·[ṡ + K_s·s + w(s)]: every other
+        parameter is then one value for all channels or a list of one per
+        channel, and ``input_gain`` is B̄, a scalar, a list (a diagonal) or an
+        invertible m×m matrix.
     lam : float
         Slope λ > 0 of the sliding surface s = (d/dt + λ)^(n-1) x̃.
     eta : float
@@ -102,6 +106,14 @@ class ModelFreeSMC(SlidingModeLaw):
         batch_step=law.model_free_batch_step,
         description="the model-free sliding mode law: time-delay estimation and a switching term (eq. 40-56)",
     )
+
+    def __new__(cls, order: Any = 1, *args: Any, **kwargs: Any) -> Any:
+        """A tuple ``order`` (one order per channel) makes the many-channel law."""
+        if cls is ModelFreeSMC and is_channels(order):
+            from mfsmc.controllers.channels import MultiChannelModelFreeSMC
+
+            return MultiChannelModelFreeSMC(order, *args, **kwargs)
+        return super().__new__(cls)
 
     def __init__(
         self,

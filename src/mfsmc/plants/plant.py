@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from mfsmc._validation import check_order, check_positive, check_real
+from mfsmc._validation import check_order, check_positive, check_real, is_channels
 
 Drift = Callable[..., float]
 
@@ -20,8 +20,11 @@ class Plant:
 
     Parameters
     ----------
-    order : int
-        n ≥ 1.
+    order : int or sequence of int
+        n ≥ 1. A sequence (n_1, …, n_m) makes a plant of m channels,
+        x_i^(n_i) = f_i(t, X) + Σ_j B_ij·u_j, with ``drift`` returning m values
+        and ``gain`` an m×m matrix or a function of (t, X): see
+        :class:`~mfsmc.plants.channels.MultiChannelPlant`.
     drift : callable
         ``drift(t, x)`` returning f, the highest derivative without input, with
         ``x = (x, ẋ, …, x^(n-1))`` a float array. A drift may also take the
@@ -48,6 +51,14 @@ class Plant:
     >>> round(plant.derivative(0.0, [math.pi / 2, 0.0], u=1.0), 12)
     -7.81
     """
+
+    def __new__(cls, order: Any = 1, *args: Any, **kwargs: Any) -> Any:
+        """A sequence ``order`` (one order per channel) makes a :class:`~mfsmc.plants.channels.MultiChannelPlant`."""
+        if cls is Plant and is_channels(order):
+            from mfsmc.plants.channels import MultiChannelPlant
+
+            return MultiChannelPlant(order, *args, **kwargs)
+        return super().__new__(cls)
 
     def __init__(
         self,

@@ -56,3 +56,58 @@ def rk4_step(drift, x, p_plant, t, h, n, b, u0, c, e_half, e_full, da, dh, de, f
     for i in range(n):
         x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return ue
+
+
+@numba.njit(inline="always", error_model="numpy")
+def channel_rates(f, B, x, u, d, offs, orders, m, out):  # type: ignore[no-untyped-def]
+    """Ẋ of a plant of m channels: out[o+j] = x[o+j+1] (j < n_i − 1), out[o+n_i−1] = f_i + Σ_j B_ij·u_j + d_i."""
+    for i in range(m):
+        o = offs[i]
+        n = orders[i]
+        for j in range(n - 1):
+            out[o + j] = x[o + j + 1]
+        acc = f[i]
+        for j in range(m):
+            acc += B[i][j] * u[j]
+        out[o + n - 1] = acc + d[i]
+
+
+@numba.njit(inline="always", error_model="numpy")
+def rk4_channels(drift, gain, x, p_plant, bmat, t, h, substeps, offs, orders, m, nx, u, c, e_half, e_full,  # noqa: PLR0913
+                 dist, j0, f0, B0, ut, dv, xt, k1, k2, k3, k4):  # fmt: skip
+    """:func:`rk4_interval` for a plant of m channels; ``u`` (the inputs at t) becomes the inputs at the end.
+
+    The inputs start at u and relax towards c, channel by channel (``e_half`` and
+    ``e_full`` per channel); ``dist`` holds one row of the half-step grid per
+    channel (no columns: none). ``f0`` and ``B0`` are the drift and input matrix
+    at the start, already known; ``ut`` and ``dv`` are work vectors of m.
+    """
+    has_dist = dist.shape[1] > 0
+    for s in range(substeps):
+        tm = t + s * h
+        j = j0 + 2 * s
+        fa = f0 if s == 0 else drift(tm, x, p_plant)
+        Ba = B0 if s == 0 else gain(tm, x, p_plant, bmat)
+        for i in range(m):
+            dv[i] = dist[i, j] if has_dist else 0.0
+        channel_rates(fa, Ba, x, u, dv, offs, orders, m, k1)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * h * k1[i]
+        for i in range(m):
+            ut[i] = c[i] + (u[i] - c[i]) * e_half[i]
+            dv[i] = dist[i, j + 1] if has_dist else 0.0
+        th = tm + 0.5 * h
+        channel_rates(drift(th, xt, p_plant), gain(th, xt, p_plant, bmat), xt, ut, dv, offs, orders, m, k2)
+        for i in range(nx):
+            xt[i] = x[i] + 0.5 * h * k2[i]
+        channel_rates(drift(th, xt, p_plant), gain(th, xt, p_plant, bmat), xt, ut, dv, offs, orders, m, k3)
+        for i in range(nx):
+            xt[i] = x[i] + h * k3[i]
+        for i in range(m):
+            ut[i] = c[i] + (u[i] - c[i]) * e_full[i]
+            dv[i] = dist[i, j + 2] if has_dist else 0.0
+        channel_rates(drift(tm + h, xt, p_plant), gain(tm + h, xt, p_plant, bmat), xt, ut, dv, offs, orders, m, k4)
+        for i in range(nx):
+            x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        for i in range(m):
+            u[i] = ut[i]

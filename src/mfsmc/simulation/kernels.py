@@ -25,7 +25,7 @@ import tempfile
 import threading
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -40,6 +40,7 @@ from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, jit_copy, 
 from mfsmc.actuators.steps import ideal_actuate
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.switching import BAND_CONDITION
+from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.sensors.steps import ideal_sense, no_estimate
 
@@ -247,15 +248,18 @@ def _load_copy(key: str, template: Path = _TEMPLATE, prefix: str = "mfsmc_loop")
 
 def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, reason: str | None = None) -> Kernel:
     """The pure-Python twin of the loop: the same source, no compiled code."""
+    bindings = {"drift": _python_drift3(plant), "control": pure_python(controller.compiled_step), "ORDER": plant.order}
+    return _python_twin(_TEMPLATE, {**bindings, **law_constants(controller)}, pieces, reason)
+
+
+def _python_twin(template: Path, bindings: dict[str, Any], pieces: Pieces, reason: str | None) -> Kernel:
+    """A loop template run as Python, with Python functions bound."""
     namespace: dict[str, Any] = {"__name__": "mfsmc_loop_python"}
-    exec(compile(_TEMPLATE.read_text(encoding="utf-8"), str(_TEMPLATE), "exec"), namespace)  # noqa: S102
-    namespace["drift"] = _python_drift3(plant)
-    namespace["control"] = pure_python(controller.compiled_step)
+    exec(compile(template.read_text(encoding="utf-8"), str(template), "exec"), namespace)  # noqa: S102
+    namespace.update(bindings)
     namespace["sense"] = pure_python(pieces.sense)
     namespace["estimate"] = pure_python(pieces.estimate)
     namespace["actuate"] = pure_python(pieces.actuate)
-    namespace["ORDER"] = plant.order
-    namespace.update(law_constants(controller))
     namespace["stack_empty"] = PYTHON_TWINS[id(stack_empty)]
     for name, value in list(namespace.items()):  # the template's compiled helpers (surface, RK4) in Python too
         if isinstance(value, CPUDispatcher) and name != "closed_loop":
@@ -271,7 +275,7 @@ def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, 
                 return loop(*args)
             except (OverflowError, ZeroDivisionError, ValueError):
                 # Python raises where compiled code yields inf or NaN: the run diverged there.
-                finite = np.isfinite(U)
+                finite = np.isfinite(U).reshape(len(U), -1).all(axis=1)
                 return len(U) if finite.all() else int(np.argmin(finite))
 
     return Kernel(run, compiled=False, key="python", reason=reason)
@@ -296,6 +300,71 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
         module.actuate = pieces.actuate
         module.ORDER = plant.order
         for name, value in law_constants(controller).items():
+            setattr(module, name, value)
+    loop = module.closed_loop
+
+    def run(*args: Any) -> int:
+        return loop(*args)
+
+    return Kernel(run, compiled=True, key=key)
+
+
+_CHANNELS_TEMPLATE = Path(__file__).with_name("_channels_loop.py")
+
+
+def _gain4(plant: MultiChannelPlant, python: bool = False) -> Callable[..., Any]:
+    """The plant's input matrix as ``gain(t, X, p, bmat)``: the constant ``bmat``, or its function's value."""
+    compile_ = pure_python if python else (lambda fn: jit_copy(fn, error_model="numpy", inline="always"))
+    wrap = (lambda fn: fn) if python else numba.njit(error_model="numpy", inline="always")
+    if plant.gain_function is None:
+
+        def constant(t, x, p, bmat):  # type: ignore[no-untyped-def]
+            return bmat
+
+        return wrap(constant)  # type: ignore[no-any-return]
+    fn = compile_(plant.gain_function)
+    if plant.gain_takes_params:
+        return fn  # type: ignore[no-any-return]
+
+    def of_state(t, x, p, bmat):  # type: ignore[no-untyped-def]
+        return fn(t, x)
+
+    return wrap(of_state)  # type: ignore[no-any-return]
+
+
+def channels_constants(plant: MultiChannelPlant, controller: Any) -> dict[str, Any]:
+    """What a copy of the many-channel loop compiles in: the sizes and whether the law slides."""
+    kind = controller.kind
+    return {"NX": plant.state_size, "M": plant.channels, "MEMORY": kind.memory.size,
+            "LAW_MEMORY": plant.channels * kind.memory.size, "SLIDING": kind.sliding}
+
+
+def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> str:
+    """The fingerprint of the many-channel loop for this plant, law and pieces."""
+    gain = "constant" if plant.gain_function is None else python_function(plant.gain_function)
+    return fingerprint(_numerics_source_hash(), __version__, numba.__version__, "channels", plant.order,
+                       plant.takes_params, python_function(plant.drift), plant.gain_takes_params, gain,
+                       controller.kernel_key(), controller.kind.memory.size, controller.kind.sliding,
+                       (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__))  # fmt: skip
+
+
+def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL, compiled: bool = True) -> Kernel:
+    """The closed loop of a plant of m channels (``_channels_loop.py``), compiled or its Python twin."""
+    if not compiled:
+        bindings = {"drift": _python_drift3(plant), "gain": _gain4(plant, python=True),
+                    "control": pure_python(controller.compiled_step), **channels_constants(plant, controller)}  # fmt: skip
+        return _python_twin(_CHANNELS_TEMPLATE, bindings, pieces, None)
+    key = channels_key(plant, controller, pieces)
+    if key in _PYTHON_FALLBACK:
+        _warn_slow(_PYTHON_FALLBACK[key])
+        return channels_kernel(plant, controller, pieces, compiled=False)
+    module = _load_copy(key, _CHANNELS_TEMPLATE, "mfsmc_channels")
+    if module.drift is None:
+        module.drift = _drift3(plant)
+        module.gain = _gain4(plant)
+        module.control = inline_step(controller.compiled_step)
+        module.sense, module.estimate, module.actuate = pieces.sense, pieces.estimate, pieces.actuate
+        for name, value in channels_constants(plant, controller).items():
             setattr(module, name, value)
     loop = module.closed_loop
 
@@ -377,7 +446,10 @@ def run_kernel(
         _PYTHON_FALLBACK[kernel.key] = reason
         _MODULES.pop(kernel.key, None)
         _warn_slow(reason)
-        slow = python_kernel(plant, controller, pieces, reason)
+        if isinstance(plant, MultiChannelPlant):
+            slow = replace(channels_kernel(plant, controller, pieces, compiled=False), reason=reason)
+        else:
+            slow = python_kernel(plant, controller, pieces, reason)
         return slow.run(*args), slow  # a compile error comes before the loop: the arguments are untouched
 
 
@@ -389,6 +461,13 @@ def _culprit(plant: Plant, controller: SampledLaw, err: Exception) -> str:
     why = _compile_error(drift, signature)
     if why is not None:
         return f"the drift of plant {plant.name!r} ({why})"
+    if isinstance(plant, MultiChannelPlant):
+        if plant.gain_function is not None:
+            gain = jit_copy(plant.gain_function, error_model="numpy")
+            why = _compile_error(gain, (numba.float64, vec, vec)[: 3 if plant.gain_takes_params else 2])
+            if why is not None:
+                return f"the gain function of plant {plant.name!r} ({why})"
+        return f"the closed loop ({_first_line(err)})"
     why = _compile_error(controller.compiled_step, (vec, vec, vec, vec, numba.float64, numba.float64))
     if why is not None:
         return f"the model of {type(controller).__name__} ({why})"

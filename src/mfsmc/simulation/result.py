@@ -30,8 +30,61 @@ METRIC_KEYS = (
 )
 
 
+class SignalTable:
+    """Writing a run's signals, named by :meth:`columns`, to CSV, NumPy, Parquet or pandas."""
+
+    ts: float
+    settle: float
+    diverged: bool
+    t_diverged: float | None
+
+    def columns(self) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the signals to a CSV file (one row per sample, full precision)."""
+        path = Path(path)
+        cols = self.columns()
+        data = np.column_stack(list(cols.values()))
+        with path.open("w", newline="", encoding="utf-8") as fh:
+            csv.writer(fh).writerow(cols)
+            np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+        return path
+
+    def to_npz(self, path: str | Path) -> Path:
+        """Write the signals and run settings to a compressed NumPy archive."""
+        path = Path(path)
+        np.savez_compressed(
+            path,
+            **self.columns(),
+            ts=self.ts,
+            settle=self.settle,
+            diverged=self.diverged,
+            t_diverged=np.nan if self.t_diverged is None else self.t_diverged,
+        )
+        return path
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the signals to a Parquet file, one column per signal (needs pandas and pyarrow)."""
+        path = Path(path)
+        try:
+            self.to_pandas().to_parquet(path)
+        except ImportError as err:
+            raise ImportError('to_parquet needs pandas and pyarrow: pip install "mfsmc[parquet]"') from err
+        return path
+
+    def to_pandas(self) -> Any:
+        """The signals as a pandas DataFrame indexed by t (needs pandas)."""
+        try:
+            import pandas as pd
+        except ImportError as err:  # pragma: no cover - depends on the environment
+            raise ImportError("to_pandas needs pandas: pip install pandas") from err
+        cols = self.columns()
+        return pd.DataFrame({k: v for k, v in cols.items() if k != "t"}, index=pd.Index(cols["t"], name="t"))
+
+
 @dataclass(frozen=True, eq=False)
-class SimulationResult:
+class SimulationResult(SignalTable):
     """A closed-loop run sampled at t_k = k·Ts.
 
     Attributes
@@ -177,47 +230,6 @@ class SimulationResult:
         cols.update(u=self.u, u_cmd=self.u_commanded, **self.terms)
         return cols
 
-    def to_csv(self, path: str | Path) -> Path:
-        """Write the signals to a CSV file (one row per sample, full precision)."""
-        path = Path(path)
-        cols = self.columns()
-        data = np.column_stack(list(cols.values()))
-        with path.open("w", newline="", encoding="utf-8") as fh:
-            csv.writer(fh).writerow(cols)
-            np.savetxt(fh, data, delimiter=",", fmt="%.17g")
-        return path
-
-    def to_npz(self, path: str | Path) -> Path:
-        """Write the signals and run settings to a compressed NumPy archive."""
-        path = Path(path)
-        np.savez_compressed(
-            path,
-            **self.columns(),
-            ts=self.ts,
-            settle=self.settle,
-            diverged=self.diverged,
-            t_diverged=np.nan if self.t_diverged is None else self.t_diverged,
-        )
-        return path
-
-    def to_parquet(self, path: str | Path) -> Path:
-        """Write the signals to a Parquet file, one column per signal (needs pandas and pyarrow)."""
-        path = Path(path)
-        try:
-            self.to_pandas().to_parquet(path)
-        except ImportError as err:
-            raise ImportError('to_parquet needs pandas and pyarrow: pip install "mfsmc[parquet]"') from err
-        return path
-
-    def to_pandas(self) -> Any:
-        """The signals as a pandas DataFrame indexed by t (needs pandas)."""
-        try:
-            import pandas as pd
-        except ImportError as err:  # pragma: no cover - depends on the environment
-            raise ImportError("to_pandas needs pandas: pip install pandas") from err
-        cols = self.columns()
-        return pd.DataFrame({k: v for k, v in cols.items() if k != "t"}, index=pd.Index(cols["t"], name="t"))
-
     def __repr__(self) -> str:
         end = f"diverged at t = {self.t_diverged:g} s" if self.diverged else "completed"
         every = "" if self.record_every == 1 else f", record_every={self.record_every}"
@@ -344,3 +356,80 @@ def compute_metrics(r: SimulationResult) -> dict[str, Any]:
                           lambda w_max: r.quasi_sliding_gain)  # fmt: skip
     stream.add(r.t, r.error, r.u, r.terms)
     return stream.metrics(r.diverged, r.t_diverged)
+
+
+RUN_KEYS = ("samples", "diverged", "t_diverged")  # the metrics of the run as a whole, not of a channel
+
+
+@dataclass(frozen=True, eq=False)
+class MultiChannelResult(SignalTable):
+    """A run of a plant of m channels, sampled at t_k = k·Ts.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times.
+    x, x_d : ndarray, shape (N, Σ (n_i + 1))
+        Each channel's (x_i, …, x_i^(n_i)) one after the other, as the law
+        reads them; the highest derivatives are those during the interval
+        that starts at t_k. ``x_d`` the references.
+    u, u_commanded : ndarray, shape (N, m)
+        The inputs applied at t_k⁺ and the law's commands.
+    terms : dict of str to ndarray, shape (N, m)
+        The law's terms per channel (s, sdot, phi, w for a sliding mode law).
+    channels : tuple of SimulationResult
+        Channel i alone, as a single-channel run (views of the arrays above):
+        its signals, terms and metrics.
+    diverged, t_diverged, ts, settle, info, record_every
+        As :class:`SimulationResult`.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    x_d: np.ndarray
+    u: np.ndarray
+    u_commanded: np.ndarray
+    terms: dict[str, np.ndarray]
+    channels: tuple[SimulationResult, ...]
+    ts: float
+    settle: float
+    diverged: bool = False
+    t_diverged: float | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+    record_every: int = 1
+
+    @property
+    def order(self) -> tuple[int, ...]:
+        """The channels' orders (n_1, …, n_m)."""
+        return tuple(c.order for c in self.channels)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking errors, laid out as ``x``."""
+        return self.x - self.x_d
+
+    @cached_property
+    def metrics(self) -> dict[str, Any]:
+        """The figures of merit of :attr:`SimulationResult.metrics`, per channel.
+
+        Every key of a single-channel run holds one entry per channel: the
+        per-order lists (``max_abs_error``, ``rms_error``, …) become one list
+        per channel, ``u_max`` and ``u_total_variation`` one value per channel;
+        ``samples``, ``diverged`` and ``t_diverged`` are the run's.
+        """
+        each = [c.metrics for c in self.channels]
+        merged: dict[str, Any] = {k: [m[k] for m in each] for k in each[0] if k not in RUN_KEYS}
+        merged.update({k: each[0][k] for k in RUN_KEYS})
+        return merged
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The signals as named columns: t, then channel i's columns with the suffix ``_i`` (1-based): x0_1, u_1, s_1 …"""
+        cols: dict[str, np.ndarray] = {"t": self.t}
+        for i, channel in enumerate(self.channels, start=1):
+            cols.update({f"{name}_{i}": v for name, v in channel.columns().items() if name != "t"})
+        return cols
+
+    def __repr__(self) -> str:
+        end = f"diverged at t = {self.t_diverged:g} s" if self.diverged else "completed"
+        every = "" if self.record_every == 1 else f", record_every={self.record_every}"
+        return f"MultiChannelResult(order={self.order}, samples={len(self.t)}{every}, ts={self.ts:g}, {end})"

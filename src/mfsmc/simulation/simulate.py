@@ -16,9 +16,11 @@ from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.controllers.tde import warn_if_unstable
 from mfsmc.disturbances.disturbance import Disturbance
+from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
+from mfsmc.simulation.channels import simulate_channels
 from mfsmc.simulation.kernels import Pieces, compiled_kernel, python_kernel, run_kernel
 from mfsmc.simulation.result import MetricStream, SimulationResult
 
@@ -143,11 +145,12 @@ def simulate(
     >>> len(thin.t), thin.metrics["max_abs_error"] == r.metrics["max_abs_error"]
     (201, True)
     """
-    if not isinstance(plant, Plant):
+    channels = isinstance(plant, MultiChannelPlant)
+    if not isinstance(plant, Plant) and not channels:
         raise TypeError(f"plant must be an mfsmc.Plant, got {type(plant).__name__}")
     if not isinstance(controller, SampledLaw):
         raise TypeError(f"controller must be an mfsmc controller (ModelFreeSMC, SlotineSMC), got {type(controller).__name__}")
-    if not isinstance(reference, Reference):
+    if not isinstance(reference, Reference) and not channels:
         raise TypeError(f"reference must be an mfsmc reference (e.g. mfsmc.Sine), got {type(reference).__name__}")
     if plant.order != controller.order:
         raise ValueError(f"plant order {plant.order} and controller order {controller.order} differ")
@@ -165,9 +168,12 @@ def simulate(
                             ("disturbance", disturbance, Disturbance)):  # fmt: skip
         if obj is not None and not isinstance(obj, kind):
             raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
+    every = check_nonnegative_int("record_every", record_every)
+    if channels:
+        return simulate_channels(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, compiled,  # type: ignore[return-value]
+                                 sensor, actuator, disturbance, delay, every)  # fmt: skip
     if isinstance(controller, ModelFreeSMC):
         warn_if_unstable(plant.gain, controller.input_gain)
-    every = check_nonnegative_int("record_every", record_every)
     n = plant.order
     samples = sample_count(t_final, ts)
     check_fits(f"simulate: {samples:,} samples of an order-{n} plant", _bytes_needed(samples, n, substeps, every, sensor,

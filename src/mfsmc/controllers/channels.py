@@ -1,0 +1,213 @@
+"""Laws over many channels (MIMO): m inputs, m outputs, channel i of relative degree n_i.
+
+A many-channel law keeps one block of its kind's memory per channel and one
+step ``step(p, memory, meas, ref, t, dt, u)`` that writes the m inputs. Its
+``meas`` and ``ref`` hold each channel's (x_i, ẋ_i, …, x_i^(n_i)) one after
+the other, as the plant's state X holds (x_i, …, x_i^(n_i−1)).
+
+The model-free law over m channels (docs/method.md §6) is
+
+    u_k = u_{k−1} − B̄⁻¹·[ṡ + K_s·s + w(s)]
+
+with each channel's bracket exactly the single-channel law's, and B̄ the
+m×m estimate of the plant's input matrix. Time-delay estimation is stable
+while the spectral radius ρ(I − B·B̄⁻¹) < 1 (:func:`mfsmc.tde_margin`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from mfsmc._validation import check_gain_matrix, check_orders, per_channel
+from mfsmc.controllers import law
+from mfsmc.controllers.base import SampledLaw, Terms
+from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.switching import SuperTwisting, Switching
+
+
+class MultiChannelLaw(SampledLaw):
+    """Base of the laws over m channels: ``order`` is the tuple (n_1, …, n_m).
+
+    A subclass sets ``kind`` (the memory layout of *one* channel) and
+    ``order``, and defines :meth:`_parameters`, :attr:`compiled_step` (writing
+    the m inputs into its last argument), :meth:`kernel_key` and
+    :meth:`_initial_channel`.
+    """
+
+    order: tuple[int, ...]  # type: ignore[assignment]
+
+    def __init__(self) -> None:
+        width = sum(n + 1 for n in self.order)
+        self._meas = np.zeros(width)
+        self._ref = np.zeros(width)
+        self._u = np.zeros(self.channels)
+        self._p = self._parameters()
+        self._state = self.initial_state()
+        self._frozen = True
+
+    @property
+    def channels(self) -> int:
+        """The number of channels m."""
+        return len(self.order)
+
+    def _initial_channel(self, c: int, memory: np.ndarray) -> None:
+        """Set channel c's memory block at k = 0 beyond zeros."""
+
+    def initial_state(self) -> np.ndarray:
+        """The memory at k = 0: one block of the kind's layout per channel."""
+        size = self.kind.memory.size
+        memory = np.zeros(size * self.channels)
+        for c in range(self.channels):
+            self._initial_channel(c, memory[c * size : (c + 1) * size])
+        return memory
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """Each channel's sliding-surface coefficients, one row per channel padded with zeros (m, max n_i)."""
+        return np.zeros((self.channels, 0))
+
+    def step(self, meas: Sequence[float], ref: Sequence[float], t: float = 0.0,  # type: ignore[override]
+             dt: float | None = None) -> np.ndarray:  # fmt: skip
+        """Run the law for one sample and return the m inputs to apply.
+
+        Parameters
+        ----------
+        meas, ref : sequence of float
+            The measured and desired (x_i, …, x_i^(n_i)) of every channel, one
+            channel after the other (length Σ (n_i + 1)).
+        t, dt : float, optional
+            As :meth:`SampledLaw.step`.
+        """
+        self._load("meas", meas, self._meas)
+        self._load("ref", ref, self._ref)
+        if dt is None:
+            if self._needs_dt():
+                raise ValueError(f"dt is required by {self._needs_dt()} (the time since the last sample, > 0)")
+            dt = 0.0
+        elif not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), float(dt), self._u)
+        return self._u.copy()
+
+    def _load(self, name: str, values: Sequence[float], buffer: np.ndarray) -> None:
+        if len(buffer) != getattr(values, "__len__", lambda: -1)():
+            widths = " + ".join(str(n + 1) for n in self.order)
+            raise ValueError(f"{name} must hold every channel's (x_i, …, x_i^(n_i)), length {widths} = {len(buffer)}, "
+                             f"got {values!r}")  # fmt: skip
+        super()._load(name, values, buffer)
+
+    @property
+    def terms(self) -> tuple[Terms, ...]:  # type: ignore[override]
+        """Each channel's memory at the last sample, by name."""
+        size = self.kind.memory.size
+        return tuple(Terms(self.kind.memory.names, self._state[c * size : (c + 1) * size]) for c in range(self.channels))
+
+    @property
+    def u(self) -> np.ndarray:  # type: ignore[override]
+        """The inputs applied at the last sample."""
+        return self._state[:: self.kind.memory.size].copy()
+
+
+def _pairs(name: str, value: object, m: int) -> list[object]:
+    """Actuator limits per channel: None, one pair (lo, hi) for all, or a list of m pairs (or None)."""
+    if value is None:
+        return [None] * m
+    if isinstance(value, Sequence | np.ndarray) and len(value) == 2 and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in value
+    ):
+        return [value] * m
+    return per_channel(name, value, m)
+
+
+class MultiChannelModelFreeSMC(MultiChannelLaw):
+    """The model-free law over m channels; made by ``ModelFreeSMC(order=(n_1, …, n_m), …)``.
+
+    Every parameter but ``input_gain`` is a value for all channels or a list
+    of one per channel; ``input_gain`` is B̄: a scalar (b̄·I), a list (a
+    diagonal) or an invertible m×m matrix. Each channel is checked as
+    :class:`ModelFreeSMC` checks one.
+
+    Examples
+    --------
+    >>> ctrl = ModelFreeSMC(order=(1, 1), lam=20.0, eta=0.1, reaching_gain=20.0, input_gain=[[2.0, 1.0], [0.0, 1.0]])
+    >>> ctrl.step(meas=(0.1, 0.0, 0.0, 0.0), ref=(0.0, 0.0, 0.0, 0.0)).tolist()  # brackets (2.1, 0); B̄⁻¹ mixes them
+    [-1.05, 0.0]
+    >>> ctrl.channels, ctrl.lam
+    (2, (20.0, 20.0))
+    """
+
+    kind = ModelFreeSMC.kind
+
+    def __init__(
+        self,
+        order: Sequence[int],
+        lam: float | Sequence[float],
+        eta: float | Sequence[float],
+        K: float | Sequence[float] | None = None,
+        switching: str | Switching | Sequence[str | Switching] = "sign",
+        phi: float | Sequence[float] | None = None,
+        reaching_gain: float | Sequence[float] = 0.0,
+        input_gain: Any = 1.0,
+        u_limits: Any = None,
+        k1: float | Sequence[float] | None = None,
+        k2: float | Sequence[float] | None = None,
+    ) -> None:
+        self.order = check_orders(order)
+        m = len(self.order)
+        args = {"lam": lam, "eta": eta, "K": K, "switching": switching, "phi": phi, "reaching_gain": reaching_gain,
+                "k1": k1, "k2": k2}  # fmt: skip
+        per = {name: per_channel(name, value, m) for name, value in args.items() if name != "switching"}
+        per["switching"] = [switching] * m if isinstance(switching, str | Switching) else per_channel("switching", switching, m)
+        per["u_limits"] = _pairs("u_limits", u_limits, m)
+        laws = []
+        for c, n in enumerate(self.order):
+            try:
+                laws.append(ModelFreeSMC(n, **{name: values[c] for name, values in per.items()}))
+            except (TypeError, ValueError) as err:
+                raise type(err)(f"channel {c + 1}: {err}") from None
+        self.channel_laws: tuple[ModelFreeSMC, ...] = tuple(laws)
+        self.input_gain = check_gain_matrix("input_gain", input_gain, m, invertible=True)
+        self.lam = tuple(c.lam for c in laws)
+        self.eta = tuple(c.eta for c in laws)
+        self.K = tuple(c.K for c in laws)
+        self.switching = tuple(c.switching for c in laws)
+        self.reaching_gain = tuple(c.reaching_gain for c in laws)
+        self.u_limits = tuple(c.u_limits for c in laws)  # type: ignore[assignment]
+        super().__init__()
+
+    def _parameters(self) -> np.ndarray:
+        blocks = [c.parameters for c in self.channel_laws]  # each with b̄ = 1: B̄⁻¹ follows them
+        return law.pack_vector_parameters(blocks, np.linalg.inv(self.input_gain))
+
+    @property
+    def compiled_step(self) -> Callable[..., None]:
+        return law.model_free_vector_step
+
+    def kernel_key(self) -> tuple[object, ...]:
+        return ("model_free_vector", law.model_free_vector_step)
+
+    def _initial_channel(self, c: int, memory: np.ndarray) -> None:
+        memory[:] = self.channel_laws[c].initial_state()
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        width = max(self.order)
+        return np.array([np.pad(c.coefficients, (0, width - c.order)) for c in self.channel_laws])
+
+    def _needs_dt(self) -> str:
+        return next((c._needs_dt() for c in self.channel_laws if c._needs_dt()), "")
+
+    def quasi_sliding_gain(self, w: np.ndarray) -> float:
+        raise TypeError("a many-channel law has one band per channel: channel_laws[i].quasi_sliding_gain")
+
+    def __repr__(self) -> str:
+        names = tuple(sw.name for sw in self.switching)
+        sw = names[0] if len(set(names)) == 1 else names
+        ks = self.K if not any(isinstance(s, SuperTwisting) for s in self.switching) else "super_twisting"
+        return (f"ModelFreeSMC(order={self.order}, lam={self.lam}, eta={self.eta}, K={ks}, switching={sw!r}, "
+                f"reaching_gain={self.reaching_gain}, input_gain={self.input_gain.tolist()}, "
+                f"u_limits={self.u_limits})")  # fmt: skip

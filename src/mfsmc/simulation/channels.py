@@ -1,0 +1,266 @@
+"""simulate() for a plant of m channels: the single-channel loop's semantics, channel by channel (docs/method.md §6)."""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mfsmc._jit import python_function
+from mfsmc._resources import check_fits
+from mfsmc._validation import check_vector
+from mfsmc.actuators.actuator import Actuator, ideal_parameters
+from mfsmc.actuators.steps import actuator_actuate
+from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC
+from mfsmc.controllers.tde import warn_if_unstable_matrix
+from mfsmc.disturbances.disturbance import Disturbance
+from mfsmc.plants.channels import MultiChannelPlant
+from mfsmc.references.reference import Reference
+from mfsmc.sensors.sensor import Sensor, ideal_setup
+from mfsmc.simulation.kernels import Pieces, channels_kernel, run_kernel
+from mfsmc.simulation.result import MetricStream, MultiChannelResult, SimulationResult
+
+TDE_CHECKS = 256  # states of a run at which ρ(I − B·B̄⁻¹) is checked, when B depends on the state
+
+
+def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
+                      x0: object, substeps: int, settle: float, bound: float, compiled: bool, sensor: Any,
+                      actuator: Any, disturbance: Any, delay: int, every: int) -> MultiChannelResult:  # fmt: skip
+    """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared."""
+    from mfsmc.simulation.simulate import SEGMENT, sample_count
+
+    if not isinstance(controller, MultiChannelLaw):
+        raise TypeError(f"a plant of {plant.channels} channels needs a law over channels, e.g. "
+                        f"ModelFreeSMC(order={plant.order}, …); got {type(controller).__name__}")  # fmt: skip
+    if controller.order != plant.order:
+        raise ValueError(f"plant orders {plant.order} and controller orders {controller.order} differ")
+    m, nx = plant.channels, plant.state_size
+    width = nx + m
+    refs = _per_channel_objects("reference", reference, m, Reference, allow_none=False)
+    dists = _per_channel_objects("disturbance", disturbance, m, Disturbance)
+    samples = sample_count(t_final, ts)
+    n_terms = 2 * controller.kind.sliding + len(controller.kind.terms)
+    row = 8.0 * (2 * width + 1 + m * (2 + n_terms))
+    kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
+    span = samples if every == 1 else min(SEGMENT, samples)
+    check_fits(f"simulate: {samples:,} samples of a plant of {m} channels", row * (kept + span),
+               "record every k-th sample or none (record_every=k or 0), the metrics still taken from every sample")  # fmt: skip
+
+    def ref_table(rows: int, start: int) -> np.ndarray:
+        return np.ascontiguousarray(np.hstack([r.table(ts, rows, n, start) for r, n in zip(refs, plant.order, strict=True)]))
+
+    first = ref_table(1, 0)[0]
+    start = check_vector("x0", x0, nx) if x0 is not None else np.delete(first, np.cumsum(plant.order) + np.arange(m)).copy()
+    f_start, b_start = _check_functions(plant, start)
+    if isinstance(controller, MultiChannelModelFreeSMC):
+        warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state")
+
+    meas0 = [np.append(start[o : o + n], f_start[i]) for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
+    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant, ts, meas0)
+    actuate, pa, sa = _actuators(actuator, m, delay)
+    wmax = max(plant.order) + 1
+    pieces = Pieces(sense, estimate, actuate)
+    kernel = channels_kernel(plant, controller, pieces, compiled=compiled)
+
+    kind = controller.kind
+    names = (("s", "sdot") if kind.sliding else ()) + kind.terms
+    X = np.empty((span, width))
+    U, UC = np.empty((span, m)), np.empty((span, m))
+    S, SD = (np.empty((span, m)), np.empty((span, m))) if kind.sliding else (np.empty((0, m)), np.empty((0, m)))
+    TERMS = np.empty((span, m, len(kind.terms)))
+    T = np.empty(span)
+    slots = np.array(kind.term_slots, dtype=np.int64)
+    orders, offs = np.array(plant.order, dtype=np.int64), np.array(plant.offsets, dtype=np.int64)
+    bmat = plant.B(0.0, start) if plant.gain_function is None else np.zeros((m, m))
+    state, p_ctrl, coef = controller.initial_state(), controller.parameters.copy(), controller.coefficients
+    x, carry = start.copy(), np.zeros(m)
+    streams = None
+    if every != 1:
+        streams = [_stream(controller, i, n, ts, settle) for i, n in enumerate(plant.order)]
+    whole = [None if d is None or d.pointwise else d.table(ts, samples, substeps) for d in dists]
+    kept_parts: list[tuple[np.ndarray, ...]] = []
+    checked: list[np.ndarray] = []  # states at which B is checked, when it depends on them
+    done = 0
+    for k0 in range(0, samples, span):
+        rows = min(span, samples - k0)
+        more = k0 + rows < samples
+        ref = ref_table(rows, k0)
+        noise = np.zeros((rows, m, wmax))
+        for i, draw in enumerate(draws):
+            if draw is not None:
+                noise[:, i, : plant.order[i] + 1] = draw(rows)
+        dist = _disturbance_rows(dists, whole, ts, rows + more, substeps, k0)
+        if plant.gain_function is not None:
+            checked.append(x.copy())
+        args = (plant.param_array, bmat, p_ctrl, state, coef, orders, offs, slots, ref, x, ts, substeps, bound,
+                ps, ss, noise, pe, se, pa, sa, dist, k0, samples - 1, carry,
+                T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows])  # fmt: skip
+        count, kernel = run_kernel(kernel, plant, controller, args, pieces)  # type: ignore[arg-type]
+        done += count
+        columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, :, j] for j in range(len(kind.terms))]
+        signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], *columns)
+        if streams is not None:
+            for i, stream in enumerate(streams):
+                lo, hi = plant.offsets[i] + i, plant.offsets[i] + i + plant.order[i] + 1
+                stream.add(signals[0], signals[1][:, lo:hi] - signals[2][:, lo:hi], signals[3][:, i],
+                           {name: col[:, i] for name, col in zip(names, columns, strict=True)})  # fmt: skip
+            if every:
+                kept_parts.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
+        else:
+            kept_parts.append(signals)
+        if count < rows:
+            break
+
+    diverged = done < samples
+    t_diverged = done * ts if diverged else None
+    if len(kept_parts) == 1:
+        recorded = list(kept_parts[0])
+    elif kept_parts:
+        recorded = [np.concatenate(parts) for parts in zip(*kept_parts, strict=True)]
+    else:
+        recorded = [np.zeros((0, width)) if i in (1, 2) else np.zeros((0, m)) if i > 2 else np.zeros(0)
+                    for i in range(5 + len(names))]  # fmt: skip
+    t_, x_, xd_, u_, uc_, *term_arrays = recorded
+    if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC):
+        states = [x_[k, _state_columns(plant)] for k in np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)]
+        Bs = np.array([plant.B(0.0, s) for s in [*checked, *states] if np.all(np.isfinite(s))])
+        if len(Bs):
+            warn_if_unstable_matrix(Bs, controller.input_gain, "at states of the run")
+    terms = dict(zip(names, term_arrays, strict=True))
+    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": substeps,
+            "compiled": kernel.compiled, "sensor": repr(sensor), "actuator": repr(actuator),
+            "disturbance": repr(disturbance), "computation_delay": delay, "settle": settle, "t_end": (samples - 1) * ts,
+            "channels": m}  # fmt: skip
+    channels = []
+    for i, n in enumerate(plant.order):
+        lo = plant.offsets[i] + i
+        law_i = controller.channel_laws[i] if isinstance(controller, MultiChannelModelFreeSMC) else None
+        streamed = None if streams is None else streams[i].metrics(diverged, t_diverged)
+        channel_terms = {name: a[:, i] for name, a in terms.items()}
+        gain = None
+        if law_i is not None:
+            w = channel_terms["w"] if streams is None else np.array([streams[i].w_max])
+            gain = law_i.quasi_sliding_gain(w)
+        channels.append(SimulationResult(
+            t=t_, x=x_[:, lo : lo + n + 1], x_d=xd_[:, lo : lo + n + 1], u=u_[:, i], u_commanded=uc_[:, i],
+            terms=channel_terms, ts=ts, settle=settle, eta=None if law_i is None else law_i.eta,
+            switching=None if law_i is None else law_i.switching.name, quasi_sliding_gain=gain, diverged=diverged,
+            t_diverged=t_diverged, info={**info, "channel": i + 1}, record_every=every, streamed_metrics=streamed,
+        ))  # fmt: skip
+    return MultiChannelResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, channels=tuple(channels), ts=ts,
+                              settle=settle, diverged=diverged, t_diverged=t_diverged, info=info, record_every=every)  # fmt: skip
+
+
+def _state_columns(plant: MultiChannelPlant) -> np.ndarray:
+    """The columns of X within the recorded (x_i, …, x_i^(n_i)) of every channel."""
+    return np.array([o + i + j for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True)) for j in range(n)])
+
+
+def _stream(controller: Any, i: int, n: int, ts: float, settle: float) -> MetricStream:
+    law_i = controller.channel_laws[i] if isinstance(controller, MultiChannelModelFreeSMC) else None
+    if law_i is None:
+        return MetricStream(n, ts, settle)
+    return MetricStream(n, ts, settle, law_i.eta, law_i.switching.name,
+                        lambda w_max: law_i.quasi_sliding_gain(np.array([w_max])), not law_i.band_follows_w)  # fmt: skip
+
+
+def _per_channel_objects(name: str, value: Any, m: int, kind: type, allow_none: bool = True) -> list[Any]:
+    """One object per channel from a list of m (None where a channel has none)."""
+    if value is None and allow_none:
+        return [None] * m
+    if isinstance(value, kind) or not isinstance(value, Sequence) or isinstance(value, str):
+        raise TypeError(f"{name} of a plant of {m} channels must be a list of {m}, one per channel "
+                        f"(mfsmc.{kind.__name__}{' or None' if allow_none else ''}), got {value!r}")  # fmt: skip
+    if len(value) != m:
+        raise ValueError(f"{name} must have one entry per channel ({m}), got {len(value)}")
+    for i, v in enumerate(value):
+        if not (isinstance(v, kind) or (allow_none and v is None)):
+            raise TypeError(f"{name}[{i}] must be an mfsmc.{kind.__name__}{' or None' if allow_none else ''}, got {v!r}")
+    return list(value)
+
+
+def _check_functions(plant: MultiChannelPlant, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Evaluate the drift and the gain once in Python at x0: m real values, an m×m real matrix."""
+    m = plant.channels
+    p = plant.param_array
+    drift = python_function(plant.drift)
+    with np.errstate(all="ignore"):
+        value = drift(0.0, x0.copy(), p) if plant.takes_params else drift(0.0, x0.copy())
+    f = _reals(value, (m,), f"drift of plant {plant.name!r}", f"{m} values, one per channel (a tuple)")
+    if plant.gain_function is None:
+        return f, plant.B(0.0, x0)
+    fn = python_function(plant.gain_function)
+    with np.errstate(all="ignore"):
+        value = fn(0.0, x0.copy(), p) if plant.gain_takes_params else fn(0.0, x0.copy())
+    B = _reals(value, (m, m), f"gain of plant {plant.name!r}", f"an {m}×{m} matrix (m rows of m values)")
+    return f, B
+
+
+def _reals(value: object, shape: tuple[int, ...], what: str, expected: str) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{what} must return {expected}, got {value!r}") from None
+    if arr.shape != shape or isinstance(value, numbers.Number):
+        raise ValueError(f"{what} must return {expected}, got shape {arr.shape}: {value!r}")
+    return arr
+
+
+def _sensors(sensor: Any, plant: MultiChannelPlant, ts: float, meas0: list[np.ndarray]) -> tuple[Any, ...]:
+    """Each channel's sensor resolved for its order: the shared steps, their tables one row per channel, the noise."""
+    m = plant.channels
+    if sensor is None:
+        setups = [ideal_setup(n) for n in plant.order]
+        draws: list[Any] = [None] * m
+    else:
+        sensors = [sensor] * m if isinstance(sensor, Sensor) else _per_channel_objects("sensor", sensor, m, Sensor)
+        if isinstance(sensor, Sensor) and isinstance(sensor.seed, numbers.Integral):  # independent noise per channel
+            sensors = [dataclasses.replace(sensor, seed=int(np.random.SeedSequence([int(sensor.seed), i]).generate_state(1)[0]))
+                       for i in range(m)]  # fmt: skip
+        if any(s is None for s in sensors) and any(s is not None for s in sensors):
+            sensors = [Sensor() if s is None else s for s in sensors]
+        setups = [ideal_setup(n) if s is None else s.resolve(n, ts, meas0[i]) for i, (s, n) in enumerate(zip(sensors, plant.order, strict=True))]
+        draws = [None if s is None else s.noise_source(setup.sigma) for s, setup in zip(sensors, setups, strict=True)]
+    for what in ("sense", "estimate"):
+        if len({getattr(s, what) for s in setups}) > 1:
+            raise ValueError("every channel's sensor must use the same estimator (or none): the loop runs one "
+                             f"{what} step for all channels; got {[getattr(s, what).__name__ for s in setups]}")  # fmt: skip
+    return (setups[0].sense, setups[0].estimate, _rows([s.ps for s in setups]), _rows([s.ss for s in setups]),
+            _rows([s.pe for s in setups]), _rows([s.se for s in setups]), draws)  # fmt: skip
+
+
+def _actuators(actuator: Any, m: int, delay: int) -> tuple[Any, np.ndarray, np.ndarray]:
+    """Each channel's actuator step parameters and memory, one row per channel (one step for all)."""
+    if actuator is None:
+        step, pa, sa = ideal_parameters(delay)
+        return step, np.tile(pa, (m, 1)), np.tile(sa, (m, 1))
+    acts = [actuator] * m if isinstance(actuator, Actuator) else _per_channel_objects("actuator", actuator, m, Actuator)
+    acts = [Actuator() if a is None else a for a in acts]
+    return actuator_actuate, _rows([a.parameters(delay) for a in acts]), _rows([a.memory(delay) for a in acts])
+
+
+def _rows(arrays: list[np.ndarray]) -> np.ndarray:
+    """One row per channel, padded with zeros to the longest."""
+    width = max(a.shape[0] for a in arrays)
+    out = np.zeros((len(arrays), width))
+    for i, a in enumerate(arrays):
+        out[i, : a.shape[0]] = a
+    return out
+
+
+def _disturbance_rows(dists: list[Any], whole: list[Any], ts: float, rows: int, substeps: int, k0: int) -> np.ndarray:
+    """Each channel's disturbance on the half-step grid of this piece (no columns when there is none)."""
+    if all(d is None for d in dists):
+        return np.zeros((len(dists), 0))
+    count = 2 * substeps * (rows - 1) + 1
+    out = np.zeros((len(dists), count))
+    for i, (d, table) in enumerate(zip(dists, whole, strict=True)):
+        if table is not None:
+            part = table[2 * substeps * k0 : 2 * substeps * k0 + count]
+            out[i, : part.shape[0]] = part
+        elif d is not None:
+            out[i] = d.table(ts, rows, substeps, k0)
+    return out
