@@ -37,7 +37,7 @@ from mfsmc.controllers import (
     register,
     slotine_li_example,
 )
-from mfsmc.controllers.tde import TDEMargin, TDEStabilityWarning, tde_margin
+from mfsmc.controllers.tde import MatrixTDEMargin, TDEMargin, TDEStabilityWarning, propose_input_gain, tde_margin
 from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (
     BUILTIN_PLANTS,
@@ -48,10 +48,12 @@ from mfsmc.plants import (
     mck_linear,
     mck_nonlinear,
     slotine,
+    two_link_arm,
 )
 from mfsmc.references import FunctionReference, Polynomial, Reference, Sine, SmoothStep
 from mfsmc.sensors import BackwardDifference, FilteredDifference, Levant, Sensor, levant_differentiate
 from mfsmc.simulation import METRIC_KEYS, SimulationResult, simulate
+from mfsmc.simulation.result import MultiChannelResult
 
 __all__ = [
     "BUILTIN_PLANTS",
@@ -70,6 +72,9 @@ __all__ = [
     "TDEStabilityWarning",
     "levant_differentiate",
     "tde_margin",
+    "propose_input_gain",
+    "MatrixTDEMargin",
+    "MultiChannelResult",
     "ConstantInput",
     "FunctionReference",
     "LAWS",
@@ -102,4 +107,5 @@ __all__ = [
     "simulate",
     "slotine",
     "slotine_li_example",
+    "two_link_arm",
 ]

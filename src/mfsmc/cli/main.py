@@ -196,7 +196,7 @@ def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_
         click.echo(json.dumps(doc, allow_nan=False))
         return
     click.echo(f"{case.id}: {case.title}")
-    click.echo(_metrics_table(metrics))
+    click.echo(_metrics_table(metrics, result.info.get("channels", 0)))
     _note_horizon(result, t_final if t_final is not None else case.t_final)
     if spread is not None:
         click.echo(f"variation: {spread['runs']} runs, {spread['diverged']} diverged")
@@ -226,10 +226,14 @@ def _write_run(case_id: str, result: Any, out: Path, plot: bool, spread: dict[st
         if spread is not None:
             (tmp / "variation.json").write_text(json.dumps(spread, indent=2, allow_nan=False) + "\n")
         if plot:
-            list(write_figures(result, case_id, tmp / "figures"))
+            for i, one in enumerate(getattr(result, "channels", (result,)), start=1):  # a figure set per channel
+                name = case_id if one is result else f"{case_id}, channel {i}"
+                list(write_figures(one, name, tmp / ("figures" if one is result else f"figures-channel-{i}")))
 
 
-def _metrics_table(m: dict[str, Any]) -> str:
+def _metrics_table(m: dict[str, Any], channels: int = 0) -> str:
+    """The metrics one per line; a run of many channels has one entry per channel, shown as ``1: … | 2: …``."""
+
     def fmt(v: Any) -> str:
         if isinstance(v, list):
             return "  ".join(fmt(x) for x in v)
@@ -237,8 +241,13 @@ def _metrics_table(m: dict[str, Any]) -> str:
             return f"{v:.4g}"
         return "–" if v is None else str(v)
 
+    def per_channel(k: str, v: Any) -> str:
+        if channels and isinstance(v, list) and len(v) == channels:
+            return " | ".join(f"{i}: {fmt(x)}" for i, x in enumerate(v, start=1))
+        return fmt(v)
+
     width = max(len(k) for k in m)
-    return "\n".join(f"  {k:<{width}}  {fmt(v)}" for k, v in m.items())
+    return "\n".join(f"  {k:<{width}}  {per_channel(k, v)}" for k, v in m.items())
 
 
 def _spread_table(spread: dict[str, Any]) -> str:

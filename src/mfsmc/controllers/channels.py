@@ -16,10 +16,12 @@ while the spectral radius ρ(I − B·B̄⁻¹) < 1 (:func:`mfsmc.tde_margin`).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numba
 import numpy as np
 
 from mfsmc._validation import check_gain_matrix, check_orders, per_channel
@@ -53,6 +55,12 @@ class MultiChannelLaw(SampledLaw):
     def channels(self) -> int:
         """The number of channels m."""
         return len(self.order)
+
+    @property
+    def loop_step(self) -> Callable[..., None]:
+        """The step a compiled loop inlines: :attr:`compiled_step`, or the same arithmetic with this law's sizes
+        compiled in (a law may specialise it, as the single-channel laws' ``batch_step``)."""
+        return self.compiled_step
 
     def _initial_channel(self, c: int, memory: np.ndarray) -> None:
         """Set channel c's memory block at k = 0 beyond zeros."""
@@ -188,7 +196,11 @@ class MultiChannelModelFreeSMC(MultiChannelLaw):
         return law.model_free_vector_step
 
     def kernel_key(self) -> tuple[object, ...]:
-        return ("model_free_vector", law.model_free_vector_step)
+        return ("model_free_vector", law.model_free_vector_step, self.channels, int(self._p[law.V_STRIDE]))
+
+    @property
+    def loop_step(self) -> Callable[..., None]:
+        return _sized_step(self.channels, int(self._p[law.V_STRIDE]))
 
     def _initial_channel(self, c: int, memory: np.ndarray) -> None:
         memory[:] = self.channel_laws[c].initial_state()
@@ -211,3 +223,15 @@ class MultiChannelModelFreeSMC(MultiChannelLaw):
         return (f"ModelFreeSMC(order={self.order}, lam={self.lam}, eta={self.eta}, K={ks}, switching={sw!r}, "
                 f"reaching_gain={self.reaching_gain}, input_gain={self.input_gain.tolist()}, "
                 f"u_limits={self.u_limits})")  # fmt: skip
+
+
+@functools.cache
+def _sized_step(m: int, stride: int) -> Callable[..., None]:
+    """:func:`~mfsmc.controllers.law.model_free_vector_step` with m and the block stride compiled in."""
+    body = law.model_free_vector_law
+
+    @numba.njit(error_model="numpy", inline="always")
+    def step(p, state, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
+        body(p, state, meas, ref, dt, u, m, stride)
+
+    return step  # type: ignore[no-any-return]

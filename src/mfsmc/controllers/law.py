@@ -379,15 +379,25 @@ def model_free_vector_step(
     and each input is clipped to its channel's limits (the u_{k-1} fed back is
     the input applied). With one channel this is :func:`model_free_law` exactly.
     """
-    m = int(p[V_CHANNELS])
-    stride = int(p[V_STRIDE])
+    model_free_vector_law(p, state, meas, ref, dt, u, int(p[V_CHANNELS]), int(p[V_STRIDE]))
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def model_free_vector_law(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, u: np.ndarray, m: int, stride: int
+) -> None:
+    """The body of :func:`model_free_vector_step` with m and the block stride as arguments.
+
+    A loop that passes them as compile-time constants gets the channel loops
+    unrolled. They must agree with ``p[V_CHANNELS]`` and ``p[V_STRIDE]``.
+    """
     size = STATE_SIZE
     o = 0
     for c in range(m):  # the brackets, held in u until the inputs are mixed
-        pc = p[V_BLOCKS + c * stride : V_BLOCKS + (c + 1) * stride]
-        n = int(pc[P_ORDER])
-        u[c] = sliding_correction(pc, state[c * size : (c + 1) * size], meas[o : o + n + 1], ref[o : o + n + 1],
-                                  dt, n, pc[P_MODE])  # fmt: skip
+        at = V_BLOCKS + c * stride
+        n = int(p[at + P_ORDER])
+        u[c] = sliding_correction(p[at : at + stride], state[c * size : (c + 1) * size], meas[o : o + n + 1],
+                                  ref[o : o + n + 1], dt, n, p[at + P_MODE])  # fmt: skip
         o += n + 1
     inv = V_BLOCKS + m * stride
     for j in range(m):  # u_cmd = u_{k-1} − B̄⁻¹·bracket

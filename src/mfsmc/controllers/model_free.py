@@ -16,24 +16,34 @@ from mfsmc.controllers.switching import SuperTwisting, Switching, make_switching
 from mfsmc.tables import Pair, Positive, Table
 
 
+SwitchingName = Literal["sign", "sat", "boundary_layer", "super_twisting"]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
 class ModelFreeTable(Table):
-    """``[controller]`` with ``law = "model_free"`` (the default): :class:`ModelFreeSMC`'s arguments."""
+    """``[controller]`` with ``law = "model_free"`` (the default): :class:`ModelFreeSMC`'s arguments.
+
+    For a plant of many channels each key takes one value for all channels or
+    a list of one per channel, and ``input_gain`` is B̄.
+    """
 
     law: Literal["model_free"] = "model_free"
-    lam: Positive
-    eta: Positive
-    K: float | None = None
-    switching: Literal["sign", "sat", "boundary_layer", "super_twisting"] = "sign"
-    phi: Positive | None = None
-    k1: Positive | None = None
-    k2: Positive | None = None
-    reaching_gain: Annotated[float, Field(ge=0)] = 0.0
-    input_gain: Positive = 1.0
-    u_limits: Pair | None = None
+    lam: Positive | list[Positive]
+    eta: Positive | list[Positive]
+    K: float | list[float] | None = None
+    switching: SwitchingName | list[SwitchingName] = "sign"
+    phi: Positive | list[Positive] | None = None
+    k1: Positive | list[Positive] | None = None
+    k2: Positive | list[Positive] | None = None
+    reaching_gain: NonNegative | list[NonNegative] = 0.0
+    input_gain: Positive | list[float] | list[list[float]] = 1.0  # many channels: B̄, a diagonal or an m×m matrix
+    u_limits: Pair | list[Pair] | None = None
 
 
-def _build(t: ModelFreeTable, order: int, resolve: Callable[..., Callable[..., float]]) -> ModelFreeSMC:
-    limits = None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])
+def _build(t: ModelFreeTable, order: Any, resolve: Callable[..., Callable[..., float]]) -> ModelFreeSMC:
+    limits = t.u_limits
+    if limits is not None and not is_channels(order):
+        limits = (limits[0], limits[1])  # type: ignore[assignment]
     return ModelFreeSMC(order, t.lam, t.eta, K=t.K, switching=t.switching, phi=t.phi, reaching_gain=t.reaching_gain,
                         input_gain=t.input_gain, u_limits=limits, k1=t.k1, k2=t.k2)  # fmt: skip
 
@@ -104,6 +114,7 @@ class ModelFreeSMC(SlidingModeLaw):
         table=ModelFreeTable,
         build=_build,
         batch_step=law.model_free_batch_step,
+        channels=True,
         description="the model-free sliding mode law: time-delay estimation and a switching term (eq. 40-56)",
     )
 

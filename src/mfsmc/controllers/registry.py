@@ -21,6 +21,9 @@ else is edited to add one:
   pydantic model with ``law = NAME``) and ``build(table, order, resolve)``,
   which makes the law from a checked table (``resolve("module:name", key)``
   imports a user's function the table names).
+- ``channels``: whether the law's constructor takes a sequence of orders,
+  one per channel, and makes a law over many channels
+  (:class:`~mfsmc.controllers.channels.MultiChannelLaw`).
 - ``batch_step`` (optional): ``step(p, memory, meas, ref, t, dt, n, variant)``,
   the step with the order and the law's :attr:`variant` as compile-time
   constants, for the batched loop to unroll and vectorise; without it the
@@ -83,6 +86,7 @@ class LawKind:
     table: Any = None
     build: Callable[..., Any] | None = None
     batch_step: Callable[..., float] | None = None
+    channels: bool = False
     description: str = ""
 
     def __post_init__(self) -> None:

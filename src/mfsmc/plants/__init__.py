@@ -8,6 +8,7 @@ from mfsmc.plants.builtin import (
     mck_linear,
     mck_nonlinear,
     slotine,
+    two_link_arm,
 )
 from mfsmc.plants.plant import Plant
 
@@ -20,4 +21,5 @@ __all__ = [
     "mck_linear",
     "mck_nonlinear",
     "slotine",
+    "two_link_arm",
 ]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -41,18 +42,51 @@ def slotine_drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
     return -a * x[1] * x[1] * math.cos(3.0 * x[0])
 
 
+def _arm_inertia(x: np.ndarray, p: np.ndarray) -> tuple[float, float, float]:
+    """M(q) of the two-link arm: (M11, M12, M22); p = (m1, m2, l1, l2, g, friction)."""
+    m1, m2, l1, l2 = p[0], p[1], p[2], p[3]
+    c2 = math.cos(x[2])
+    m22 = m2 * l2 * l2
+    m12 = m22 + m2 * l1 * l2 * c2
+    m11 = (m1 + m2) * l1 * l1 + m22 + 2.0 * m2 * l1 * l2 * c2
+    return m11, m12, m22
+
+
+def two_link_arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """q̈ = M(q)⁻¹·(−C(q, q̇)q̇ − G(q) − F·q̇) of a planar arm in the vertical plane; X = (q1, q̇1, q2, q̇2).
+
+    Point masses m1, m2 at the ends of links l1, l2; q1 from the horizontal,
+    q2 relative to link 1; viscous friction F = ``friction`` at each joint.
+    """
+    m2, l1, l2, g, fr = p[1], p[2], p[3], p[4], p[5]
+    m11, m12, m22 = _arm_inertia(x, p)
+    h = m2 * l1 * l2 * math.sin(x[2])
+    c12 = math.cos(x[0] + x[2])
+    r1 = h * (2.0 * x[1] * x[3] + x[3] * x[3]) - (p[0] + m2) * g * l1 * math.cos(x[0]) - m2 * g * l2 * c12 - fr * x[1]
+    r2 = -h * x[1] * x[1] - m2 * g * l2 * c12 - fr * x[3]
+    det = m11 * m22 - m12 * m12
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+def two_link_arm_gain(t: float, x: np.ndarray, p: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """B = M(q)⁻¹, the inverse inertia: joint torques to joint accelerations."""
+    m11, m12, m22 = _arm_inertia(x, p)
+    det = m11 * m22 - m12 * m12
+    return (m22 / det, -m12 / det), (-m12 / det, m11 / det)
+
+
 @dataclass(frozen=True)
 class BuiltinPlant:
     """A built-in plant: its id, equation, default parameters and how b follows from them."""
 
     id: str
     equation: str
-    order: int
-    drift: Callable[..., float]
+    order: int | tuple[int, ...]
+    drift: Callable[..., Any]
     defaults: dict[str, float]
-    gain: Callable[[dict[str, float]], float]
+    gain: Callable[[dict[str, float]], Any]  # b from the parameters; for many channels B, or its function of (t, X, p)
 
-    def make(self, **params: float) -> Plant:
+    def make(self, **params: float) -> Any:
         """The plant with the given parameters (the rest at their defaults)."""
         unknown = set(params) - set(self.defaults)
         if unknown:
@@ -61,6 +95,16 @@ class BuiltinPlant:
         plant = Plant(self.order, self.drift, gain=self.gain(values), name=self.id, params=values)
         plant._rebuild = self.make
         return plant
+
+
+def _arm(p: dict[str, float]) -> Callable[..., Any]:
+    for name in ("m1", "m2", "l1", "l2"):
+        if p[name] <= 0:
+            raise ValueError(f"{name} must be > 0, got {p[name]}")
+    for name in ("g", "friction"):
+        if p[name] < 0:
+            raise ValueError(f"{name} must be >= 0, got {p[name]}")
+    return two_link_arm_gain
 
 
 def _unit(_: dict[str, float]) -> float:
@@ -84,6 +128,10 @@ BUILTIN_PLANTS: dict[str, BuiltinPlant] = {
         ),
         BuiltinPlant(
             "slotine", "ẍ = −(a0 + a1·|sin t|)·ẋ²·cos 3x + u", 2, slotine_drift, {"a0": 1.0, "a1": 1.0}, _unit
+        ),
+        BuiltinPlant(
+            "two-link-arm", "M(q)·q̈ + C(q, q̇)·q̇ + G(q) + F·q̇ = τ", (2, 2), two_link_arm_drift,
+            {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.81, "friction": 0.1}, _arm,
         ),
     )
 }
@@ -131,6 +179,29 @@ def mck_linear(m: float = 2.0, c: float = 0.8, k: float = 2.0) -> Plant:
 def mck_nonlinear(m: float = 2.0, c: float = 0.8, k: float = 2.0) -> Plant:
     """m·ẍ + c·ẋ² + k·x = u, b = 1/m (thesis cases mf-non2-*)."""
     return builtin_plant("mck-nonlinear", m=m, c=c, k=k)
+
+
+def two_link_arm(**params: float) -> Any:
+    """The planar two-link arm in the vertical plane, two joints of order 2 (X = (q1, q̇1, q2, q̇2)).
+
+    Parameters m1, m2, l1, l2, g, friction (defaults 1, 1, 1, 1, 9.81, 0.1).
+    Its inertia couples the joints strongly: B = M(q)⁻¹ is far from
+    diagonal, and the diagonal estimate B̄ = diag(1/M_ii) is outside the TDE
+    condition ρ(I − B·B̄⁻¹) < 1 (docs/method.md §6 says how to pick B̄).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mfsmc import tde_margin
+    >>> arm = two_link_arm()
+    >>> X = np.array([0.0, 0.0, np.pi / 2, 0.0])   # elbow at a right angle: M = [[3, 1], [1, 1]]
+    >>> B = arm.B(0.0, X)
+    >>> round(tde_margin(B, input_gain=[1 / 3, 1.0]).spectral_radius, 3)   # diag(1/M_ii): unstable
+    1.366
+    >>> tde_margin(B, input_gain=B).spectral_radius   # the inverse inertia at the pose: exact there
+    0.0
+    """
+    return builtin_plant("two-link-arm", **params)
 
 
 def slotine(a0: float = 1.0, a1: float = 1.0) -> Plant:

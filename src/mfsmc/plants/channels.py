@@ -72,6 +72,7 @@ class MultiChannelPlant:
             self.gain = check_gain_matrix("gain", gain, m)
         self.name = name if name is not None else getattr(drift, "__name__", "plant")
         self._p = np.array(list(self.params.values()), dtype=np.float64)
+        self._rebuild: Callable[..., MultiChannelPlant] | None = None  # set by built-ins
 
     @property
     def channels(self) -> int:
@@ -116,6 +117,8 @@ class MultiChannelPlant:
         unknown = set(changes) - set(self.params)
         if unknown:
             raise ValueError(f"unknown parameter(s) {sorted(unknown)} for plant {self.name!r}; it has {sorted(self.params)}")
+        if self._rebuild is not None:  # a built-in: checks its parameters
+            return self._rebuild(**{**self.params, **changes})  # type: ignore[no-any-return]
         gain = self.gain_function if self.gain is None else self.gain
         return MultiChannelPlant(self.order, self.drift, gain, self.name, {**self.params, **changes})
 

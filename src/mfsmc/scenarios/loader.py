@@ -25,6 +25,7 @@ from mfsmc.disturbances.disturbance import (
     StepDisturbance,
 )
 from mfsmc.plants.builtin import BUILTIN_PLANTS, builtin_plant
+from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Polynomial, Reference, Sine, SmoothStep
 from mfsmc.scenarios.schema import (
@@ -98,15 +99,20 @@ class Scenario:
         found = {}
         if self.spec.plant.function is not None:
             found["plant.function"] = self.plant.drift
+        if self.spec.plant.gain_function is not None:
+            found["plant.gain_function"] = self.plant.gain_function  # type: ignore[union-attr]
         found.update(self.imported)
-        if isinstance(self.disturbance, FunctionDisturbance):
-            found["disturbance.function"] = self.disturbance.fn
+        many = self.disturbance if isinstance(self.disturbance, list) else [self.disturbance]
+        for i, d in enumerate(many):
+            if isinstance(d, FunctionDisturbance):
+                found["disturbance.function" if len(many) == 1 else f"disturbance[{i}].function"] = d.fn
         return found
 
     @property
     def batchable(self) -> bool:
         """Whether the scenario can run in the batched loop: no sensor, no computation delay, a band known in advance."""
-        return not (self.sensor or self.computation_delay or self.controller.band_follows_w)
+        many = isinstance(self.plant, MultiChannelPlant)  # the batched loop runs one channel
+        return not (many or self.sensor or self.computation_delay or self.controller.band_follows_w)
 
     def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
         """The ``[variation]`` Monte Carlo runs (None when the scenario has none).
@@ -173,8 +179,10 @@ def load_scenario_or_case(name: str | os.PathLike[str]) -> Scenario:
     path = Path(name)
     if not path.exists() and str(name) in THESIS_CASES:
         return thesis_case(str(name))
+    if not path.exists() and str(name) in EXAMPLES:
+        return example(str(name))
     if not path.exists():
-        hint = f"; the thesis cases are {', '.join(THESIS_CASES)}" if path.suffix != ".toml" else ""
+        hint = f"; the thesis cases are {', '.join(THESIS_CASES)}, the examples {', '.join(EXAMPLES)}" if path.suffix != ".toml" else ""
         raise ScenarioError(str(path), "", f"no such scenario file{hint}")
     return load_scenario(path)
 
@@ -184,8 +192,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
     data = dict(data)
     if isinstance(data.get("reference"), dict):
         data["reference"] = {"kind": "sine", **data["reference"]}
-    if isinstance(data.get("disturbance"), dict) and "kind" not in data["disturbance"]:
-        raise ScenarioError(source, "disturbance.kind", "missing (required): 'sine', 'step', 'noise' or 'function'")
+    elif isinstance(data.get("reference"), list):  # [[reference]], one per channel
+        data["reference"] = [{"kind": "sine", **r} if isinstance(r, dict) else r for r in data["reference"]]
+    dist = data.get("disturbance")
+    for i, d in enumerate(dist if isinstance(dist, list) else [dist]):
+        if isinstance(d, dict) and "kind" not in d:
+            where = "disturbance.kind" if isinstance(dist, dict) else f"disturbance[{i}].kind"
+            raise ScenarioError(source, where, "missing (required): 'sine', 'step', 'noise' or 'function'")
     try:
         spec = ScenarioFile.model_validate(data)
     except ValidationError as err:
@@ -193,7 +206,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
     plant = _build("plant", source, lambda: _plant(spec.plant, source))
     imported: dict[str, Callable[..., Any]] = {}
     controller = _build("controller", source, lambda: _controller(spec.controller, plant.order, source, imported))
-    reference = _build("reference", source, lambda: _reference(spec.reference))
+    channels = isinstance(plant, MultiChannelPlant)
+    reference = _build("reference", source, lambda: _references(spec.reference, plant))
     sim = spec.simulation
     sensor = None if spec.sensor is None else _build("sensor", source, lambda: Sensor(**spec.sensor.model_dump()))
     actuator = None
@@ -202,11 +216,13 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
         limits = None if a.limits is None else (a.limits[0], a.limits[1])
         actuator = _build("actuator", source, lambda: Actuator(limits, a.rate_limit, a.lag, a.feedback))
     disturbance = None if spec.disturbance is None else _build(
-        "disturbance", source, lambda: _disturbance(spec.disturbance, source))  # fmt: skip
+        "disturbance", source, lambda: _disturbances(spec.disturbance, plant, source))  # fmt: skip
     if spec.variation is not None:
         _build("variation", source, lambda: _check_variation(spec.variation, plant))
-    if sim.x0 is not None and len(sim.x0) != plant.order:
-        raise ScenarioError(source, "simulation.x0", f"must hold {plant.order} values (x … x^(n-1)), got {len(sim.x0)}")
+    size = plant.state_size if channels else plant.order
+    if sim.x0 is not None and len(sim.x0) != size:
+        what = "X, each channel's x_i … x_i^(n_i-1)" if channels else "x … x^(n-1)"
+        raise ScenarioError(source, "simulation.x0", f"must hold {size} values ({what}), got {len(sim.x0)}")
     if sim.t_final < sim.ts:
         raise ScenarioError(source, "simulation.t_final", f"must be >= ts = {sim.ts}, got {sim.t_final}")
     if sim.settle is not None and sim.settle >= sim.t_final:
@@ -313,10 +329,25 @@ def _plant(t: PlantTable, source: str) -> Plant:
         if t.builtin not in BUILTIN_PLANTS:
             raise ScenarioError(source, "plant.builtin", f"must be one of {sorted(BUILTIN_PLANTS)}, got {t.builtin!r}")
         plant = builtin_plant(t.builtin, **t.params)
+        if isinstance(plant, MultiChannelPlant) and (t.gain is not None or t.gain_function is not None):
+            raise ScenarioError(source, "plant.gain", f"the input matrix of {t.builtin!r} follows its parameters; remove it")
+        if t.gain_function is not None:
+            raise ScenarioError(source, "plant.gain_function", "is for a plant of many channels (order = [n1, n2, …])")
+        if t.gain is not None and not isinstance(t.gain, float):
+            raise ScenarioError(source, "plant.gain", f"must be a number b > 0 for a plant of one channel, got {t.gain!r}")
         return plant.with_gain(t.gain) if t.gain is not None else plant
     if t.order is None:
         raise ScenarioError(source, "plant.order", "missing (required with function)")
     drift = import_function(t.function or "", source, "plant.function")
+    if isinstance(t.order, list):
+        if t.gain is not None and t.gain_function is not None:
+            raise ScenarioError(source, "plant", "give gain (a matrix) or gain_function ('module:name'), not both")
+        gain: Any = t.gain if t.gain_function is None else import_function(t.gain_function, source, "plant.gain_function")
+        return Plant(t.order, drift, gain=1.0 if gain is None else gain, name=t.name, params=t.params or None)
+    if t.gain_function is not None:
+        raise ScenarioError(source, "plant.gain_function", "is for a plant of many channels (order = [n1, n2, …])")
+    if t.gain is not None and not isinstance(t.gain, float):
+        raise ScenarioError(source, "plant.gain", f"must be a number b > 0 for a plant of one channel, got {t.gain!r}")
     return Plant(t.order, drift, gain=1.0 if t.gain is None else t.gain, name=t.name, params=t.params or None)
 
 
@@ -347,6 +378,10 @@ def _controller(table: dict[str, Any], order: int, source: str, imported: dict[s
         imported[key] = fn
         return fn
 
+    if isinstance(order, tuple) and not kind.channels:
+        many = sorted(name for name, k in LAWS.items() if k.channels)
+        raise ScenarioError(source, "controller.law", f"{kind.name!r} runs one channel; for a plant of {len(order)} "
+                                                      f"channels use one of {many}")  # fmt: skip
     law = kind.build(checked, order, resolve)
     if by_module:
         imported["controller.law"] = law.compiled_step  # its code keys a sweep's checkpoints
@@ -372,6 +407,36 @@ def _check_variation(v: VariationTable, plant: Plant) -> None:
             raise ValueError(f"params.{name}: {err}") from None
 
 
+def _references(t: Any, plant: Any) -> Any:
+    """The reference, or for a plant of many channels the list of one per channel ([[reference]])."""
+    if not isinstance(plant, MultiChannelPlant):
+        if isinstance(t, list):
+            raise ValueError("[[reference]] gives one reference per channel; this plant has one: write [reference]")
+        return _reference(t)
+    if not isinstance(t, list) or len(t) != plant.channels:
+        got = "one [reference] table" if not isinstance(t, list) else f"{len(t)}"
+        raise ValueError(f"a plant of {plant.channels} channels needs [[reference]], one table per channel, got {got}")
+    return [_reference(r) for r in t]
+
+
+def _disturbances(t: Any, plant: Any, source: str) -> Any:
+    """The disturbance, or for a plant of many channels one per channel ([[disturbance]] with ``channel``)."""
+    tables = t if isinstance(t, list) else [t]
+    if not isinstance(plant, MultiChannelPlant):
+        if isinstance(t, list) or t.channel is not None:
+            raise ValueError("[[disturbance]] and channel are for a plant of many channels: write one [disturbance]")
+        return _disturbance(t, source)
+    out: list[Disturbance | None] = [None] * plant.channels
+    for d in tables:
+        if d.channel is None or d.channel > plant.channels:
+            raise ValueError(f"each [[disturbance]] of a plant of {plant.channels} channels needs channel = 1 … "
+                             f"{plant.channels}, got {d.channel}")  # fmt: skip
+        if out[d.channel - 1] is not None:
+            raise ValueError(f"two disturbances on channel {d.channel}")
+        out[d.channel - 1] = _disturbance(d, source)
+    return out
+
+
 def _reference(t: SineTable | PolynomialTable | SmoothStepTable) -> Reference:
     if isinstance(t, SineTable):
         return Sine(t.amplitude, t.omega, t.phase, t.offset)
@@ -392,6 +457,16 @@ def thesis_case(case_id: str) -> Scenario:
     with resources.as_file(resources.files("mfsmc.scenarios").joinpath("thesis", f"{case_id}.toml")) as path:
         return load_scenario(path)
 
+
+def example(example_id: str) -> Scenario:
+    """A shipped example scenario beyond the thesis by its id (e.g. ``"two-link-arm"``)."""
+    if example_id not in EXAMPLES:
+        raise ValueError(f"unknown example {example_id!r}; the examples are {EXAMPLES}")
+    with resources.as_file(resources.files("mfsmc.scenarios").joinpath("examples", f"{example_id}.toml")) as path:
+        return load_scenario(path)
+
+
+EXAMPLES = ("two-link-arm",)
 
 THESIS_CASES = (
     "mb-slotine-sign",

@@ -6,7 +6,8 @@ to run::
     [plant]        # builtin = "mck-linear", params = {m = 2.0, c = 0.8, k = 2.0}
                    # or a user's own: function = "my_plants:drift", order = 3, gain = 1.0
     [reference]    # kind = "sine" (amplitude, omega, phase, offset), "polynomial"
-                   # (coefficients) or "smooth_step" (t0, t1, y0, y1, smoothness)
+                   # (coefficients) or "smooth_step" (t0, t1, y0, y1, smoothness);
+                   # [[reference]], one table per channel, for a plant of many channels
     [controller]   # law = a registered law ("model_free", "slotine", …) and its own keys
                    # (each law's table: mfsmc.controllers.registry)
     [simulation]   # t_final, ts, substeps, settle, x0, computation_delay
@@ -14,7 +15,8 @@ to run::
                    # estimator = "difference" | "filtered" (cutoff) | "levant" (L)
     [actuator]     # limits, rate_limit, lag, feedback = "applied" | "commanded"
     [disturbance]  # kind = "sine" (amplitude, frequency, phase), "step" (amplitude, time),
-                   # "noise" (std, cutoff, seed) or "function" (function = "module:name")
+                   # "noise" (std, cutoff, seed) or "function" (function = "module:name");
+                   # [[disturbance]] with channel = i for a plant of many channels
     [variation]    # runs, seed, params = {name = {dist = "uniform", low, high}, …}
 
 The shipped thesis cases add a ``[published]`` table with the thesis's values.
@@ -30,13 +32,22 @@ from mfsmc.tables import NonNegative, Number, Pair, Positive, Table
 
 
 
+Order = Annotated[int, Field(ge=1)]
+
+
 class PlantTable(Table):
-    """``[plant]``: a built-in plant by id, or a user's drift function ``module:name``."""
+    """``[plant]``: a built-in plant by id, or a user's drift function ``module:name``.
+
+    Many channels: ``order = [2, 2]``, a drift returning one value per channel,
+    and ``gain`` an m×m matrix (a list: its diagonal) or ``gain_function =
+    "module:name"``, B(t, X).
+    """
 
     builtin: str | None = None
     function: str | None = None
-    order: Annotated[int, Field(ge=1)] | None = None
-    gain: Positive | None = None
+    order: Order | Annotated[list[Order], Field(min_length=1)] | None = None
+    gain: Positive | list[float] | list[list[float]] | None = None
+    gain_function: str | None = None
     params: dict[str, float] = Field(default_factory=dict)
     name: str | None = None
 
@@ -116,6 +127,7 @@ class SineDisturbanceTable(Table):
     amplitude: Number
     frequency: Positive
     phase: Number = 0.0
+    channel: Annotated[int, Field(ge=1)] | None = None  # [[disturbance]] of a plant of many channels
 
 
 class StepDisturbanceTable(Table):
@@ -124,6 +136,7 @@ class StepDisturbanceTable(Table):
     kind: Literal["step"]
     amplitude: Number
     time: NonNegative = 0.0
+    channel: Annotated[int, Field(ge=1)] | None = None  # [[disturbance]] of a plant of many channels
 
 
 class NoiseDisturbanceTable(Table):
@@ -133,6 +146,7 @@ class NoiseDisturbanceTable(Table):
     std: NonNegative
     cutoff: Positive
     seed: Annotated[int, Field(ge=0)] = 0
+    channel: Annotated[int, Field(ge=1)] | None = None  # [[disturbance]] of a plant of many channels
 
 
 class FunctionDisturbanceTable(Table):
@@ -140,6 +154,7 @@ class FunctionDisturbanceTable(Table):
 
     kind: Literal["function"]
     function: str
+    channel: Annotated[int, Field(ge=1)] | None = None  # [[disturbance]] of a plant of many channels
 
 
 DisturbanceTable = Annotated[
@@ -183,11 +198,11 @@ class ScenarioFile(Table):
     title: str | None = None
     description: str | None = None
     plant: PlantTable
-    reference: ReferenceTable = Field(default_factory=SineTable)
+    reference: ReferenceTable | Annotated[list[ReferenceTable], Field(min_length=1)] = Field(default_factory=SineTable)
     controller: dict[str, Any]  # the law's own table, checked by it (mfsmc.controllers.registry)
     simulation: SimulationTable
     sensor: SensorTable | None = None
     actuator: ActuatorTable | None = None
-    disturbance: DisturbanceTable | None = None
+    disturbance: DisturbanceTable | Annotated[list[DisturbanceTable], Field(min_length=1)] | None = None
     variation: VariationTable | None = None
     published: PublishedTable | None = None

@@ -47,6 +47,8 @@ M = 1  # the number of channels m
 MEMORY = 1  # one channel's memory size; channel c's block starts at c·MEMORY, its slot 0 is u_{k-1}
 LAW_MEMORY = 1  # M·MEMORY, the law's whole memory
 SLIDING = False  # whether the law has a sliding variable: then s and ṡ are recorded per channel
+ORDERS = (1,)  # (n_1, …, n_m)
+OFFSETS = (0,)  # where each channel starts in X
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -91,8 +93,8 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x
         f0 = drift(t, x, p_plant)
         B0 = gain(t, x, p_plant, bmat)
         for i in range(M):
-            o = offs[i]
-            n = orders[i]
+            o = OFFSETS[i]
+            n = ORDERS[i]
             mo = o + i  # channel i's first entry in meas
             for j in range(n):
                 true_meas[mo + j] = x[o + j]
@@ -123,8 +125,8 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x
             return k
         T[k] = t
         for i in range(M):
-            o = offs[i]
-            n = orders[i]
+            o = OFFSETS[i]
+            n = ORDERS[i]
             mo = o + i
             for j in range(n):
                 X[k, mo + j] = x[o + j]
@@ -142,7 +144,7 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x
             break
         for i in range(M):
             u_out[i] = u0[i]
-        rk4_channels(drift, gain, x, p_plant, bmat, t, h, substeps, offs, orders, M, NX, u_out, c, e_half, e_full,
+        rk4_channels(drift, gain, x, p_plant, bmat, t, h, substeps, OFFSETS, ORDERS, M, NX, u_out, c, e_half, e_full,
                      dist, 2 * substeps * k, f0, B0, ut, dv, xt, k1, k2, k3, k4)  # fmt: skip
     memory[:] = state
     for i in range(NX):

@@ -50,7 +50,11 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
                "record every k-th sample or none (record_every=k or 0), the metrics still taken from every sample")  # fmt: skip
 
     def ref_table(rows: int, start: int) -> np.ndarray:
-        return np.ascontiguousarray(np.hstack([r.table(ts, rows, n, start) for r, n in zip(refs, plant.order, strict=True)]))
+        out = np.empty((rows, width))
+        for i, (r, n) in enumerate(zip(refs, plant.order, strict=True)):
+            lo = plant.offsets[i] + i
+            out[:, lo : lo + n + 1] = r.table(ts, rows, n, start)
+        return out
 
     first = ref_table(1, 0)[0]
     start = check_vector("x0", x0, nx) if x0 is not None else np.delete(first, np.cumsum(plant.order) + np.arange(m)).copy()
@@ -125,7 +129,8 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
                     for i in range(5 + len(names))]  # fmt: skip
     t_, x_, xd_, u_, uc_, *term_arrays = recorded
     if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC):
-        states = [x_[k, _state_columns(plant)] for k in np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)]
+        rows = np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)
+        states = list(x_[rows][:, _state_columns(plant)])
         Bs = np.array([plant.B(0.0, s) for s in [*checked, *states] if np.all(np.isfinite(s))])
         if len(Bs):
             warn_if_unstable_matrix(Bs, controller.input_gain, "at states of the run")

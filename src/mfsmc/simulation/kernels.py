@@ -324,7 +324,11 @@ def _gain4(plant: MultiChannelPlant, python: bool = False) -> Callable[..., Any]
         return wrap(constant)  # type: ignore[no-any-return]
     fn = compile_(plant.gain_function)
     if plant.gain_takes_params:
-        return fn  # type: ignore[no-any-return]
+
+        def of_parameters(t, x, p, bmat):  # type: ignore[no-untyped-def]
+            return fn(t, x, p)
+
+        return wrap(of_parameters)  # type: ignore[no-any-return]
 
     def of_state(t, x, p, bmat):  # type: ignore[no-untyped-def]
         return fn(t, x)
@@ -336,7 +340,8 @@ def channels_constants(plant: MultiChannelPlant, controller: Any) -> dict[str, A
     """What a copy of the many-channel loop compiles in: the sizes and whether the law slides."""
     kind = controller.kind
     return {"NX": plant.state_size, "M": plant.channels, "MEMORY": kind.memory.size,
-            "LAW_MEMORY": plant.channels * kind.memory.size, "SLIDING": kind.sliding}
+            "LAW_MEMORY": plant.channels * kind.memory.size, "SLIDING": kind.sliding, "ORDERS": plant.order,
+            "OFFSETS": plant.offsets}
 
 
 def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> str:
@@ -362,7 +367,7 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
     if module.drift is None:
         module.drift = _drift3(plant)
         module.gain = _gain4(plant)
-        module.control = inline_step(controller.compiled_step)
+        module.control = controller.loop_step
         module.sense, module.estimate, module.actuate = pieces.sense, pieces.estimate, pieces.actuate
         for name, value in channels_constants(plant, controller).items():
             setattr(module, name, value)
