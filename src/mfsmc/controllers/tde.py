@@ -195,11 +195,9 @@ def propose_input_gain(gain: Any, structure: str = "diagonal") -> MatrixTDEMargi
         raise ValueError(f"structure must be 'scalar', 'diagonal' or 'full', got {structure!r}")
 
     def worst(bbar: np.ndarray) -> float:
-        try:
-            inv = np.linalg.inv(bbar)
-        except np.linalg.LinAlgError:
+        if not np.all(np.isfinite(bbar)) or np.linalg.cond(bbar) > 1e12:
             return np.inf
-        return float(_radii(samples, inv)[0].max())
+        return float(_radii(samples, np.linalg.inv(bbar))[0].max())
 
     scale = np.abs(np.linalg.eigvals(samples))
     lo, hi = np.log(max(scale.min(), 1e-300)) - 3.0, np.log(max(scale.max(), 1e-300)) + 3.0
@@ -219,10 +217,11 @@ def propose_input_gain(gain: Any, structure: str = "diagonal") -> MatrixTDEMargi
         fit = minimize(lambda v: worst(v.reshape(m, m)), x0.ravel(), method="Nelder-Mead",
                        options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 400 * m * m})  # fmt: skip
         best = fit.x.reshape(m, m) if fit.fun < worst(x0) else x0
-    margin = _matrix_margin(samples, best)
-    if not margin.stable:
+    margin = _matrix_margin(samples, best) if np.isfinite(worst(best)) else None
+    if margin is None or not margin.stable:
+        radius = "no invertible B̄" if margin is None else f"{margin.spectral_radius:.3g}"
         raise ValueError(f"no {structure} input_gain B̄ makes ρ(I − B·B̄⁻¹) < 1 over these {len(samples)} samples "
-                         f"of B: the best found gives {margin.spectral_radius:.3g}; try a richer structure")  # fmt: skip
+                         f"of B: the best found gives {radius}; try a richer structure")  # fmt: skip
     return margin
 
 

@@ -59,8 +59,9 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
     first = ref_table(1, 0)[0]
     start = check_vector("x0", x0, nx) if x0 is not None else np.delete(first, np.cumsum(plant.order) + np.arange(m)).copy()
     f_start, b_start = _check_functions(plant, start)
+    warned = False  # one warning a run
     if isinstance(controller, MultiChannelModelFreeSMC):
-        warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state")
+        warned = not warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state").stable
 
     meas0 = [np.append(start[o : o + n], f_start[i]) for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
     sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant, ts, meas0)
@@ -128,7 +129,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         recorded = [np.zeros((0, width)) if i in (1, 2) else np.zeros((0, m)) if i > 2 else np.zeros(0)
                     for i in range(5 + len(names))]  # fmt: skip
     t_, x_, xd_, u_, uc_, *term_arrays = recorded
-    if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC):
+    if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
         rows = np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)
         states = list(x_[rows][:, _state_columns(plant)])
         Bs = np.array([plant.B(0.0, s) for s in [*checked, *states] if np.all(np.isfinite(s))])

@@ -152,8 +152,6 @@ def simulate(
         raise TypeError(f"controller must be an mfsmc controller (ModelFreeSMC, SlotineSMC), got {type(controller).__name__}")
     if not isinstance(reference, Reference) and not channels:
         raise TypeError(f"reference must be an mfsmc reference (e.g. mfsmc.Sine), got {type(reference).__name__}")
-    if plant.order != controller.order:
-        raise ValueError(f"plant order {plant.order} and controller order {controller.order} differ")
     ts = check_positive("ts", ts)
     t_final = check_positive("t_final", t_final)
     if t_final < ts:
@@ -164,14 +162,16 @@ def simulate(
         raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
     bound = check_positive("bound", bound)
     delay = check_nonnegative_int("computation_delay", computation_delay)
+    every = check_nonnegative_int("record_every", record_every)
+    if channels:  # sensors, actuators, disturbances and references one per channel
+        return simulate_channels(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, compiled,  # type: ignore[return-value]
+                                 sensor, actuator, disturbance, delay, every)  # fmt: skip
+    if plant.order != controller.order:
+        raise ValueError(f"plant order {plant.order} and controller order {controller.order} differ")
     for name, obj, kind in (("sensor", sensor, Sensor), ("actuator", actuator, Actuator),
                             ("disturbance", disturbance, Disturbance)):  # fmt: skip
         if obj is not None and not isinstance(obj, kind):
             raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
-    every = check_nonnegative_int("record_every", record_every)
-    if channels:
-        return simulate_channels(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, compiled,  # type: ignore[return-value]
-                                 sensor, actuator, disturbance, delay, every)  # fmt: skip
     if isinstance(controller, ModelFreeSMC):
         warn_if_unstable(plant.gain, controller.input_gain)
     n = plant.order
