@@ -352,3 +352,70 @@ def test_bad_scenarios_of_many_channels_give_one_line_and_exit_2(tmp_path: Path,
     assert len(res.output.strip().splitlines()) == 1 and "Traceback" not in res.output
     assert f": {where}:" in res.output or not where
     assert not out.exists()
+
+
+# -- batched cells and sweeps ------------------------------------------------------------------------------------------
+def _same_metrics(batched: dict, single: dict) -> None:
+    assert batched.keys() == single.keys()
+    for key, value in single.items():
+        if key in ("rms_error", "iae", "u_total_variation"):  # sums: the same terms, added in another order
+            for b, s in zip(batched[key], value, strict=True):
+                np.testing.assert_allclose(b, s, rtol=1e-12, atol=0)
+        else:
+            assert batched[key] == value, key
+
+
+def test_batched_cells_of_many_channels_equal_their_single_runs() -> None:
+    from mfsmc.simulation.batch import simulate_batch
+
+    arm = mfsmc.two_link_arm()
+    B0 = arm.B(0.0, ARM_POSE)
+    plants = [arm.with_params(m2=m) for m in (0.8, 1.0, 1.3, 1.0, 0.9)]
+    laws = [mfsmc.ModelFreeSMC((2, 2), 20.0, 0.1, K=K, input_gain=B0) for K in (0.1, 0.5, 1.0, 0.3, 0.2)]
+    laws[3] = laws[3].replace(switching="sat", phi=0.01)  # the same step: another switching function per cell
+    acts = [None, mfsmc.Actuator(limits=(-20.0, 20.0)), None, [None, mfsmc.Actuator(lag=1e-3)], None]
+    x0 = [None, None, [0.05, 0.0, 1.5, 0.0], None, None]
+    dist = [mfsmc.SineDisturbance(0.5, 2.0), None]
+    batch = simulate_batch(plants, laws, ARM_REFS, 0.6, TS, x0=x0, disturbance=dist, actuators=acts, threads=2)
+    for p, c, a, x, b in zip(plants, laws, acts, x0, batch, strict=True):
+        _same_metrics(b, mfsmc.simulate(p, c, ARM_REFS, 0.6, TS, x0=x, actuator=a, disturbance=dist).metrics)
+
+
+def test_a_sweep_of_one_channels_parameter_runs_batched_with_a_channel_dimension(tmp_path: Path) -> None:
+    (tmp_path / "arm.toml").write_text(ARM_FILE)
+    (tmp_path / "sweep.toml").write_text('scenario = "arm.toml"\n[axes]\n"controller.lam[1]" = [10.0, 40.0]\n'
+                                         '"plant.params.m2" = [0.8, 1.2]\n')  # fmt: skip
+    res = CliRunner().invoke(cli, ["sweep", str(tmp_path / "sweep.toml"), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    ds = mfsmc.sweeps.open_sweep(tmp_path / "out")
+    assert ds["max_abs_error"].dims == ("controller__lam_1", "plant__params__m2", "channel", "derivative")
+    assert ds["u_max"].dims == ("controller__lam_1", "plant__params__m2", "channel")
+    import tomllib
+
+    for lam in (10.0, 40.0):
+        for m2 in (0.8, 1.2):
+            data = tomllib.loads(ARM_FILE)
+            data["controller"]["lam"] = [20.0, lam]
+            data["plant"]["params"] = {"m2": m2}
+            single = parse_scenario(data).run().metrics
+            cell = ds.sel(controller__lam_1=lam, plant__params__m2=m2)
+            for ch in (1, 2):
+                got = cell["max_abs_error"].sel(channel=ch).values
+                assert got.tolist() == single["max_abs_error"][ch - 1]
+                assert float(cell["u_max"].sel(channel=ch)) == single["u_max"][ch - 1]
+
+
+@pytest.mark.parametrize(
+    ("data", "key", "message"),
+    [
+        ({"reference": [{}, {}], "controller": {"lam": [1.0, 2.0]}}, "controller.lam[2]", "index 2 is out of range"),
+        ({"reference": {}, "controller": {"lam": 1.0}}, "controller.lam[0]", "lam is not a list"),
+        ({"reference": [{}, {}], "controller": {}}, "controller.eta[0]", "has no 'eta'"),
+        ({"reference": [{}, {}], "controller": {"lam": 1.0}}, "controller.lam[x]", "name\\[i\\]"),
+    ],
+)
+def test_an_axis_naming_a_bad_element_is_refused(data: dict, key: str, message: str) -> None:
+    from mfsmc.sweeps.spec import apply
+
+    with pytest.raises(ValueError, match=message):
+        apply(data, key, 1.0)

@@ -111,8 +111,7 @@ class Scenario:
     @property
     def batchable(self) -> bool:
         """Whether the scenario can run in the batched loop: no sensor, no computation delay, a band known in advance."""
-        many = isinstance(self.plant, MultiChannelPlant)  # the batched loop runs one channel
-        return not (many or self.sensor or self.computation_delay or self.controller.band_follows_w)
+        return not (self.sensor or self.computation_delay or self.controller.band_follows_w)
 
     def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
         """The ``[variation]`` Monte Carlo runs (None when the scenario has none).

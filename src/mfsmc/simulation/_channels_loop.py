@@ -29,6 +29,7 @@ as the single-channel loop's may.
 import math
 
 import numba
+import numpy as np
 
 from mfsmc._jit import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
@@ -152,3 +153,85 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x
     for i in range(M):
         carry[i] = u_out[i]
     return samples
+
+
+SPAN = 4096  # samples per call of closed_loop in batch_cells: the scratch records of one piece stay in cache
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def batch_cells(P_plant, bmat, P_ctrl, MEM0, coef, orders, offs, slots, ref, X0, ts, substeps, bound,  # noqa: PLR0913
+                PA, SA, dist, k_settle, band, eta, sign_band, phi_term, OUT):  # fmt: skip
+    """Run many cells of this plant and law through :func:`closed_loop`, keeping only their metrics.
+
+    Cell c has its own plant parameters ``P_plant[c]``, constant input matrix
+    ``bmat[c]``, law parameters ``P_ctrl[c]`` and memory ``MEM0[c]``, initial
+    state ``X0[c]`` and actuator ``PA[c]``, ``SA[c]`` (one row per channel);
+    the reference (the whole run's table) and the disturbance are shared. Each
+    runs in pieces of ``SPAN`` samples into scratch records whose metrics are
+    streamed into ``OUT[c, i]`` for channel i (columns as ``_batch.py``'s, with
+    channel i's order): the same loop, sample for sample, as ``simulate``.
+    """
+    cells = X0.shape[0]
+    samples = ref.shape[0]
+    span = min(SPAN, samples)
+    nt = slots.shape[0]
+    T = np.empty(span)
+    X = np.empty((span, NX + M))
+    U = np.empty((span, M))
+    UC = np.empty((span, M))
+    S = np.empty((span, M))
+    SD = np.empty((span, M))
+    TERMS = np.empty((span, M, nt))
+    ps = np.zeros((M, 1))
+    pe = np.zeros((M, 1))
+    ss = np.zeros((M, 1))
+    se = np.zeros((M, 1))
+    noise = np.zeros((span, M, 1))
+    x = np.empty(NX)
+    carry = np.empty(M)
+    memory = np.empty(MEM0.shape[1])
+    u_last = np.empty(M)
+    for c in range(cells):
+        x[:] = X0[c]
+        carry[:] = 0.0
+        memory[:] = MEM0[c]
+        for k0 in range(0, samples, span):
+            rows = min(span, samples - k0)
+            got = closed_loop(P_plant[c], bmat[c], P_ctrl[c], memory, coef, orders, offs, slots, ref[k0 : k0 + rows], x,
+                              ts, substeps, bound, ps, ss, noise[:rows], pe, se, PA[c], SA[c], dist[:, 2 * substeps * k0 :],
+                              k0, samples - 1, carry, T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows],
+                              TERMS[:rows])  # fmt: skip
+            for k in range(got):
+                kg = k0 + k
+                after = kg >= k_settle
+                for i in range(M):
+                    o = OFFSETS[i] + i
+                    n = ORDERS[i]
+                    for j in range(n + 1):
+                        e = X[k, o + j] - ref[kg, o + j]
+                        a = abs(e)
+                        col = 1 + 5 * j
+                        if after:
+                            OUT[c, i, col + 1] += e * e
+                            OUT[c, i, col + 2] += a
+                            OUT[c, i, col + 3] = min(OUT[c, i, col + 3], e)
+                            OUT[c, i, col + 4] = max(OUT[c, i, col + 4], e)
+                        else:
+                            OUT[c, i, col] = max(OUT[c, i, col], a)
+                    tail = 1 + 5 * (n + 1)
+                    u = U[k, i]
+                    OUT[c, i, tail] = max(OUT[c, i, tail], abs(u))
+                    if kg > 0:
+                        OUT[c, i, tail + 1] += abs(u - u_last[i])
+                    u_last[i] = u
+                    if SLIDING:
+                        s = S[k, i]
+                        if sign_band[c, i]:
+                            held = abs(s) <= band[c, i] or s * SD[k, i] <= -eta[c, i] * abs(s)
+                        else:
+                            held = abs(s) <= TERMS[k, i, phi_term]
+                        OUT[c, i, tail + 2] += 1.0 if held else 0.0
+            for i in range(M):
+                OUT[c, i, 0] += got
+            if got < rows:
+                break

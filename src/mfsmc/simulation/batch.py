@@ -21,9 +21,11 @@ from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.disturbances.disturbance import Disturbance
+from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
+from mfsmc.simulation.channels import simulate_channels_batch
 from mfsmc.simulation.kernels import batch_kernel
 from mfsmc.simulation.simulate import default_settle, sample_count, simulate
 
@@ -66,6 +68,10 @@ def simulate_batch(
     plants, controllers : sequences of equal length
         One plant and one law per cell.
     reference : Reference
+        For plants of many channels, a list of one per channel; ``disturbance``
+        too, and each cell's actuator may be a list of one per channel. Their
+        cells run through the many-channel loop itself, one after another
+        within a thread (see :func:`~mfsmc.simulation.channels.simulate_channels_batch`).
     t_final, ts, substeps, settle, bound
         As for :func:`mfsmc.simulate`.
     x0 : sequence, optional
@@ -90,6 +96,15 @@ def simulate_batch(
     if cells == 0 or len(controllers) != cells:
         raise ValueError(f"give one controller per plant, at least one cell; got {cells} plants, {len(controllers)} controllers")
     first = plants[0]
+    if isinstance(first, MultiChannelPlant):  # references, disturbances and x0 as simulate takes them for it
+        settle_ = None if settle is None else check_real("settle", settle)
+        t_final, ts = check_positive("t_final", t_final), check_positive("ts", ts)
+        settle_ = default_settle(t_final) if settle_ is None else settle_
+        if not 0.0 <= settle_ < t_final:
+            raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle_}")
+        return simulate_channels_batch(plants, controllers, reference, t_final, ts, x0, check_count("substeps", substeps),
+                                       settle_, disturbance, actuators, check_positive("bound", bound),
+                                       available_cpus() if threads is None else check_count("threads", threads))  # fmt: skip
     key = fingerprint_of_drift(first)
     for i, c in enumerate(controllers):
         if not isinstance(c, SampledLaw):

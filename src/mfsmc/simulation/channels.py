@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -15,13 +16,14 @@ from mfsmc._validation import check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.actuators.steps import actuator_actuate
 from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC
-from mfsmc.controllers.tde import warn_if_unstable_matrix
+from mfsmc.controllers.switching import BAND_CONDITION
+from mfsmc.controllers.tde import TDEStabilityWarning, tde_margin, warn_if_unstable_matrix
 from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.kernels import Pieces, channels_kernel, run_kernel
-from mfsmc.simulation.result import MetricStream, MultiChannelResult, SimulationResult
+from mfsmc.simulation.result import RUN_KEYS, MetricStream, MultiChannelResult, SimulationResult
 
 TDE_CHECKS = 256  # states of a run at which ρ(I − B·B̄⁻¹) is checked, when B depends on the state
 
@@ -269,4 +271,98 @@ def _disturbance_rows(dists: list[Any], whole: list[Any], ts: float, rows: int, 
             out[i, : part.shape[0]] = part
         elif d is not None:
             out[i] = d.table(ts, rows, substeps, k0)
+    return out
+
+
+def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Sequence[Any], reference: Any,  # noqa: PLR0913
+                            t_final: float, ts: float, x0: Any, substeps: int, settle: float, disturbance: Any,
+                            actuators: Any, bound: float, threads: int) -> list[dict[str, Any]]:  # fmt: skip
+    """:func:`mfsmc.simulation.batch.simulate_batch` for plants of many channels: each cell's metrics, per channel.
+
+    The cells share the plant's drift and gain functions, the law's step and
+    sizes, the references, the disturbances and the time grid; a constant
+    input matrix, the parameters, the laws' parameters, the initial states
+    and the actuators are each cell's own. One compiled call runs a span of
+    cells, each through the very loop :func:`mfsmc.simulate` runs, into
+    scratch records whose metrics it streams (the cells one after another,
+    spans on threads): each cell's metrics are those ``simulate`` gives it.
+    """
+    from mfsmc.simulation.batch import _metrics, _run_on_threads
+    from mfsmc.simulation.kernels import channels_module
+    from mfsmc.simulation.simulate import sample_count
+
+    first, law0 = plants[0], controllers[0]
+    cells, m = len(plants), first.channels
+    for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
+        if not isinstance(p, MultiChannelPlant) or p.order != first.order or p.drift is not first.drift \
+                or p.gain_function is not first.gain_function:  # fmt: skip
+            raise ValueError(f"plants[{i}] must share the first plant's order {first.order}, drift and gain function")
+        if not isinstance(c, MultiChannelLaw) or c.kernel_key() != law0.kernel_key() or c.order != first.order:
+            raise ValueError(f"controllers[{i}] must be of the first law's kind, step and orders ({law0.kind.name!r})")
+    refs = _per_channel_objects("reference", reference, m, Reference, allow_none=False)
+    dists = _per_channel_objects("disturbance", disturbance, m, Disturbance)
+    samples = sample_count(t_final, ts)
+    width = first.state_size + m
+    check_fits(f"simulate_batch: {cells:,} cells of {samples:,} samples of {m} channels",
+               8.0 * samples * (width + 2 * substeps * m) + 8.0 * cells * m * 64,
+               "the reference table grows with the samples: shorten the horizon or lengthen ts")  # fmt: skip
+    ref = np.empty((samples, width))
+    for i, (r, n) in enumerate(zip(refs, first.order, strict=True)):
+        lo = first.offsets[i] + i
+        ref[:, lo : lo + n + 1] = r.table(ts, samples, n)
+    whole = [None if d is None else d.table(ts, samples, substeps) for d in dists]
+    dist = _disturbance_rows(dists, whole, ts, samples, substeps, 0)
+    columns = _state_columns(first)
+    starts = np.array([ref[0, columns] if x0 is None or x0[i] is None else check_vector(f"x0[{i}]", x0[i], first.state_size)
+                       for i in range(cells)])  # fmt: skip
+    acts = [None] * cells if actuators is None else list(actuators)
+    actuated = any(a is not None for a in acts)
+    rows = [_actuators((Actuator() if a is None else a) if actuated else None, m, 0) for a in acts]
+    actuate = rows[0][0]
+    PA, SA = np.stack([r[1] for r in rows]), np.stack([r[2] for r in rows])
+    P_plant = np.stack([np.append(p.param_array, 0.0) for p in plants])  # never empty
+    bmat = np.stack([p.B(0.0, starts[i]) if p.gain_function is None else np.zeros((m, m)) for i, p in enumerate(plants)])
+    P_ctrl = np.stack([c.parameters for c in controllers])
+    MEM0 = np.stack([c.initial_state() for c in controllers])
+    kind = law0.kind
+    sliding = kind.sliding
+    mf = isinstance(law0, MultiChannelModelFreeSMC)
+    band = np.array([[2.0 * c.channel_laws[i].quasi_sliding_gain(np.zeros(0)) * ts if mf else 0.0 for i in range(m)]
+                     for c in controllers])  # fmt: skip
+    eta = np.array([list(c.eta) if mf else [0.0] * m for c in controllers])
+    sign = np.array([[sw.name in BAND_CONDITION for sw in c.switching] if mf else [False] * m for c in controllers])
+    if mf:
+        for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
+            if not tde_margin(p.B(0.0, starts[i]), c.input_gain).stable:
+                warnings.warn(f"cells of this batch (the first: {i}) have ρ(I − B·B̄⁻¹) >= 1 at their initial state: "
+                              "expect them to diverge whatever K is", TDEStabilityWarning, stacklevel=3)  # fmt: skip
+                break
+    k_settle = int(np.argmax(np.arange(samples) * ts >= settle - 1e-9 * ts))
+    width_out = 1 + 5 * (max(first.order) + 1) + 3
+    OUT = np.zeros((cells, m, width_out))
+    for j in range(max(first.order) + 1):
+        OUT[:, :, 1 + 5 * j + 3] = np.inf
+        OUT[:, :, 1 + 5 * j + 4] = -np.inf
+    module = channels_module(first, law0, Pieces(actuate=actuate))
+    slots = np.array(kind.term_slots, dtype=np.int64)
+    phi_term = kind.terms.index("phi") if sliding else 0
+    orders, offs = np.array(first.order, dtype=np.int64), np.array(first.offsets, dtype=np.int64)
+
+    def run(lo: int, hi: int) -> None:
+        module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, orders, offs,
+                           slots, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
+                           band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
+
+    _run_on_threads(run, cells, threads)
+    out = []
+    for c in range(cells):
+        each = []
+        for i, n in enumerate(first.order):
+            metric = _metrics(OUT[c, i], n, ts, samples, k_settle, sliding)
+            if sliding:
+                metric["quasi_sliding_band"] = float(band[c, i]) if sign[c, i] else None
+            each.append(metric)
+        merged: dict[str, Any] = {k: [e[k] for e in each] for k in each[0] if k not in RUN_KEYS}
+        merged.update({k: each[0][k] for k in RUN_KEYS})
+        out.append(merged)
     return out

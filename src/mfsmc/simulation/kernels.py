@@ -363,7 +363,17 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
     if key in _PYTHON_FALLBACK:
         _warn_slow(_PYTHON_FALLBACK[key])
         return channels_kernel(plant, controller, pieces, compiled=False)
-    module = _load_copy(key, _CHANNELS_TEMPLATE, "mfsmc_channels")
+    loop = channels_module(plant, controller, pieces).closed_loop
+
+    def run(*args: Any) -> int:
+        return loop(*args)
+
+    return Kernel(run, compiled=True, key=key)
+
+
+def channels_module(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> ModuleType:
+    """The copy of ``_channels_loop.py`` for this plant, law and pieces, bound (its ``closed_loop`` and ``batch_cells``)."""
+    module = _load_copy(channels_key(plant, controller, pieces), _CHANNELS_TEMPLATE, "mfsmc_channels")
     if module.drift is None:
         module.drift = _drift3(plant)
         module.gain = _gain4(plant)
@@ -371,12 +381,7 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
         module.sense, module.estimate, module.actuate = pieces.sense, pieces.estimate, pieces.actuate
         for name, value in channels_constants(plant, controller).items():
             setattr(module, name, value)
-    loop = module.closed_loop
-
-    def run(*args: Any) -> int:
-        return loop(*args)
-
-    return Kernel(run, compiled=True, key=key)
+    return module
 
 
 _BATCH_TEMPLATE = Path(__file__).with_name("_batch.py")

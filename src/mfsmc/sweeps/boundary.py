@@ -13,6 +13,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from mfsmc.reporting import style
+from mfsmc.sweeps.spec import axis_dimension
 
 
 def boundary_map(ds: Any, path: Path, fmt: str = "png") -> Path:
@@ -26,8 +27,10 @@ def draw_boundary_map(ds: Any) -> Figure:
     A sampled sweep is drawn as a scatter over its first two axes.
     """
     axes = json.loads(ds.attrs["axes"])
-    dims = [a.replace(".", "__") for a in axes]
+    dims = [axis_dimension(a) for a in axes]
     err = ds["max_abs_error"].isel(derivative=0)
+    if "channel" in err.dims:  # a plant of many channels: the worst channel
+        err = err.max("channel")
     div = ds["diverged"]
     fig = Figure(figsize=(7.0, 5.0), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)

@@ -30,7 +30,7 @@ from mfsmc._output import OutputError, check_output_target, publish, write_atomi
 from mfsmc._processes import worker_pool
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.simulation.batch import fingerprint_of_drift, simulate_batch
-from mfsmc.sweeps.spec import Sweep, load_sweep
+from mfsmc.sweeps.spec import Sweep, axis_dimension, load_sweep
 
 SCALARS = ("u_max", "u_total_variation", "sliding_condition", "sliding_violations", "t_diverged")
 PER_ORDER = ("max_abs_error", "max_abs_error_all", "rms_error", "iae")
@@ -122,10 +122,11 @@ def _batch_key(sc: Any) -> tuple[Any, ...] | None:
     """What cells must share to run in one batch, or None when a cell cannot be batched."""
     if not sc.batchable:
         return None
-    d = sc.disturbance
-    disturbance = None if d is None else fingerprint(type(d).__qualname__, tuple(sorted(vars(d).items())))
-    return (fingerprint_of_drift(sc.plant), sc.plant.param_array.shape[0], sc.controller.kernel_key(),
-            repr(sc.reference), sc.t_final, sc.ts, sc.substeps, sc.settle, disturbance)  # fmt: skip
+    each = sc.disturbance if isinstance(sc.disturbance, list) else [sc.disturbance]
+    disturbance = [None if d is None else fingerprint(type(d).__qualname__, tuple(sorted(vars(d).items()))) for d in each]
+    gain = getattr(sc.plant, "gain_function", None)  # a plant of many channels: its input matrix's function
+    return (fingerprint_of_drift(sc.plant), None if gain is None else fingerprint(gain), sc.plant.param_array.shape[0],
+            sc.controller.kernel_key(), repr(sc.reference), sc.t_final, sc.ts, sc.substeps, sc.settle, tuple(disturbance))  # fmt: skip
 
 
 MANIFEST = Path("chunks") / "sweep.json"
@@ -293,11 +294,11 @@ def assemble(sweep: Sweep, out: Path) -> Any:
     shape = sweep.shape
     data_vars: dict[str, Any] = {}
     if sweep.gridded:
-        dims = [_dim(k) for k in sweep.axes]
-        coords: dict[str, Any] = {_dim(k): v for k, v in sweep.axes.items()}
+        dims = [axis_dimension(k) for k in sweep.axes]
+        coords: dict[str, Any] = {axis_dimension(k): v for k, v in sweep.axes.items()}
     else:
         dims = ["point"]
-        coords = {"point": np.arange(sweep.cells), **{_dim(k): ("point", v) for k, v in sweep.axes.items()}}
+        coords = {"point": np.arange(sweep.cells), **{axis_dimension(k): ("point", v) for k, v in sweep.axes.items()}}
 
     def grid(values: list[Any], dtype: Any) -> np.ndarray:
         return np.array(values, dtype=dtype).reshape(shape)
@@ -305,24 +306,33 @@ def assemble(sweep: Sweep, out: Path) -> Any:
     ordered = [rows[i] for i in range(sweep.cells)]
     data_vars["diverged"] = (dims, grid([m["diverged"] for m in ordered], np.int8),
                              {"description": "1 if the run left the bound or turned non-finite"})  # fmt: skip
+    many = isinstance(first["u_max"], list)  # a plant of many channels: a "channel" dimension
+    channel_dims = ["channel"] if many else []
     for key in (k for k in SCALARS if k in first):  # a law without a sliding variable has no sliding metrics
-        values = [math.nan if m[key] is None else m[key] for m in ordered]
-        attrs = {"description": f"metrics['{key}']"}
+        per = many and key != "t_diverged"
+        values = [_nan(m[key]) if per else math.nan if m[key] is None else m[key] for m in ordered]
+        attrs = {"description": f"metrics['{key}']" + (" per channel" if per else "")}
         if key == "t_diverged":
             attrs["missing"] = "NaN: the run did not diverge"
-        data_vars[key] = (dims, grid(values, np.float64), attrs)
+        data_vars[key] = ([*dims, *channel_dims] if per else dims, np.array(values, dtype=np.float64).reshape(
+            *shape, *([len(first[key])] if per else [])), attrs)  # fmt: skip
+    if many:  # each channel's list padded with NaN to the highest order + 1
+        orders = max(len(v) for v in first["max_abs_error"])
     for key in PER_ORDER:
-        values = [[math.nan if v is None else v for v in m[key]] for m in ordered]
-        data_vars[key] = ([*dims, "derivative"], np.array(values, dtype=np.float64).reshape(*shape, orders),
-                          {"description": f"metrics['{key}'] per derivative order 0 … n; NaN where a run "
-                                          "diverged before settling"})  # fmt: skip
+        rows_ = [[_nan(v) + [math.nan] * (orders - len(v)) for v in m[key]] if many else _nan(m[key]) for m in ordered]
+        data_vars[key] = ([*dims, *channel_dims, "derivative"],
+                          np.array(rows_, dtype=np.float64).reshape(*shape, *([len(first[key])] if many else []), orders),
+                          {"description": f"metrics['{key}'] per {'channel and ' if many else ''}derivative order "
+                                          "0 … n; NaN where a run diverged before settling"})  # fmt: skip
+    if many:
+        coords["channel"] = np.arange(1, len(first["u_max"]) + 1)
     coords["derivative"] = np.arange(orders)
     return xr.Dataset(data_vars, coords=coords, attrs={"sweep": sweep.source, "base_scenario": sweep.base_name,
                                                       "method": sweep.method, "axes": json.dumps(list(sweep.axes))})  # fmt: skip
 
 
-def _dim(key: str) -> str:
-    return key.replace(".", "__")
+def _nan(values: list[Any]) -> list[float]:
+    return [math.nan if v is None else v for v in values]
 
 
 def _write_dataset(ds: Any, path: Path) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -31,7 +32,7 @@ from pydantic import Discriminator, Field, Tag, ValidationError
 
 from mfsmc._resources import check_fits
 from mfsmc.tables import Table
-from mfsmc.scenarios.loader import THESIS_CASES, Scenario, ScenarioError, explain, parse_scenario, read_toml
+from mfsmc.scenarios.loader import EXAMPLES, THESIS_CASES, Scenario, ScenarioError, explain, parse_scenario, read_toml
 
 
 CELL_BYTES = 4096  # one cell while the dataset is assembled: about 2 kB of parsed metrics and values, doubled
@@ -126,17 +127,65 @@ class Sweep:
         return parse_scenario(data, f"{self.source} (cell {index})", default_id=self.base_name)
 
 
+def axis_dimension(key: str) -> str:
+    """An axis key as the dataset's dimension name: ``controller.lam[1]`` → ``controller__lam_1``.
+
+    Examples
+    --------
+    >>> axis_dimension("controller.input_gain[0][1]")
+    'controller__input_gain_0_1'
+    """
+    return key.replace(".", "__").replace("][", "_").replace("[", "_").replace("]", "")
+
+
+_ELEMENT = re.compile(r"^([^\[\]]+)((?:\[\d+\])*)$")
+
+
 def apply(data: dict[str, Any], key: str, value: float) -> None:
-    """Set the dotted ``key`` (``table.key`` or ``table.params.name``) of a scenario mapping."""
+    """Set the dotted ``key`` (``table.key``, ``table.params.name``) of a scenario mapping.
+
+    A key may name one element of a list, ``controller.lam[1]`` (0-based) or
+    ``controller.input_gain[0][1]``: for a plant of many channels, one
+    channel's value. A value given once for every channel is first spread to
+    one per channel (as many as the ``[[reference]]`` tables).
+
+    Examples
+    --------
+    >>> d = {"reference": [{}, {}], "controller": {"lam": 20.0}}
+    >>> apply(d, "controller.lam[1]", 5.0); d["controller"]["lam"]
+    [20.0, 5.0]
+    """
     parts = key.split(".")
     node = data
     for part in parts[:-1]:
         node = node.setdefault(part, {})
         if not isinstance(node, dict):
             raise ValueError(f"{key}: {part} is not a table")
-    leaf = parts[-1]
-    old = node.get(leaf)
-    node[leaf] = int(value) if isinstance(old, int) and not isinstance(old, bool) and float(value).is_integer() else value
+    match = _ELEMENT.match(parts[-1])
+    if match is None:
+        raise ValueError(f"{key}: an element is named name[i] or name[i][j], with 0-based indices")
+    name, index = match.group(1), [int(i) for i in re.findall(r"\d+", match.group(2))]
+    if not index:
+        old = node.get(name)
+        node[name] = int(value) if isinstance(old, int) and not isinstance(old, bool) and float(value).is_integer() else value
+        return
+    if name not in node:
+        raise ValueError(f"{key}: the scenario has no {name!r} to take an element of")
+    channels = len(data["reference"]) if isinstance(data.get("reference"), list) else None
+    holder: Any = node
+    slot: Any = name
+    for depth, i in enumerate(index):
+        current = holder[slot]
+        if not isinstance(current, list):
+            if depth > 0 or channels is None or isinstance(current, dict):
+                raise ValueError(f"{key}: {name} is not a list there (write the list out in the scenario to sweep one "
+                                 "of its elements)")  # fmt: skip
+            current = [copy.deepcopy(current) for _ in range(channels)]  # one value for all channels: one each
+            holder[slot] = current
+        if not 0 <= i < len(current):
+            raise ValueError(f"{key}: index {i} is out of range: {name} has {len(current)} values there")
+        holder, slot = current, i
+    holder[slot] = value
 
 
 def _base(spec: SweepFile, path: Path) -> tuple[dict[str, Any], str]:
@@ -146,8 +195,11 @@ def _base(spec: SweepFile, path: Path) -> tuple[dict[str, Any], str]:
         data = tomllib.loads(text)
         data.pop("published", None)
         return data, spec.scenario
+    if spec.scenario in EXAMPLES and not target.exists():
+        text = resources.files("mfsmc.scenarios").joinpath("examples", f"{spec.scenario}.toml").read_text("utf-8")
+        return tomllib.loads(text), spec.scenario
     if not target.exists():
-        raise SweepError(str(path), "scenario", f"no scenario file {str(target)!r} and no thesis case of that id")
+        raise SweepError(str(path), "scenario", f"no scenario file {str(target)!r} and no thesis case or example of that id")
     return read_toml(target, SweepError), target.stem
 
 
