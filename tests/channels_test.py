@@ -419,3 +419,23 @@ def test_an_axis_naming_a_bad_element_is_refused(data: dict, key: str, message: 
 
     with pytest.raises(ValueError, match=message):
         apply(data, key, 1.0)
+
+
+def test_carved_arrays_do_not_overlap_and_start_staggered_in_their_pages() -> None:
+    from hypothesis import given
+    from hypothesis import strategies as st
+
+    from mfsmc.simulation.channels import carve
+
+    @given(st.lists(st.tuples(st.integers(0, 3000), st.integers(1, 4)), min_size=1, max_size=8))
+    def check(dims: list[tuple[int, int]]) -> None:
+        arrays = carve([(a, b) for a, b in dims])
+        for i, (arr, (a, b)) in enumerate(zip(arrays, dims, strict=True)):
+            assert arr.shape == (a, b) and arr.flags.c_contiguous
+            arr[...] = i
+        for i, arr in enumerate(arrays):
+            assert np.all(arr == i)  # nothing written by another array
+        starts = [arr.__array_interface__["data"][0] - arrays[0].__array_interface__["data"][0] for arr in arrays]
+        assert [(s - starts[0]) % 4096 for s in starts] == [(320 * i) % 4096 for i in range(len(arrays))]
+
+    check()

@@ -56,6 +56,7 @@ class BenchReport:
     sensor_ns_per_step: float
     actuator_ns_per_step: float
     both_ns_per_step: float
+    arm_ns_per_step: float
 
     @property
     def speedup_over_python(self) -> float:
@@ -64,6 +65,7 @@ class BenchReport:
     def as_dict(self) -> dict[str, object]:
         d = asdict(self)
         d["speedup_over_python"] = self.speedup_over_python
+        d["arm_ratio"] = self.arm_ns_per_step / self.compiled_ns_per_step
         for name in ("fresh", "reuse"):
             c = getattr(self, f"c_{name}_ns_per_step")
             d[f"ratio_to_c_{name}"] = None if c is None else self.compiled_ns_per_step / c
@@ -78,6 +80,16 @@ BENCH_ACTUATOR = Actuator(limits=(-10.0, 10.0), rate_limit=1e4, lag=1e-3)
 
 def _case(t_final: float) -> tuple[Plant, ModelFreeSMC, Sine, float]:
     return Plant(2, mck_drift, gain=0.5, name="mck (user function)"), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine(), t_final
+
+
+def _arm() -> tuple[Any, Any, list[Sine]]:
+    """The two-link arm of the shipped example: two joints, B̄ the inverse inertia at q = (0, π/2)."""
+    from mfsmc.plants.builtin import two_link_arm
+
+    arm = two_link_arm()
+    bbar = arm.B(0.0, np.array([0.0, 0.0, math.pi / 2, 0.0]))
+    refs = [Sine(0.5), Sine(0.5, offset=math.pi / 2)]
+    return arm, ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, input_gain=bbar), refs
 
 
 def _best(fn: object, repeats: int) -> float:
@@ -161,6 +173,9 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     for name, kw in models.items():
         simulate(plant, ctrl, ref, t_final, TS, **kw)  # compile, or load from the cache
         cost[name] = _best(lambda kw=kw: simulate(plant, ctrl, ref, t_final, TS, **kw), repeats) / STEPS * 1e9
+    arm, arm_ctrl, arm_refs = _arm()
+    simulate(arm, arm_ctrl, arm_refs, t_final, TS)  # compile, or load from the cache
+    arm_ns = _best(lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS), repeats) / STEPS * 1e9
     c_figures = run_c(repeats, compiler) if c else None
     return BenchReport(
         steps=STEPS,
@@ -178,6 +193,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         sensor_ns_per_step=cost["sensor"],
         actuator_ns_per_step=cost["actuator"],
         both_ns_per_step=cost["both"],
+        arm_ns_per_step=arm_ns,
     )
 
 
@@ -211,6 +227,8 @@ def format_report(r: BenchReport) -> str:
         row("  + Sensor (noise, filtered estimate of ẍ)", r.sensor_ns_per_step, f"  ({r.sensor_ns_per_step / base:.2f}x)"),
         row("  + Actuator (limits, rate limit, lag)", r.actuator_ns_per_step, f"  ({r.actuator_ns_per_step / base:.2f}x)"),
         row("  + both", r.both_ns_per_step, f"  ({r.both_ns_per_step / base:.2f}x)"),
+        "  many channels (same horizon, compiled):",
+        row("  two-link arm, 2 joints (two-link-arm example)", r.arm_ns_per_step, f"  ({r.arm_ns_per_step / base:.2f}x)"),
     ]
     return "\n".join(lines)
 

@@ -252,13 +252,15 @@ def _metrics_table(m: dict[str, Any], channels: int = 0) -> str:
 
 def _spread_table(spread: dict[str, Any]) -> str:
     lines = [f"  {'metric':<24} {'mean':>11} {'std':>11} {'p5':>11} {'p95':>11} {'max':>11}"]
+    def rows(name: str, value: Any) -> None:
+        if isinstance(value, list):  # per order, or per channel and order: name[i][j]
+            for j, entry in enumerate(value):
+                rows(f"{name}[{j}]", entry)
+        elif isinstance(value, dict):
+            lines.append(f"  {name:<24} " + " ".join(f"{value[c]:>11.4g}" for c in ("mean", "std", "p5", "p95", "max")))
+
     for key, value in spread.items():
-        entries = value if isinstance(value, list) else [value]
-        for j, st in enumerate(entries):
-            if not isinstance(st, dict):
-                continue
-            name = f"{key}[{j}]" if isinstance(value, list) else key
-            lines.append(f"  {name:<24} " + " ".join(f"{st[c]:>11.4g}" for c in ("mean", "std", "p5", "p95", "max")))
+        rows(key, value)
     return "\n".join(lines)
 
 

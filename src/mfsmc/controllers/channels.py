@@ -196,11 +196,11 @@ class MultiChannelModelFreeSMC(MultiChannelLaw):
         return law.model_free_vector_step
 
     def kernel_key(self) -> tuple[object, ...]:
-        return ("model_free_vector", law.model_free_vector_step, self.channels, int(self._p[law.V_STRIDE]))
+        return ("model_free_vector", law.model_free_vector_step, self.order, int(self._p[law.V_STRIDE]))
 
     @property
     def loop_step(self) -> Callable[..., None]:
-        return _sized_step(self.channels, int(self._p[law.V_STRIDE]))
+        return _sized_step(self.channels, int(self._p[law.V_STRIDE]), self.order)
 
     def _initial_channel(self, c: int, memory: np.ndarray) -> None:
         memory[:] = self.channel_laws[c].initial_state()
@@ -226,12 +226,12 @@ class MultiChannelModelFreeSMC(MultiChannelLaw):
 
 
 @functools.cache
-def _sized_step(m: int, stride: int) -> Callable[..., None]:
-    """:func:`~mfsmc.controllers.law.model_free_vector_step` with m and the block stride compiled in."""
+def _sized_step(m: int, stride: int, orders: tuple[int, ...]) -> Callable[..., None]:
+    """:func:`~mfsmc.controllers.law.model_free_vector_step` with m, the block stride and the orders compiled in."""
     body = law.model_free_vector_law
 
     @numba.njit(error_model="numpy", inline="always")
     def step(p, state, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
-        body(p, state, meas, ref, dt, u, m, stride)
+        body(p, state, meas, ref, dt, u, m, stride, orders)
 
     return step  # type: ignore[no-any-return]

@@ -379,23 +379,30 @@ def model_free_vector_step(
     and each input is clipped to its channel's limits (the u_{k-1} fed back is
     the input applied). With one channel this is :func:`model_free_law` exactly.
     """
-    model_free_vector_law(p, state, meas, ref, dt, u, int(p[V_CHANNELS]), int(p[V_STRIDE]))
+    m = int(p[V_CHANNELS])
+    stride = int(p[V_STRIDE])
+    orders = np.empty(m, dtype=np.int64)
+    for c in range(m):
+        orders[c] = int(p[V_BLOCKS + c * stride + P_ORDER])
+    model_free_vector_law(p, state, meas, ref, dt, u, m, stride, orders)
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def model_free_vector_law(
-    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, u: np.ndarray, m: int, stride: int
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, u: np.ndarray, m: int, stride: int,
+    orders: Any,
 ) -> None:
-    """The body of :func:`model_free_vector_step` with m and the block stride as arguments.
+    """The body of :func:`model_free_vector_step` with m, the block stride and the orders as arguments.
 
-    A loop that passes them as compile-time constants gets the channel loops
-    unrolled. They must agree with ``p[V_CHANNELS]`` and ``p[V_STRIDE]``.
+    A loop that passes them as compile-time constants (``orders`` a tuple)
+    gets the channel loops and each surface unrolled. They must agree with
+    ``p[V_CHANNELS]``, ``p[V_STRIDE]`` and each block's ``P_ORDER``.
     """
     size = STATE_SIZE
     o = 0
     for c in range(m):  # the brackets, held in u until the inputs are mixed
         at = V_BLOCKS + c * stride
-        n = int(p[at + P_ORDER])
+        n = orders[c]
         u[c] = sliding_correction(p[at : at + stride], state[c * size : (c + 1) * size], meas[o : o + n + 1],
                                   ref[o : o + n + 1], dt, n, p[at + P_MODE])  # fmt: skip
         o += n + 1

@@ -141,19 +141,24 @@ def _samples(gain: Any) -> np.ndarray:
     return arr
 
 
-def _matrix_margin(gain: Any, input_gain: Any) -> MatrixTDEMargin:
+def _matrix_margin(gain: Any, input_gain: Any, norms: bool = True) -> MatrixTDEMargin:
     samples = _samples(gain)
     m = samples.shape[1]
     bbar = check_gain_matrix("input_gain", input_gain, m, invertible=True)
-    rho, norm = _radii(samples, np.linalg.inv(bbar))
+    rho, norm = _radii(samples, np.linalg.inv(bbar), norms)
     worst = int(np.argmax(rho))
     return MatrixTDEMargin(float(rho[worst]), float(norm.max()), bool(rho[worst] < 1.0), worst, bbar)
 
 
-def _radii(samples: np.ndarray, inv_bbar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """ρ and ‖·‖₂ of I − B·B̄⁻¹ for each sample B."""
-    E = np.eye(samples.shape[1]) - samples @ inv_bbar
-    return np.abs(np.linalg.eigvals(E)).max(axis=1), np.linalg.norm(E, ord=2, axis=(1, 2))
+def _radii(samples: np.ndarray, inv_bbar: np.ndarray, norms: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """ρ and ‖·‖₂ of I − B·B̄⁻¹ for each sample B (the norms NaN when not asked for).
+
+    The product is an einsum, not a matrix product: on many tiny matrices a BLAS
+    call wakes BLAS's threads, which then spin and take the cores from a simulation.
+    """
+    E = np.eye(samples.shape[1]) - np.einsum("kij,jl->kil", samples, inv_bbar)
+    rho = np.abs(np.linalg.eigvals(E)).max(axis=1)
+    return rho, np.linalg.norm(E, ord=2, axis=(1, 2)) if norms else np.full(len(E), np.nan)
 
 
 def propose_input_gain(gain: Any, structure: str = "diagonal") -> MatrixTDEMargin:
@@ -197,7 +202,7 @@ def propose_input_gain(gain: Any, structure: str = "diagonal") -> MatrixTDEMargi
     def worst(bbar: np.ndarray) -> float:
         if not np.all(np.isfinite(bbar)) or np.linalg.cond(bbar) > 1e12:
             return np.inf
-        return float(_radii(samples, np.linalg.inv(bbar))[0].max())
+        return float(_radii(samples, np.linalg.inv(bbar), norms=False)[0].max())
 
     scale = np.abs(np.linalg.eigvals(samples))
     lo, hi = np.log(max(scale.min(), 1e-300)) - 3.0, np.log(max(scale.max(), 1e-300)) + 3.0
@@ -226,8 +231,8 @@ def propose_input_gain(gain: Any, structure: str = "diagonal") -> MatrixTDEMargi
 
 
 def warn_if_unstable_matrix(samples: np.ndarray, input_gain: np.ndarray, where: str) -> MatrixTDEMargin:
-    """Warn when ρ(I − B·B̄⁻¹) ≥ 1 at some of the sampled B; return the margin."""
-    margin = _matrix_margin(samples, input_gain)
+    """Warn when ρ(I − B·B̄⁻¹) ≥ 1 at some of the sampled B; return the margin (its norm not computed: NaN)."""
+    margin = _matrix_margin(samples, input_gain, norms=False)
     if not margin.stable:
         warnings.warn(
             f"input_gain B̄ gives ρ(I − B·B̄⁻¹) = {margin.spectral_radius:.3g} >= 1 {where}: time-delay estimation "

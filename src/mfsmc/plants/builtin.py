@@ -42,10 +42,9 @@ def slotine_drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
     return -a * x[1] * x[1] * math.cos(3.0 * x[0])
 
 
-def _arm_inertia(x: np.ndarray, p: np.ndarray) -> tuple[float, float, float]:
-    """M(q) of the two-link arm: (M11, M12, M22); p = (m1, m2, l1, l2, g, friction)."""
+def _arm_inertia(c2: float, p: np.ndarray) -> tuple[float, float, float]:
+    """M(q) of the two-link arm, (M11, M12, M22), from c2 = cos q2; p = (m1, m2, l1, l2, g, friction)."""
     m1, m2, l1, l2 = p[0], p[1], p[2], p[3]
-    c2 = math.cos(x[2])
     m22 = m2 * l2 * l2
     m12 = m22 + m2 * l1 * l2 * c2
     m11 = (m1 + m2) * l1 * l1 + m22 + 2.0 * m2 * l1 * l2 * c2
@@ -57,12 +56,16 @@ def two_link_arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, f
 
     Point masses m1, m2 at the ends of links l1, l2; q1 from the horizontal,
     q2 relative to link 1; viscous friction F = ``friction`` at each joint.
+    cos(q1 + q2) is taken by the angle-addition formula: sin and cos of one
+    angle compile to one ``sincos`` call, so a stage costs two.
     """
     m2, l1, l2, g, fr = p[1], p[2], p[3], p[4], p[5]
-    m11, m12, m22 = _arm_inertia(x, p)
-    h = m2 * l1 * l2 * math.sin(x[2])
-    c12 = math.cos(x[0] + x[2])
-    r1 = h * (2.0 * x[1] * x[3] + x[3] * x[3]) - (p[0] + m2) * g * l1 * math.cos(x[0]) - m2 * g * l2 * c12 - fr * x[1]
+    s1, c1 = math.sin(x[0]), math.cos(x[0])
+    s2, c2 = math.sin(x[2]), math.cos(x[2])
+    c12 = c1 * c2 - s1 * s2
+    m11, m12, m22 = _arm_inertia(c2, p)
+    h = m2 * l1 * l2 * s2
+    r1 = h * (2.0 * x[1] * x[3] + x[3] * x[3]) - (p[0] + m2) * g * l1 * c1 - m2 * g * l2 * c12 - fr * x[1]
     r2 = -h * x[1] * x[1] - m2 * g * l2 * c12 - fr * x[3]
     det = m11 * m22 - m12 * m12
     return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
@@ -70,7 +73,7 @@ def two_link_arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, f
 
 def two_link_arm_gain(t: float, x: np.ndarray, p: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
     """B = M(q)⁻¹, the inverse inertia: joint torques to joint accelerations."""
-    m11, m12, m22 = _arm_inertia(x, p)
+    m11, m12, m22 = _arm_inertia(math.cos(x[2]), p)
     det = m11 * m22 - m12 * m12
     return (m22 / det, -m12 / det), (-m12 / det, m11 / det)
 

@@ -29,6 +29,14 @@ class Reference(ABC):
             Shape ``(samples, order + 1)``, C-contiguous float64.
         """
 
+    def fill(self, ts: float, order: int, start: int, out: np.ndarray) -> None:
+        """Write the rows of :meth:`table` for ``start`` … ``start + len(out) - 1`` into ``out`` (any strides).
+
+        A subclass may write them in place, sparing a copy (a plant of many
+        channels lays each channel's table in its own columns of one array).
+        """
+        out[...] = self.table(ts, out.shape[0], order, start)
+
     def derivatives(self, t: float, order: int) -> tuple[float, ...]:
         """``(x_d, ẋ_d, …, x_d^(order))`` at time t."""
         return tuple(float(v) for v in self._at(np.array([float(t)]), order)[0])
@@ -112,6 +120,9 @@ class Sine(Reference):
         out = np.empty((samples, order + 1))
         _sine_table(self.amplitude, self.omega, self.phase, self.offset, float(ts), int(start), out)
         return out
+
+    def fill(self, ts: float, order: int, start: int, out: np.ndarray) -> None:
+        _sine_table(self.amplitude, self.omega, self.phase, self.offset, float(ts), int(start), out)
 
     def _at(self, t: np.ndarray, order: int) -> np.ndarray:
         th = self.omega * t[:, None] + self.phase + np.arange(order + 1) * (math.pi / 2)

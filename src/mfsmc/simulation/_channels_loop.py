@@ -48,12 +48,14 @@ M = 1  # the number of channels m
 MEMORY = 1  # one channel's memory size; channel c's block starts at c·MEMORY, its slot 0 is u_{k-1}
 LAW_MEMORY = 1  # M·MEMORY, the law's whole memory
 SLIDING = False  # whether the law has a sliding variable: then s and ṡ are recorded per channel
+NTERMS = 1  # len(TERM_SLOTS)
+TERM_SLOTS = (0,)  # the memory slots of the law's terms, within a channel's block
 ORDERS = (1,)  # (n_1, …, n_m)
 OFFSETS = (0,)  # where each channel starts in X
 
 
 @numba.njit(cache=True, error_model="numpy")
-def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x0, ts, substeps, bound,  # noqa: PLR0913
+def closed_loop(p_plant, bmat, p_ctrl, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
                 ps, ss, noise, pe, se, pa, sa, dist, k0, last, carry,
                 T, X, U, UC, S, SD, TERMS):  # fmt: skip
     samples = ref.shape[0]
@@ -87,7 +89,6 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x
         e_half[i] = math.exp(-0.5 * h / tau) if tau > 0.0 else 0.0
         e_full[i] = e_half[i] * e_half[i]
     has_dist = dist.shape[1] > 0
-    nt = slots.shape[0]
     for k in range(samples):
         kg = k0 + k
         t = kg * ts
@@ -139,8 +140,8 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, orders, offs, slots, ref, x
                 s, sd = surface(coef[i], 0, true_meas[mo : mo + n + 1], ref_k[mo : mo + n + 1], n)  # eq. 41
                 S[k, i] = s
                 SD[k, i] = sd
-            for j in range(nt):
-                TERMS[k, i, j] = state[i * MEMORY + slots[j]]
+            for j in range(NTERMS):
+                TERMS[k, i, j] = state[i * MEMORY + TERM_SLOTS[j]]
         if kg == last:
             break
         for i in range(M):
@@ -159,7 +160,7 @@ SPAN = 4096  # samples per call of closed_loop in batch_cells: the scratch recor
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def batch_cells(P_plant, bmat, P_ctrl, MEM0, coef, orders, offs, slots, ref, X0, ts, substeps, bound,  # noqa: PLR0913
+def batch_cells(P_plant, bmat, P_ctrl, MEM0, coef, ref, X0, ts, substeps, bound,  # noqa: PLR0913
                 PA, SA, dist, k_settle, band, eta, sign_band, phi_term, OUT):  # fmt: skip
     """Run many cells of this plant and law through :func:`closed_loop`, keeping only their metrics.
 
@@ -174,14 +175,13 @@ def batch_cells(P_plant, bmat, P_ctrl, MEM0, coef, orders, offs, slots, ref, X0,
     cells = X0.shape[0]
     samples = ref.shape[0]
     span = min(SPAN, samples)
-    nt = slots.shape[0]
     T = np.empty(span)
     X = np.empty((span, NX + M))
     U = np.empty((span, M))
     UC = np.empty((span, M))
     S = np.empty((span, M))
     SD = np.empty((span, M))
-    TERMS = np.empty((span, M, nt))
+    TERMS = np.empty((span, M, NTERMS))
     ps = np.zeros((M, 1))
     pe = np.zeros((M, 1))
     ss = np.zeros((M, 1))
@@ -197,7 +197,7 @@ def batch_cells(P_plant, bmat, P_ctrl, MEM0, coef, orders, offs, slots, ref, X0,
         memory[:] = MEM0[c]
         for k0 in range(0, samples, span):
             rows = min(span, samples - k0)
-            got = closed_loop(P_plant[c], bmat[c], P_ctrl[c], memory, coef, orders, offs, slots, ref[k0 : k0 + rows], x,
+            got = closed_loop(P_plant[c], bmat[c], P_ctrl[c], memory, coef, ref[k0 : k0 + rows], x,
                               ts, substeps, bound, ps, ss, noise[:rows], pe, se, PA[c], SA[c], dist[:, 2 * substeps * k0 :],
                               k0, samples - 1, carry, T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows],
                               TERMS[:rows])  # fmt: skip

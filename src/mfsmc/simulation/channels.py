@@ -25,7 +25,7 @@ from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.kernels import Pieces, channels_kernel, run_kernel
 from mfsmc.simulation.result import RUN_KEYS, MetricStream, MultiChannelResult, SimulationResult
 
-TDE_CHECKS = 256  # states of a run at which ρ(I − B·B̄⁻¹) is checked, when B depends on the state
+TDE_CHECKS = 64  # states of a run at which ρ(I − B·B̄⁻¹) is checked, when B depends on the state
 
 
 def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
@@ -55,7 +55,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         out = np.empty((rows, width))
         for i, (r, n) in enumerate(zip(refs, plant.order, strict=True)):
             lo = plant.offsets[i] + i
-            out[:, lo : lo + n + 1] = r.table(ts, rows, n, start)
+            r.fill(ts, n, start, out[:, lo : lo + n + 1])
         return out
 
     first = ref_table(1, 0)[0]
@@ -74,13 +74,9 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
 
     kind = controller.kind
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
-    X = np.empty((span, width))
-    U, UC = np.empty((span, m)), np.empty((span, m))
-    S, SD = (np.empty((span, m)), np.empty((span, m))) if kind.sliding else (np.empty((0, m)), np.empty((0, m)))
-    TERMS = np.empty((span, m, len(kind.terms)))
-    T = np.empty(span)
-    slots = np.array(kind.term_slots, dtype=np.int64)
-    orders, offs = np.array(plant.order, dtype=np.int64), np.array(plant.offsets, dtype=np.int64)
+    rows_s = span if kind.sliding else 0
+    T, X, U, UC, S, SD, TERMS = carve([(span,), (span, width), (span, m), (span, m), (rows_s, m), (rows_s, m),
+                                       (span, m, len(kind.terms))])  # fmt: skip
     bmat = plant.B(0.0, start) if plant.gain_function is None else np.zeros((m, m))
     state, p_ctrl, coef = controller.initial_state(), controller.parameters.copy(), controller.coefficients
     x, carry = start.copy(), np.zeros(m)
@@ -102,7 +98,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         dist = _disturbance_rows(dists, whole, ts, rows + more, substeps, k0)
         if plant.gain_function is not None:
             checked.append(x.copy())
-        args = (plant.param_array, bmat, p_ctrl, state, coef, orders, offs, slots, ref, x, ts, substeps, bound,
+        args = (plant.param_array, bmat, p_ctrl, state, coef, ref, x, ts, substeps, bound,
                 ps, ss, noise, pe, se, pa, sa, dist, k0, samples - 1, carry,
                 T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows])  # fmt: skip
         count, kernel = run_kernel(kernel, plant, controller, args, pieces)  # type: ignore[arg-type]
@@ -160,6 +156,24 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         ))  # fmt: skip
     return MultiChannelResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, channels=tuple(channels), ts=ts,
                               settle=settle, diverged=diverged, t_diverged=t_diverged, info=info, record_every=every)  # fmt: skip
+
+
+def carve(shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
+    """Float arrays of these shapes, cut from one block, each starting 320 bytes further into a 4 KiB page.
+
+    The loop writes all of them at every sample. Arrays allocated apart start
+    at the same offset in their pages, and stores to many addresses 4 KiB apart
+    stall each other on x86 (4K aliasing): one block, staggered, avoids that.
+    """
+    sizes = [int(np.prod(shape)) for shape in shapes]
+    stagger = 40  # float64s: 320 bytes
+    out, at = [], 0
+    block = np.empty(sum(sizes) + 512 * len(sizes))
+    for i, (shape, size) in enumerate(zip(shapes, sizes, strict=True)):
+        at += (stagger * (i + 1) - at) % 512  # the start of array i is i·320 bytes past a 4 KiB boundary, mod 4 KiB
+        out.append(block[at : at + size].reshape(shape))
+        at += size
+    return out
 
 
 def _state_columns(plant: MultiChannelPlant) -> np.ndarray:
@@ -309,7 +323,7 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
     ref = np.empty((samples, width))
     for i, (r, n) in enumerate(zip(refs, first.order, strict=True)):
         lo = first.offsets[i] + i
-        ref[:, lo : lo + n + 1] = r.table(ts, samples, n)
+        r.fill(ts, n, 0, ref[:, lo : lo + n + 1])
     whole = [None if d is None else d.table(ts, samples, substeps) for d in dists]
     dist = _disturbance_rows(dists, whole, ts, samples, substeps, 0)
     columns = _state_columns(first)
@@ -344,13 +358,10 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
         OUT[:, :, 1 + 5 * j + 3] = np.inf
         OUT[:, :, 1 + 5 * j + 4] = -np.inf
     module = channels_module(first, law0, Pieces(actuate=actuate))
-    slots = np.array(kind.term_slots, dtype=np.int64)
     phi_term = kind.terms.index("phi") if sliding else 0
-    orders, offs = np.array(first.order, dtype=np.int64), np.array(first.offsets, dtype=np.int64)
 
     def run(lo: int, hi: int) -> None:
-        module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, orders, offs,
-                           slots, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
+        module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
                            band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
 
     _run_on_threads(run, cells, threads)

@@ -341,7 +341,7 @@ def channels_constants(plant: MultiChannelPlant, controller: Any) -> dict[str, A
     kind = controller.kind
     return {"NX": plant.state_size, "M": plant.channels, "MEMORY": kind.memory.size,
             "LAW_MEMORY": plant.channels * kind.memory.size, "SLIDING": kind.sliding, "ORDERS": plant.order,
-            "OFFSETS": plant.offsets}
+            "OFFSETS": plant.offsets, "TERM_SLOTS": kind.term_slots, "NTERMS": len(kind.term_slots)}
 
 
 def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> str:

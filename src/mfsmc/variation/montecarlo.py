@@ -77,11 +77,18 @@ class MonteCarloResult:
         that hold a value, and how many diverged."""
         out: dict[str, Any] = {"runs": len(self.metrics), "diverged": self.diverged}
         for key, first in self.metrics[0].items():
-            if isinstance(first, list):
-                out[key] = [_stats([m[key][j] for m in self.metrics]) for j in range(len(first))]
+            if isinstance(first, list):  # per order; for many channels per channel (and order)
+                out[key] = _spread([m[key] for m in self.metrics], first)
             elif isinstance(first, float | int) and not isinstance(first, bool) and key != "samples":
                 out[key] = _stats([m[key] for m in self.metrics])
         return out
+
+
+def _spread(values: list[Any], first: Any) -> Any:
+    """The statistics of each entry of a (nested) list metric over the runs."""
+    if isinstance(first, list):
+        return [_spread([v[j] for v in values], first[j]) for j in range(len(first))]
+    return _stats(values)
 
 
 def _stats(values: list[Any]) -> dict[str, float | int] | None:
@@ -95,7 +102,7 @@ def _stats(values: list[Any]) -> dict[str, float | int] | None:
 
 def check_parameter_names(plant: Plant, names: Iterable[str], what: str) -> None:
     """A ValueError unless every name is one of the plant's parameters or ``gain``."""
-    unknown = set(names) - set(plant.params) - {"gain"}
+    unknown = set(names) - set(plant.params) - ({"gain"} if isinstance(plant, Plant) else set())
     if unknown:
         raise ValueError(f"{what} names unknown parameter(s) {sorted(unknown)}; plant {plant.name!r} has "
                          f"{sorted(plant.params)} and gain")  # fmt: skip
