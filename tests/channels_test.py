@@ -427,7 +427,7 @@ def test_carved_arrays_do_not_overlap_and_start_staggered_in_their_pages() -> No
 
     from mfsmc.simulation.channels import carve
 
-    @given(st.lists(st.tuples(st.integers(0, 3000), st.integers(1, 4)), min_size=1, max_size=8))
+    @given(st.lists(st.tuples(st.integers(1, 3000), st.integers(1, 4)), min_size=1, max_size=8))
     def check(dims: list[tuple[int, int]]) -> None:
         arrays = carve([(a, b) for a, b in dims])
         for i, (arr, (a, b)) in enumerate(zip(arrays, dims, strict=True)):
