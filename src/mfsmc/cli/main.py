@@ -168,6 +168,12 @@ def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_
                     (dist: uniform | normal (mean, std) | loguniform; "gain" is b)
     A function "module:name" is imported from the current directory or PYTHONPATH.
     With [variation] the metrics' spread over the runs is printed too.
+
+    \b
+    Many channels: [plant] order = [2, 2], function returning one value per
+    channel, gain = [[…], […]] or gain_function = "module:B"; [controller] keys
+    as lists (input_gain the m×m B̄); [[reference]] one table per channel;
+    [[disturbance]] with channel = i. `mfsmc run two-link-arm` runs the example.
     """
     from mfsmc._output import preflight
     from mfsmc.scenarios import load_scenario_or_case

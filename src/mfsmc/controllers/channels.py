@@ -5,7 +5,7 @@ step ``step(p, memory, meas, ref, t, dt, u)`` that writes the m inputs. Its
 ``meas`` and ``ref`` hold each channel's (x_i, ẋ_i, …, x_i^(n_i)) one after
 the other, as the plant's state X holds (x_i, …, x_i^(n_i−1)).
 
-The model-free law over m channels (docs/method.md §6) is
+The model-free law over m channels (docs/method.md §5) is
 
     u_k = u_{k−1} − B̄⁻¹·[ṡ + K_s·s + w(s)]
 

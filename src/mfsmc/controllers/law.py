@@ -338,7 +338,7 @@ def constant_step(
     return u
 
 
-# The many-channel form: u_k = u_{k-1} − B̄⁻¹·[ṡ + K_s·s + w(s)], one bracket per channel (docs/method.md §6).
+# The many-channel form: u_k = u_{k-1} − B̄⁻¹·[ṡ + K_s·s + w(s)], one bracket per channel (docs/method.md §5).
 # Parameters: [m, stride, block_0, …, block_{m-1}, B̄⁻¹ row by row]; block c holds channel c's
 # SMC_PARAMETERS and surface coefficients, padded to the stride. Memory: m blocks of SMC_MEMORY.
 V_CHANNELS = 0

@@ -190,7 +190,7 @@ def two_link_arm(**params: float) -> Any:
     Parameters m1, m2, l1, l2, g, friction (defaults 1, 1, 1, 1, 9.81, 0.1).
     Its inertia couples the joints strongly: B = M(q)⁻¹ is far from
     diagonal, and the diagonal estimate B̄ = diag(1/M_ii) is outside the TDE
-    condition ρ(I − B·B̄⁻¹) < 1 (docs/method.md §6 says how to pick B̄).
+    condition ρ(I − B·B̄⁻¹) < 1 (docs/method.md §5 says how to pick B̄).
 
     Examples
     --------

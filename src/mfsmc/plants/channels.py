@@ -1,4 +1,4 @@
-"""A plant of m channels: x_i^(n_i) = f_i(t, X) + Σ_j B_ij(t, X)·u_j (docs/method.md §6).
+"""A plant of m channels: x_i^(n_i) = f_i(t, X) + Σ_j B_ij(t, X)·u_j (docs/method.md §5).
 
 The state X is flat, channel by channel: (x_1, ẋ_1, …, x_1^(n_1−1), x_2, …).
 Made by ``mfsmc.Plant(order=(n_1, …, n_m), drift=f, gain=B)``.

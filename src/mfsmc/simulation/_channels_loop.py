@@ -1,4 +1,4 @@
-"""Template of the compiled closed loop of a plant of m channels (docs/method.md §2 and §6).
+"""Template of the compiled closed loop of a plant of m channels (docs/method.md §2 and §5).
 
 The loop of :mod:`mfsmc.simulation._loop`, sample for sample, over m
 channels: the state X is flat, channel by channel, and each channel's

@@ -1,4 +1,4 @@
-"""simulate() for a plant of m channels: the single-channel loop's semantics, channel by channel (docs/method.md §6)."""
+"""simulate() for a plant of m channels: the single-channel loop's semantics, channel by channel (docs/method.md §5)."""
 
 from __future__ import annotations
 
