@@ -439,3 +439,23 @@ def test_carved_arrays_do_not_overlap_and_start_staggered_in_their_pages() -> No
         assert [(s - starts[0]) % 4096 for s in starts] == [(320 * i) % 4096 for i in range(len(arrays))]
 
     check()
+
+
+def test_each_channel_reads_through_its_own_sensor() -> None:
+    """Noisy, differentiated measurements per channel: a decoupled plant equals the single runs with those sensors."""
+    plant = mfsmc.Plant(order=(2, 2), drift=mck2, gain=[0.5, 0.5])
+    ctrl = mfsmc.ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=0.5)
+    refs = [mfsmc.Sine(), mfsmc.Sine(0.5)]
+    sensors = [mfsmc.Sensor(noise_std=[1e-6, 0.0, 0.0], seed=s, measured_up_to=1, estimator="filtered", cutoff=100.0)
+               for s in (11, 12)]  # fmt: skip
+    both = mfsmc.simulate(plant, ctrl, refs, 0.5, TS, sensor=sensors)
+    for channel, ref, sensor in zip(both.channels, refs, sensors, strict=True):
+        single = mfsmc.simulate(mfsmc.mck_linear(), mfsmc.ModelFreeSMC(2, 20.0, 0.1, K=0.5), ref, 0.5, TS, sensor=sensor)
+        np.testing.assert_allclose(channel.x, single.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(channel.u, single.u, rtol=0, atol=1e-12)
+    shared = mfsmc.simulate(plant, ctrl, [mfsmc.Sine()] * 2, 0.5, TS, sensor=sensors[0])
+    assert not np.array_equal(shared.channels[0].u, shared.channels[1].u)  # the same reference, independent noise
+    again = mfsmc.simulate(plant, ctrl, [mfsmc.Sine()] * 2, 0.5, TS, sensor=sensors[0])
+    np.testing.assert_array_equal(shared.u, again.u)  # seeded: the same run twice
+    with pytest.raises(ValueError, match="the same estimator"):
+        mfsmc.simulate(plant, ctrl, refs, 0.5, TS, sensor=[sensors[0], mfsmc.Sensor(measured_up_to=1, estimator="levant", L=1.0)])
