@@ -203,15 +203,20 @@ class SampledLaw(ABC):
             The input u_k, within ``u_limits`` when they are set. It is held
             until the next call.
         """
+        dt = self._take(meas, ref, dt)
+        return self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), dt)
+
+    def _take(self, meas: Sequence[float], ref: Sequence[float], dt: float | None) -> float:
+        """Check and load one sample's measurement and reference; the dt to pass (0.0 when none is needed)."""
         self._load("meas", meas, self._meas)
         self._load("ref", ref, self._ref)
         if dt is None:
             if self._needs_dt():
                 raise ValueError(f"dt is required by {self._needs_dt()} (the time since the last sample, > 0)")
-            dt = 0.0
-        elif not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            return 0.0
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-        return self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), float(dt))
+        return float(dt)
 
     def _needs_dt(self) -> str:
         """What in the law needs dt ('' for nothing)."""

@@ -17,7 +17,6 @@ while the spectral radius ρ(I − B·B̄⁻¹) < 1 (:func:`mfsmc.tde_margin`).
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -90,15 +89,8 @@ class MultiChannelLaw(SampledLaw):
         t, dt : float, optional
             As :meth:`SampledLaw.step`.
         """
-        self._load("meas", meas, self._meas)
-        self._load("ref", ref, self._ref)
-        if dt is None:
-            if self._needs_dt():
-                raise ValueError(f"dt is required by {self._needs_dt()} (the time since the last sample, > 0)")
-            dt = 0.0
-        elif not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
-        self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), float(dt), self._u)
+        dt = self._take(meas, ref, dt)
+        self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), dt, self._u)
         return self._u.copy()
 
     def _load(self, name: str, values: Sequence[float], buffer: np.ndarray) -> None:

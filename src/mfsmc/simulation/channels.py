@@ -32,7 +32,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
                       x0: object, substeps: int, settle: float, bound: float, compiled: bool, sensor: Any,
                       actuator: Any, disturbance: Any, delay: int, every: int) -> MultiChannelResult:  # fmt: skip
     """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared."""
-    from mfsmc.simulation.simulate import SEGMENT, sample_count
+    from mfsmc.simulation.simulate import SEGMENT, join_pieces, sample_count
 
     if not isinstance(controller, MultiChannelLaw):
         raise TypeError(f"a plant of {plant.channels} channels needs a law over channels, e.g. "
@@ -119,13 +119,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
 
     diverged = done < samples
     t_diverged = done * ts if diverged else None
-    if len(kept_parts) == 1:
-        recorded = list(kept_parts[0])
-    elif kept_parts:
-        recorded = [np.concatenate(parts) for parts in zip(*kept_parts, strict=True)]
-    else:
-        recorded = [np.zeros((0, width)) if i in (1, 2) else np.zeros((0, m)) if i > 2 else np.zeros(0)
-                    for i in range(5 + len(names))]  # fmt: skip
+    recorded = join_pieces(kept_parts, [(0,), (0, width), (0, width), *[(0, m)] * (2 + len(names))])
     t_, x_, xd_, u_, uc_, *term_arrays = recorded
     if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
         rows = np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)

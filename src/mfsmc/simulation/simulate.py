@@ -241,12 +241,7 @@ def simulate(
 
     diverged = done < samples
     t_diverged = done * ts if diverged else None
-    if len(kept) == 1:
-        recorded = list(kept[0])
-    elif kept:
-        recorded = [np.concatenate(parts) for parts in zip(*kept, strict=True)]
-    else:  # record_every = 0
-        recorded = [np.zeros((0, n + 1)) if i in (1, 2) else np.zeros(0) for i in range(5 + len(names))]
+    recorded = join_pieces(kept, [(0,), (0, n + 1), (0, n + 1), *[(0,)] * (2 + len(names))])
     t_, x_, xd_, u_, uc_, *term_arrays = recorded
     terms = dict(zip(names, term_arrays, strict=True))
     gain = None
@@ -282,6 +277,15 @@ def simulate(
         record_every=every,
         streamed_metrics=None if stream is None else stream.metrics(diverged, t_diverged),
     )
+
+
+def join_pieces(kept: list[tuple[np.ndarray, ...]], empty: list[tuple[int, ...]]) -> list[np.ndarray]:
+    """The signals of a run recorded piece by piece, joined; arrays of the ``empty`` shapes when none was kept."""
+    if len(kept) == 1:
+        return list(kept[0])
+    if kept:
+        return [np.concatenate(parts) for parts in zip(*kept, strict=True)]
+    return [np.zeros(shape) for shape in empty]  # record_every = 0
 
 
 def _switching(controller: SampledLaw) -> str | None:
