@@ -66,6 +66,7 @@ def cli() -> None:
     mfsmc study NAME          gain | noise | sampling | delay | saturation
     mfsmc sweep FILE.toml     a parameter sweep and its boundary map
     mfsmc list                the shipped cases and built-in plants
+    mfsmc compare             the league: the laws you would otherwise pick, tuned alike
     mfsmc bench               the speed benchmark
     """
 
@@ -303,6 +304,64 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format
     else:
         click.echo(f"{name}: {result.finding}")
         click.echo(f"wrote {target}/")
+
+
+@cli.command()
+@click.argument("suite_file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-league"), show_default=True,
+              help="Output directory: league.json, report.md, report.html, figures/.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print league.json's ranking and tuned gains on stdout too.")
+@click.option("--quick", is_flag=True, help="Short horizons, a small tuning budget, few draws: a check that it all runs.")
+@click.option("--jobs", type=click.IntRange(1, 256), default=1, show_default=True, help="Worker processes.")
+@click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
+              help="Run the plant × law pairs on a distributed.LocalCluster of N worker processes on loopback.")  # fmt: skip
+@FORCE
+@user_errors
+def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs: int, dask_local: int | None,
+            force: bool) -> None:  # fmt: skip
+    """Rank the model-free law against the laws you would otherwise pick, tuned alike.
+
+    \b
+    Every law (model-free SMC with sign, saturation or super-twisting switching, TDC,
+    the intelligent PID, PID, computed torque) is tuned on each nominal plant with the
+    same budget and cost, then run on what it was not tuned on: parameter variation,
+    noise with estimated derivatives, step and sine disturbances, tight actuator limits.
+    SUITE_FILE adds plants, laws and conditions to the default suite (see the README).
+    """
+    from mfsmc.league import compare as run_league
+    from mfsmc.league import load_suite
+
+    if dask_local is not None and jobs > 1:
+        raise UserError("give --jobs or --dask-local, not both")
+    suite = load_suite(suite_file, quick_run=quick)
+    pairs = len(suite.plants) * len(suite.laws)
+    with click.progressbar(length=pairs, label="plant × law", file=sys.stderr, show_eta=True,
+                           item_show_func=lambda c: c or "") as bar:  # fmt: skip
+        def progress(what: str) -> None:
+            bar.update(1, what)
+
+        if dask_local is not None:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError:
+                raise UserError('--dask-local needs Dask: pip install "mfsmc[dask]"') from None
+            from mfsmc._output import preflight
+
+            preflight(out, force)
+            with LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True, host="127.0.0.1",
+                              dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+                doc = run_league(suite, out, pool=client.get_executor(), force=force, progress=progress)
+        else:
+            doc = run_league(suite, out, jobs=jobs, force=force, progress=progress)
+    if as_json:
+        tuned = {f"{r['plant']}/{r['law']}": r["tuned"]["gains"] for r in doc["results"] if "skipped" not in r}
+        click.echo(json.dumps({"ranking": doc["ranking"]["overall"], "tuned": tuned, "wall_s": doc["wall_s"]},
+                              allow_nan=False))  # fmt: skip
+        return
+    click.echo(f"league: {len(suite.laws)} laws on {len(suite.plants)} plants in {doc['wall_s']:.0f} s")
+    for i, e in enumerate(doc["ranking"]["overall"], start=1):
+        click.echo(f"  {i}. {e['law']:<18} mean place {e['mean_place']:.2f} over {e['ran_in']} tables")
+    click.echo(f"wrote {out}/")
 
 
 @cli.command()

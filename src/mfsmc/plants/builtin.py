@@ -36,6 +36,11 @@ def mck_nonlinear_drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
     return -(p[1] * x[1] * x[1] + p[2] * x[0]) / p[0]
 
 
+def third_order_drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
+    """x⃛ + a2·ẍ + a1·ẋ + a0·x = b·u  →  f = −(a2·ẍ + a1·ẋ + a0·x); p = (a0, a1, a2, b)."""
+    return -(p[2] * x[2] + p[1] * x[1] + p[0] * x[0])
+
+
 def slotine_drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
     """ẍ = −a(t)·ẋ²·cos 3x + u with a(t) = a0 + a1·|sin t| (Slotine & Li, ex. 7.2)."""
     a = p[0] + p[1] * abs(math.sin(t))
@@ -110,6 +115,12 @@ def _arm(p: dict[str, float]) -> Callable[..., Any]:
     return two_link_arm_gain
 
 
+def _gain_b(p: dict[str, float]) -> float:
+    if p["b"] <= 0:
+        raise ValueError(f"b must be > 0, got {p['b']}")
+    return p["b"]
+
+
 def _unit(_: dict[str, float]) -> float:
     return 1.0
 
@@ -133,6 +144,10 @@ BUILTIN_PLANTS: dict[str, BuiltinPlant] = {
             "slotine", "ẍ = −(a0 + a1·|sin t|)·ẋ²·cos 3x + u", 2, slotine_drift, {"a0": 1.0, "a1": 1.0}, _unit
         ),
         BuiltinPlant(
+            "third-order", "x⃛ + a2·ẍ + a1·ẋ + a0·x = b·u", 3, third_order_drift,
+            {"a0": 1.0, "a1": 3.0, "a2": 3.0, "b": 1.0}, _gain_b,
+        ),
+        BuiltinPlant(
             "two-link-arm", "M(q)·q̈ + C(q, q̇)·q̇ + G(q) + F·q̇ = τ", (2, 2), two_link_arm_drift,
             {"m1": 1.0, "m2": 1.0, "l1": 1.0, "l2": 1.0, "g": 9.81, "friction": 0.1}, _arm,
         ),
@@ -147,7 +162,8 @@ def builtin_plant(plant_id: str, **params: float) -> Plant:
     ----------
     plant_id : str
         One of ``first-order-linear``, ``first-order-nonlinear``, ``mck-linear``,
-        ``mck-nonlinear``, ``slotine``.
+        ``mck-nonlinear``, ``slotine``, ``third-order`` and, of two channels,
+        ``two-link-arm``.
     **params : float
         Parameter values (see :data:`BUILTIN_PLANTS` for names and defaults).
 

@@ -1,0 +1,325 @@
+"""The league: each law tuned on each nominal plant with the same budget, then evaluated on what it was not tuned on.
+
+**Tuning** (the same for every law): the gains a law's entry names are
+searched on a log scale within their ranges. Half the budget of evaluations
+is a seeded Latin hypercube (``scipy.stats.qmc``), run as one batch; the
+other half is Nelder–Mead (``scipy.optimize``) from the best point. The cost
+is the IAE of the position error plus ``weight`` times the total variation of
+u (summed over channels), under the plant's actuator limits; a run that
+diverges costs 10⁶ (plus the part of the horizon it missed).
+
+**Evaluation**, with the tuned gains: the nominal plant; ``draws`` seeded
+plants with every parameter uniform within ±``spread``; noise on the
+measured derivatives with the highest one estimated by a filtered difference
+(``noise_seeds`` seeds); a step and a sine input disturbance; actuator limits
+cut to ``tight`` of the plant's. Every condition but the noise runs in the
+batched loop.
+
+**Ranking**: in each plant and condition the laws are ordered by the fraction
+of runs that diverged, then by the median of max |x̃| (the position error
+after ``settle``, the worst channel); the overall ranking is by the mean of
+those places over every plant and condition a law ran in.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+
+from mfsmc.actuators.actuator import Actuator
+from mfsmc.controllers import LAWS, ComputedTorque
+from mfsmc.controllers.tde import TDEStabilityWarning
+from mfsmc.disturbances.disturbance import SineDisturbance, StepDisturbance
+from mfsmc.league.suite import LawEntry, PlantEntry, Suite
+from mfsmc.plants.builtin import builtin_plant
+from mfsmc.plants.channels import MultiChannelPlant
+from mfsmc.plants.plant import Plant
+from mfsmc.references.reference import Sine
+from mfsmc.scenarios.loader import ScenarioError, import_function
+from mfsmc.sensors.sensor import Sensor
+from mfsmc.simulation.batch import simulate_batch
+from mfsmc.simulation.simulate import simulate
+
+CONDITIONS = ("nominal", "variation", "noise", "step", "sine", "tight")
+DIVERGED_COST = 1e6
+
+
+def build_plant(entry: PlantEntry) -> Any:
+    """The nominal plant of a suite entry."""
+    if (entry.builtin is None) == (entry.function is None):
+        raise ValueError("give exactly one of builtin (an id) or function ('module:name')")
+    if entry.builtin is not None:
+        return builtin_plant(entry.builtin, **entry.params)
+    if entry.order is None:
+        raise ValueError("order is required with function")
+    drift = import_function(entry.function or "", "suite", f"plant {entry.name!r}.function")
+    return Plant(entry.order, drift, gain=entry.gain or 1.0, name=entry.name, params=entry.params or None)
+
+
+def references(entry: PlantEntry, plant: Any) -> Any:
+    """The plant's reference, or one per channel."""
+    if isinstance(plant, MultiChannelPlant):
+        tables = entry.references or [entry.reference] * plant.channels
+        if len(tables) != plant.channels:
+            raise ValueError(f"references must hold one table per channel ({plant.channels}), got {len(tables)}")
+        return [Sine(t.amplitude, t.omega, t.phase, t.offset) for t in tables]
+    t = entry.reference
+    return Sine(t.amplitude, t.omega, t.phase, t.offset)
+
+
+def applicable(law: LawEntry, plant: Any) -> str | None:
+    """Why a law cannot run on a plant (None when it can)."""
+    kind = LAWS.find(law.law)
+    if kind is None:
+        raise ValueError(f"unknown law {law.law!r}; the registered laws are {sorted(LAWS)}")
+    if isinstance(plant, MultiChannelPlant) and not kind.channels:
+        return "runs one channel"
+    if law.law == "ipid" and plant.order not in (1, 2):
+        return "its ultra-local model is of order 1 or 2"
+    if law.law == "computed_torque" and isinstance(plant, MultiChannelPlant):
+        return "runs one channel"
+    return None
+
+
+def tuned_names(law: LawEntry, plant: Any) -> list[str]:
+    """The gains searched for this law on this plant (an order-1 plant has no derivative gain kd)."""
+    return [k for k in law.tune if not (k == "kd" and getattr(plant, "order", 0) == 1)]
+
+
+def midpoint(law: LawEntry, plant: Any) -> dict[str, float]:
+    """The geometric middle of each range."""
+    return {k: math.sqrt(law.tune[k][0] * law.tune[k][1]) for k in tuned_names(law, plant)}
+
+
+def build_law(law: LawEntry, plant: Any, entry: PlantEntry, gains: dict[str, float]) -> Any:
+    """The law of a suite entry with these gains, its output limited to the plant's actuator limits."""
+    limits = [-entry.u_limit, entry.u_limit]
+    if law.law == "computed_torque":  # the model-based ideal: the nominal plant's own model
+        return ComputedTorque(plant.order, *nominal_model(plant), lam=gains["lam"], u_limits=(limits[0], limits[1]))
+    kind = LAWS.find(law.law)
+    assert kind is not None
+    limit_key = "output_limits" if law.law == "pid" else "u_limits"
+    table = {"law": kind.name, **law.fixed, **gains}
+    if limit_key in kind.table.model_fields:
+        table[limit_key] = limits
+    try:
+        checked = kind.table.model_validate(table)
+    except Exception as err:  # pydantic's ValidationError: named as a scenario file names it
+        from mfsmc.scenarios.loader import explain
+
+        where, message = explain(err, table)  # type: ignore[arg-type]
+        raise ScenarioError("suite", f"controller.{where}", message) from None
+
+    def no_imports(spec: str, key: str) -> Any:
+        raise ValueError(f"{key}: a league law cannot import functions")
+
+    return kind.build(checked, plant.order, no_imports)
+
+
+def nominal_model(plant: Plant) -> tuple[Any, Any]:
+    """f̂(t, x) and ĝ(t, x) of the nominal plant, for the model-based law."""
+    drift, p, gain = plant.drift, plant.param_array, float(plant.gain)
+    if plant.takes_params:
+
+        def fhat(t, x):  # type: ignore[no-untyped-def]
+            return drift(t, x, p)
+
+    else:
+
+        def fhat(t, x):  # type: ignore[no-untyped-def]
+            return drift(t, x)
+
+    def ghat(t, x):  # type: ignore[no-untyped-def]
+        return gain
+
+    return fhat, ghat
+
+
+def _score(m: dict[str, Any], t_final: float, weight: float) -> float:
+    """The tuning cost of one run's metrics."""
+    if m["diverged"]:
+        return DIVERGED_COST * (2.0 - (m["t_diverged"] or 0.0) / t_final)
+    iae = _sum(m["iae"], 0)
+    tv = m["u_total_variation"]
+    tv = sum(tv) if isinstance(tv, list) else tv
+    return float(iae + weight * tv)
+
+
+def _sum(per_order: Any, j: int) -> float:
+    """Entry j of a per-order list, summed over channels for a run of many channels (None counts as inf)."""
+    values = [c[j] for c in per_order] if isinstance(per_order[0], list) else [per_order[j]]
+    return math.inf if any(v is None for v in values) else float(sum(values))
+
+
+def _worst(per_order: Any, j: int) -> float | None:
+    values = [c[j] for c in per_order] if isinstance(per_order[0], list) else [per_order[j]]
+    return None if any(v is None for v in values) else float(max(values))
+
+
+def tune(suite: Suite, law: LawEntry, entry: PlantEntry) -> dict[str, Any]:
+    """The law's gains on the nominal plant, by the suite's budget and cost; returns them, their cost and the trail."""
+    from scipy.optimize import minimize
+    from scipy.stats import qmc
+
+    plant = build_plant(entry)
+    names = tuned_names(law, plant)
+    lo = np.log([law.tune[k][0] for k in names])
+    hi = np.log([law.tune[k][1] for k in names])
+    t = suite.tuning
+    refs = references(entry, plant)
+    limits = Actuator(limits=(-entry.u_limit, entry.u_limit))
+    settle = min(suite.league.settle, t.t_final / 2)
+
+    def gains_of(z: np.ndarray) -> dict[str, float]:
+        return {k: float(v) for k, v in zip(names, np.exp(np.clip(z, lo, hi)), strict=True)}
+
+    def costs(points: list[np.ndarray]) -> list[float]:
+        laws = []
+        for z in points:
+            try:
+                laws.append(build_law(law, plant, entry, gains_of(z)))
+            except (ValueError, TypeError):
+                laws.append(None)  # a point the law refuses (K < eta, say): the worst cost
+        ok = [i for i, c in enumerate(laws) if c is not None]
+        out = [DIVERGED_COST * 3] * len(points)
+        if ok:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", TDEStabilityWarning)  # a search crosses the limit on purpose
+                metrics = simulate_batch([plant] * len(ok), [laws[i] for i in ok], refs, t.t_final, suite.league.ts,
+                                         settle=settle, actuators=[limits] * len(ok), threads=1)  # fmt: skip
+            for i, m in zip(ok, metrics, strict=True):
+                out[i] = _score(m, t.t_final, t.weight)
+        return out
+
+    first = t.evaluations // 2
+    sample = qmc.LatinHypercube(d=len(names), seed=t.seed).random(first)
+    points = [lo + u * (hi - lo) for u in sample]
+    trail = list(zip(points, costs(points), strict=True))
+    best_z, best_cost = min(trail, key=lambda pc: pc[1])
+    budget = t.evaluations - first
+    if budget > 0:
+        simplex = np.array([best_z] + [best_z + 0.1 * (hi - lo) * np.eye(len(names))[i] for i in range(len(names))])
+
+        def objective(z: np.ndarray) -> float:
+            c = costs([z])[0]
+            trail.append((np.clip(z, lo, hi), c))
+            return c
+
+        minimize(objective, best_z, method="Nelder-Mead",
+                 options={"maxfev": budget, "initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-12})  # fmt: skip
+        best_z, best_cost = min(trail, key=lambda pc: pc[1])
+    return {"gains": gains_of(best_z), "cost": best_cost, "evaluations": len(trail)}
+
+
+def evaluate(suite: Suite, law: LawEntry, entry: PlantEntry, gains: dict[str, float]) -> dict[str, Any]:
+    """Each condition's runs of the tuned law: the summary per condition, and the nominal run's signals."""
+    plant = build_plant(entry)
+    refs = references(entry, plant)
+    ctrl = build_law(law, plant, entry, gains)
+    lg, c = suite.league, suite.conditions
+    limits = Actuator(limits=(-entry.u_limit, entry.u_limit))
+    tight = Actuator(limits=(-c.tight * entry.u_limit, c.tight * entry.u_limit))
+    many = isinstance(plant, MultiChannelPlant)
+    m = plant.channels if many else 1
+
+    def dist(d: Any) -> Any:
+        return [d] * m if many else d
+
+    def batch(plants: list[Any], actuator: Actuator = limits, disturbance: Any = None) -> list[dict[str, Any]]:
+        return simulate_batch(plants, [ctrl] * len(plants), refs, lg.t_final, lg.ts, settle=lg.settle,
+                              disturbance=disturbance, actuators=[actuator] * len(plants), threads=1)  # fmt: skip
+
+    rng = np.random.default_rng(suite.tuning.seed)
+    varied = []
+    for _ in range(c.draws):
+        params = {k: v * (1.0 + c.spread * rng.uniform(-1.0, 1.0)) for k, v in plant.params.items()}
+        varied.append(plant.with_params(**params))
+    runs: dict[str, list[dict[str, Any]]] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TDEStabilityWarning)
+        nominal = simulate(plant, ctrl, refs, lg.t_final, lg.ts, settle=lg.settle, actuator=limits)
+        runs["nominal"] = [nominal.metrics]
+        runs["variation"] = batch(varied)
+        order = plant.order
+        noisy = []
+        for seed in range(c.noise_seeds):
+            sensors = [_noisy(n, c.noise_std, seed * 1000 + i, c.noise_cutoff) for i, n in
+                       enumerate(order if many else [order])]  # fmt: skip
+            noisy.append(simulate(plant, ctrl, refs, lg.t_final, lg.ts, settle=lg.settle, actuator=limits,
+                                  sensor=sensors if many else sensors[0]).metrics)  # fmt: skip
+        runs["noise"] = noisy
+        runs["step"] = batch([plant], disturbance=dist(StepDisturbance(c.step, lg.t_final / 2)))
+        runs["sine"] = batch([plant], disturbance=dist(SineDisturbance(c.sine, c.sine_frequency)))
+        runs["tight"] = batch([plant], actuator=tight)
+    window = slice(max(0, len(nominal.t) - int(round(0.5 / lg.ts))), None)  # the last half second
+    u = nominal.u[window]
+    return {
+        "conditions": {name: summarise(r) for name, r in runs.items()},
+        "spread": [_worst(r["max_abs_error"], 0) for r in runs["variation"]],
+        "signal": {"t": nominal.t[window].tolist(), "u": (u if u.ndim == 1 else u[:, 0]).tolist()},
+    }
+
+
+def _noisy(n: int, std: float, seed: int, cutoff: float) -> Sensor:
+    """Noise on x … x^(n-1), the highest derivative estimated by a filtered backward difference."""
+    return Sensor(noise_std=[std] * n + [0.0], seed=seed, measured_up_to=n - 1, estimator="filtered", cutoff=cutoff)
+
+
+def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Median and p95 of max |x̃|, medians of the RMS error, TV(u) and u_max over the runs that did not diverge."""
+    ok = [r for r in runs if not r["diverged"]]
+
+    def stat(values: list[float | None], q: float) -> float | None:
+        v = [x for x in values if x is not None and math.isfinite(x)]
+        return float(np.percentile(v, q)) if v else None
+
+    def total(x: Any) -> float:
+        return float(sum(x)) if isinstance(x, list) else float(x)
+
+    err = [_worst(r["max_abs_error"], 0) for r in ok]
+    return {
+        "runs": len(runs),
+        "diverged": (len(runs) - len(ok)) / len(runs),
+        "max_error_median": stat(err, 50),
+        "max_error_p95": stat(err, 95),
+        "rms_median": stat([_worst(r["rms_error"], 0) for r in ok], 50),
+        "tv_median": stat([total(r["u_total_variation"]) for r in ok], 50),
+        "u_max_median": stat([max(r["u_max"]) if isinstance(r["u_max"], list) else r["u_max"] for r in ok], 50),
+    }
+
+
+def run_pair(suite_data: dict[str, Any], plant_name: str, law_name: str) -> dict[str, Any]:
+    """Tune and evaluate one law on one plant (a worker's task: the suite comes as plain data)."""
+    from mfsmc.league.suite import parse_suite
+
+    suite = parse_suite({k: v for k, v in suite_data.items() if k != "source"}, suite_data["source"])
+    entry = next(p for p in suite.plants if p.name == plant_name)
+    law = next(a for a in suite.laws if a.name == law_name)
+    plant = build_plant(entry)
+    why = applicable(law, plant)
+    if why is not None:
+        return {"plant": plant_name, "law": law_name, "skipped": why}
+    tuned = tune(suite, law, entry)
+    return {"plant": plant_name, "law": law_name, "tuned": tuned, **evaluate(suite, law, entry, tuned["gains"])}
+
+
+def rank(results: list[dict[str, Any]], plants: list[str], laws: list[str]) -> dict[str, Any]:
+    """Places per plant and condition, and the overall ranking by mean place (see the module docstring)."""
+    places: dict[str, list[int]] = {law: [] for law in laws}
+    tables: dict[str, dict[str, list[str]]] = {}
+    by = {(r["plant"], r["law"]): r for r in results if "skipped" not in r}
+    for plant in plants:
+        tables[plant] = {}
+        for cond in CONDITIONS:
+            entries = [(law, by[(plant, law)]["conditions"][cond]) for law in laws if (plant, law) in by]
+            entries.sort(key=lambda e: (e[1]["diverged"], math.inf if e[1]["max_error_median"] is None
+                                        else e[1]["max_error_median"]))  # fmt: skip
+            tables[plant][cond] = [law for law, _ in entries]
+            for place, (law, _) in enumerate(entries, start=1):
+                places[law].append(place)
+    overall = sorted((law for law in laws if places[law]), key=lambda law: float(np.mean(places[law])))
+    return {"places": tables, "overall": [{"law": law, "mean_place": float(np.mean(places[law])),
+                                          "ran_in": len(places[law])} for law in overall]}  # fmt: skip
