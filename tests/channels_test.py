@@ -459,3 +459,49 @@ def test_each_channel_reads_through_its_own_sensor() -> None:
     np.testing.assert_array_equal(shared.u, again.u)  # seeded: the same run twice
     with pytest.raises(ValueError, match="the same estimator"):
         mfsmc.simulate(plant, ctrl, refs, 0.5, TS, sensor=[sensors[0], mfsmc.Sensor(measured_up_to=1, estimator="levant", L=1.0)])
+
+
+# -- single-channel laws, one on each channel --------------------------------------------------------------------------
+def test_per_channel_laws_on_a_decoupled_plant_equal_their_single_runs() -> None:
+    plant = mfsmc.Plant(order=(2, 1), drift=mck_and_first, gain=[0.5, 1.0])
+    refs = [mfsmc.Sine(), mfsmc.Sine(amplitude=0.5, omega=3.0)]
+    cases = [
+        ([mfsmc.PID(kp=300.0, ki=20.0, kd=30.0, order=2), mfsmc.PID(kp=100.0, ki=5.0, order=1)],
+         [mfsmc.mck_linear(), mfsmc.first_order_linear()]),
+        ([mfsmc.TDC(2, lam=20.0, reaching_gain=5.0, input_gain=0.6), mfsmc.TDC(1, lam=20.0, reaching_gain=20.0)],
+         [mfsmc.mck_linear(), mfsmc.first_order_linear()]),
+        ([mfsmc.IntelligentPID(2, alpha=0.5, kp=100.0, kd=20.0), mfsmc.IntelligentPID(1, alpha=1.0, kp=20.0, ki=5.0)],
+         [mfsmc.mck_linear(), mfsmc.first_order_linear()]),
+    ]  # fmt: skip
+    for laws, singles in cases:
+        ctrl = mfsmc.PerChannel(laws)
+        both = mfsmc.simulate(plant, ctrl, refs, 1.0, TS)
+        slow = mfsmc.simulate(plant, ctrl, refs, 0.01, TS, compiled=False)
+        np.testing.assert_array_equal(slow.u, both.u[: len(slow.u)])
+        for channel, law, single_plant, ref in zip(both.channels, laws, singles, refs, strict=True):
+            single = mfsmc.simulate(single_plant, law, ref, 1.0, TS)
+            np.testing.assert_allclose(channel.x, single.x, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(channel.u, single.u, rtol=0, atol=1e-12)
+            assert list(channel.terms) == list(single.terms) and "sliding_condition" not in channel.metrics
+
+
+def test_a_scenario_runs_a_pid_on_each_joint_with_gains_per_channel() -> None:
+    import tomllib
+
+    text = ARM_FILE.replace("lam = 20.0\neta = 0.1\ninput_gain = [[0.5, -0.5], [-0.5, 1.5]]",
+                            'law = "pid"\nkp = [400.0, 200.0]\nki = 10.0\nkd = [40.0, 20.0]\noutput_limits = [-80.0, 80.0]')  # fmt: skip
+    sc = parse_scenario(tomllib.loads(text))
+    assert isinstance(sc.controller, mfsmc.PerChannel)
+    first, second = sc.controller.channel_laws
+    assert (first.kp, second.kp, first.ki, second.ki, second.kd) == (400.0, 200.0, 10.0, 10.0, 20.0)
+    assert first.output_limits == second.output_limits == (-80.0, 80.0)
+    assert not sc.run().diverged
+    with pytest.raises(mfsmc.scenarios.ScenarioError, match="channel 2"):
+        parse_scenario(tomllib.loads(text.replace("kp = [400.0, 200.0]", "kp = [400.0, -1.0]")))
+
+
+def test_per_channel_refuses_laws_of_different_kinds() -> None:
+    with pytest.raises(ValueError, match="first law's kind"):
+        mfsmc.PerChannel([mfsmc.PID(kp=1.0), mfsmc.TDC(2, lam=1.0)])
+    with pytest.raises(TypeError, match="single-channel laws"):
+        mfsmc.PerChannel([mfsmc.ModelFreeSMC((2, 2), 20.0, 0.1)])

@@ -90,16 +90,18 @@ def test_a_diverged_run_costs_more_than_any_finished_one() -> None:
     assert _score(early, 1.0, 1e-4) > _score(late, 1.0, 1e-4) >= DIVERGED_COST
 
 
-def test_laws_that_cannot_run_on_a_plant_are_left_out_and_said_so() -> None:
+def test_single_channel_laws_run_on_each_joint_and_a_law_that_cannot_run_is_left_out() -> None:
     data = {**SMALL, "plant": [{"name": "arm", "builtin": "two-link-arm", "u_limit": 80.0,
                                 "references": [{"amplitude": 0.5}, {"amplitude": 0.5, "offset": 1.5707963267948966}]}],
             "law": [SMALL["law"][1], {"name": "smc", "law": "model_free", "fixed": {"eta": 0.1},
                                       "tune": {"lam": [5.0, 40.0], "K": [0.1, 1.0], "input_gain": [0.5, 5.0]}}]}  # fmt: skip
+    data["law"].append({"name": "ct", "law": "computed_torque", "tune": {"lam": [1.0, 100.0]}})
     doc = league(parse_suite(data, "arm"))
     by = {r["law"]: r for r in doc["results"]}
-    assert by["pid"]["skipped"] == "runs one channel"
+    assert by["ct"]["skipped"] == "its model is of one channel"
     assert not by["smc"]["conditions"]["nominal"]["diverged"]
-    assert [e["law"] for e in doc["ranking"]["overall"]] == ["smc"]
+    assert by["pid"]["tuned"]["evaluations"] == 8  # a PID on each joint, the same gains
+    assert {e["law"] for e in doc["ranking"]["overall"]} == {"smc", "pid"}
 
 
 def test_compare_quick_writes_the_league_and_its_reports(tmp_path: Path) -> None:

@@ -37,6 +37,7 @@ from mfsmc.controllers import (
     register,
     slotine_li_example,
 )
+from mfsmc.controllers.channels import PerChannel
 from mfsmc.controllers.tde import MatrixTDEMargin, TDEMargin, TDEStabilityWarning, propose_input_gain, tde_margin
 from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (
@@ -79,6 +80,7 @@ __all__ = [
     "FunctionReference",
     "LAWS",
     "PID",
+    "PerChannel",
     "TDC",
     "ComputedTorque",
     "IntelligentPID",

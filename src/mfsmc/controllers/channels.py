@@ -227,3 +227,89 @@ def _sized_step(m: int, stride: int, orders: tuple[int, ...]) -> Callable[..., N
         body(p, state, meas, ref, dt, u, m, stride, orders)
 
     return step  # type: ignore[no-any-return]
+
+
+class PerChannel(MultiChannelLaw):
+    """Single-channel laws of one kind, one on each channel, each reading only its own channel.
+
+    The decentralised form of a law written for one channel — a PID or an
+    intelligent PID per joint, time-delay control with a diagonal B̄. Its
+    step runs each channel's law, the very compiled step of the law alone,
+    on that channel's measurement, parameters and memory.
+
+    Parameters
+    ----------
+    laws : sequence of SampledLaw
+        One single-channel law per channel, all of one kind and compiled step
+        (e.g. ``[PID(10, 1, 2), PID(20, 1, 3)]``); channel i's order is laws[i]'s.
+
+    Examples
+    --------
+    >>> from mfsmc import PID
+    >>> ctrl = PerChannel([PID(kp=2.0, order=1), PID(kp=3.0, order=1)])
+    >>> ctrl.order, ctrl.step(meas=(0.1, 0.0, -0.2, 0.0), ref=(0.0,) * 4).tolist()   # u_i = −kp_i·x̃_i
+    ((1, 1), [-0.2, 0.6000000000000001])
+    """
+
+    def __init__(self, laws: Sequence[SampledLaw]) -> None:
+        laws = list(laws)
+        if not laws or not all(isinstance(law, SampledLaw) and not isinstance(law, MultiChannelLaw) for law in laws):
+            raise TypeError("laws must be a non-empty list of single-channel laws (one per channel)")
+        first = laws[0]
+        for i, law in enumerate(laws[1:], start=1):
+            if type(law) is not type(first) or law.compiled_step is not first.compiled_step:
+                raise ValueError(f"laws[{i}] must be of the first law's kind and compiled step ({type(first).__name__})")
+        object.__setattr__(self, "kind", first.kind)
+        self.channel_laws: tuple[SampledLaw, ...] = tuple(laws)
+        self.order = tuple(law.order for law in laws)
+        self.u_limits = tuple(law.u_limits for law in laws)  # type: ignore[assignment]
+        super().__init__()
+
+    @property
+    def _stride(self) -> int:
+        return max(law.parameters.size for law in self.channel_laws)
+
+    def _parameters(self) -> np.ndarray:
+        stride = self._stride
+        return np.concatenate([np.pad(law.parameters, (0, stride - law.parameters.size)) for law in self.channel_laws])
+
+    def _initial_channel(self, c: int, memory: np.ndarray) -> None:
+        memory[:] = self.channel_laws[c].initial_state()
+
+    @property
+    def compiled_step(self) -> Callable[..., None]:
+        return _channelwise(self.channel_laws[0].compiled_step, self.channels, self._stride, self.kind.memory.size,
+                            self.order)  # fmt: skip
+
+    def kernel_key(self) -> tuple[object, ...]:
+        return ("per_channel", tuple(law.kernel_key() for law in self.channel_laws), self._stride, self.order)
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        width = max(self.order)
+        return np.array([np.pad(law.coefficients, (0, width - law.coefficients.size)) for law in self.channel_laws])
+
+    def _needs_dt(self) -> str:
+        return next((law._needs_dt() for law in self.channel_laws if law._needs_dt()), "")
+
+    def __repr__(self) -> str:
+        return f"PerChannel([{', '.join(map(repr, self.channel_laws))}])"
+
+
+@functools.cache
+def _channelwise(step: Callable[..., float], m: int, stride: int, size: int, orders: tuple[int, ...]) -> Callable[..., None]:
+    """A many-channel step that runs the single-channel ``step`` on each channel's block."""
+    from mfsmc.simulation.kernels import inline_step
+
+    inner = inline_step(step)
+
+    @numba.njit(error_model="numpy", inline="always")
+    def per_channel_step(p, memory, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
+        o = 0
+        for c in range(m):
+            n = orders[c]
+            u[c] = inner(p[c * stride : (c + 1) * stride], memory[c * size : (c + 1) * size], meas[o : o + n + 1],
+                         ref[o : o + n + 1], t, dt)  # fmt: skip
+            o += n + 1
+
+    return per_channel_step  # type: ignore[no-any-return]

@@ -31,6 +31,7 @@ import numpy as np
 
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers import LAWS, ComputedTorque
+from mfsmc.controllers.channels import PerChannel
 from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.disturbances.disturbance import SineDisturbance, StepDisturbance
 from mfsmc.league.suite import LawEntry, PlantEntry, Suite
@@ -75,18 +76,17 @@ def applicable(law: LawEntry, plant: Any) -> str | None:
     kind = LAWS.find(law.law)
     if kind is None:
         raise ValueError(f"unknown law {law.law!r}; the registered laws are {sorted(LAWS)}")
-    if isinstance(plant, MultiChannelPlant) and not kind.channels:
-        return "runs one channel"
-    if law.law == "ipid" and plant.order not in (1, 2):
+    orders = plant.order if isinstance(plant, MultiChannelPlant) else (plant.order,)
+    if law.law == "ipid" and any(n not in (1, 2) for n in orders):
         return "its ultra-local model is of order 1 or 2"
     if law.law == "computed_torque" and isinstance(plant, MultiChannelPlant):
-        return "runs one channel"
+        return "its model is of one channel"
     return None
 
 
 def tuned_names(law: LawEntry, plant: Any) -> list[str]:
     """The gains searched for this law on this plant (an order-1 plant has no derivative gain kd)."""
-    return [k for k in law.tune if not (k == "kd" and getattr(plant, "order", 0) == 1)]
+    return [k for k in law.tune if not (k == "kd" and plant.order == 1)]
 
 
 def midpoint(law: LawEntry, plant: Any) -> dict[str, float]:
@@ -116,6 +116,8 @@ def build_law(law: LawEntry, plant: Any, entry: PlantEntry, gains: dict[str, flo
     def no_imports(spec: str, key: str) -> Any:
         raise ValueError(f"{key}: a league law cannot import functions")
 
+    if isinstance(plant, MultiChannelPlant) and not kind.channels:  # the same gains on every channel
+        return PerChannel([kind.build(checked, n, no_imports) for n in plant.order])
     return kind.build(checked, plant.order, no_imports)
 
 

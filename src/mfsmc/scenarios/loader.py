@@ -17,6 +17,7 @@ from pydantic import ValidationError
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers import LAWS, LawKind, register
 from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.channels import PerChannel
 from mfsmc.disturbances.disturbance import (
     BandLimitedNoise,
     Disturbance,
@@ -366,25 +367,66 @@ def _controller(table: dict[str, Any], order: int, source: str, imported: dict[s
         if kind is None:
             raise ScenarioError(source, "controller.law", f"must be one of {sorted(LAWS)} or 'module:LawClass', "
                                                           f"got {name!r}")  # fmt: skip
-    try:
-        checked = kind.table.model_validate(table)
-    except ValidationError as err:
-        where, message = explain(err, table)
-        raise ScenarioError(source, f"controller.{where}" if where else "controller", message) from None
+    checked = None
+    if not (isinstance(order, tuple) and not kind.channels):
+        try:
+            checked = kind.table.model_validate(table)
+        except ValidationError as err:
+            where, message = explain(err, table)
+            raise ScenarioError(source, f"controller.{where}" if where else "controller", message) from None
 
     def resolve(spec: str, key: str) -> Callable[..., Any]:
         fn = import_function(spec, source, key)
         imported[key] = fn
         return fn
 
-    if isinstance(order, tuple) and not kind.channels:
-        many = sorted(name for name, k in LAWS.items() if k.channels)
-        raise ScenarioError(source, "controller.law", f"{kind.name!r} runs one channel; for a plant of {len(order)} "
-                                                      f"channels use one of {many}")  # fmt: skip
-    law = kind.build(checked, order, resolve)
+    if isinstance(order, tuple) and not kind.channels:  # a law of one channel, one on each: PerChannel
+        laws = []
+        for c, n in enumerate(order):
+            one = channel_table(kind.table, table, c, len(order))
+            try:
+                laws.append(kind.build(kind.table.model_validate(one), n, resolve))
+            except ValidationError as err:
+                where, message = explain(err, one)
+                raise ScenarioError(source, f"controller.{where}" if where else "controller", f"channel {c + 1}: {message}") from None
+            except (ValueError, TypeError) as err:
+                raise ScenarioError(source, "controller", f"channel {c + 1}: {err}") from None
+        law = PerChannel(laws)
+    else:
+        law = kind.build(checked, order, resolve)
     if by_module:
         imported["controller.law"] = law.compiled_step  # its code keys a sweep's checkpoints
     return law  # type: ignore[no-any-return]
+
+
+def channel_table(model: Any, table: dict[str, Any], c: int, m: int) -> dict[str, Any]:
+    """Channel c's table of a law of one channel, from a table whose keys hold one value or one per channel.
+
+    A value the law's own table takes as it is (a number, or a pair for a key
+    that is a pair) serves every channel; a list of m values that it does not
+    take gives channel c its entry.
+
+    Examples
+    --------
+    >>> from mfsmc.controllers.pid import PIDTable
+    >>> channel_table(PIDTable, {"law": "pid", "kp": [1.0, 2.0], "output_limits": [-5.0, 5.0]}, 1, 2)
+    {'law': 'pid', 'kp': 2.0, 'output_limits': [-5.0, 5.0]}
+    """
+    out = {}
+    for key, value in table.items():
+        if isinstance(value, list) and len(value) == m and not _takes(model, table, key, value):
+            value = value[c]
+        out[key] = value
+    return out
+
+
+def _takes(model: Any, table: dict[str, Any], key: str, value: Any) -> bool:
+    """Whether the law's table accepts ``value`` for ``key`` as one value (the other keys aside)."""
+    try:
+        model.model_validate({k: v for k, v in table.items() if not isinstance(v, list) or k == key})
+    except ValidationError as err:
+        return not any(e["loc"] and e["loc"][0] == key for e in err.errors())
+    return True
 
 
 def _disturbance(t: Any, source: str) -> Disturbance:

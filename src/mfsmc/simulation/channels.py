@@ -48,7 +48,9 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
     row = 8.0 * (2 * width + 1 + m * (2 + n_terms))
     kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
     span = samples if every == 1 else min(SEGMENT, samples)
-    check_fits(f"simulate: {samples:,} samples of a plant of {m} channels", row * (kept + span),
+    shaped = sum(1 for d in dists if d is not None and not d.pointwise)  # tabulated over the whole run
+    check_fits(f"simulate: {samples:,} samples of a plant of {m} channels",
+               row * (kept + span) + 16.0 * substeps * samples * shaped,
                "record every k-th sample or none (record_every=k or 0), the metrics still taken from every sample")  # fmt: skip
 
     def ref_table(rows: int, start: int) -> np.ndarray:
@@ -58,8 +60,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
             r.fill(ts, n, start, out[:, lo : lo + n + 1])
         return out
 
-    first = ref_table(1, 0)[0]
-    start = check_vector("x0", x0, nx) if x0 is not None else np.delete(first, np.cumsum(plant.order) + np.arange(m)).copy()
+    start = check_vector("x0", x0, nx) if x0 is not None else ref_table(1, 0)[0, _state_columns(plant)]
     f_start, b_start = _check_functions(plant, start)
     warned = False  # one warning a run
     if isinstance(controller, MultiChannelModelFreeSMC):
@@ -135,7 +136,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
     channels = []
     for i, n in enumerate(plant.order):
         lo = plant.offsets[i] + i
-        law_i = controller.channel_laws[i] if isinstance(controller, MultiChannelModelFreeSMC) else None
+        law_i = _sliding_law(controller, i)
         streamed = None if streams is None else streams[i].metrics(diverged, t_diverged)
         channel_terms = {name: a[:, i] for name, a in terms.items()}
         gain = None
@@ -175,8 +176,14 @@ def _state_columns(plant: MultiChannelPlant) -> np.ndarray:
     return np.array([o + i + j for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True)) for j in range(n)])
 
 
+def _sliding_law(controller: Any, i: int) -> Any:
+    """Channel i's own law when the law has a sliding variable (its η, switching and band), else None."""
+    laws = getattr(controller, "channel_laws", None)
+    return laws[i] if laws is not None and controller.kind.sliding else None
+
+
 def _stream(controller: Any, i: int, n: int, ts: float, settle: float) -> MetricStream:
-    law_i = controller.channel_laws[i] if isinstance(controller, MultiChannelModelFreeSMC) else None
+    law_i = _sliding_law(controller, i)
     if law_i is None:
         return MetricStream(n, ts, settle)
     return MetricStream(n, ts, settle, law_i.eta, law_i.switching.name,
@@ -334,12 +341,11 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
     MEM0 = np.stack([c.initial_state() for c in controllers])
     kind = law0.kind
     sliding = kind.sliding
-    mf = isinstance(law0, MultiChannelModelFreeSMC)
-    band = np.array([[2.0 * c.channel_laws[i].quasi_sliding_gain(np.zeros(0)) * ts if mf else 0.0 for i in range(m)]
-                     for c in controllers])  # fmt: skip
-    eta = np.array([list(c.eta) if mf else [0.0] * m for c in controllers])
-    sign = np.array([[sw.name in BAND_CONDITION for sw in c.switching] if mf else [False] * m for c in controllers])
-    if mf:
+    laws = [[_sliding_law(c, i) for i in range(m)] for c in controllers]  # each cell's channels' sliding laws
+    band = np.array([[0.0 if a is None else 2.0 * a.quasi_sliding_gain(np.zeros(0)) * ts for a in row] for row in laws])
+    eta = np.array([[0.0 if a is None else a.eta for a in row] for row in laws])
+    sign = np.array([[a is not None and a.switching.name in BAND_CONDITION for a in row] for row in laws])
+    if isinstance(law0, MultiChannelModelFreeSMC):
         for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
             if not tde_margin(p.B(0.0, starts[i]), c.input_gain).stable:
                 warnings.warn(f"cells of this batch (the first: {i}) have ρ(I − B·B̄⁻¹) >= 1 at their initial state: "
