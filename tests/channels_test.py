@@ -337,7 +337,7 @@ def test_a_scenario_of_many_channels_with_a_disturbance_on_one_channel() -> None
     [
         (lambda t: t.replace("[[reference]]\namplitude = 0.5\noffset", "[[x]]\namplitude = 0.5\noffset"), ""),
         (lambda t: t.replace("lam = 20.0", "lam = [20.0, 20.0, 20.0]"), "controller"),
-        (lambda t: t.replace("[controller]", '[controller]\nlaw = "pid"\nkp = 1.0') .replace("lam = 20.0\neta = 0.1\n", "").replace("input_gain = [[0.5, -0.5], [-0.5, 1.5]]\n", ""), "controller.law"),
+        (lambda t: t.replace("[controller]", '[controller]\nlaw = "pid"\nkp = [1.0, 2.0, 3.0]').replace("lam = 20.0\neta = 0.1\n", "").replace("input_gain = [[0.5, -0.5], [-0.5, 1.5]]\n", ""), "controller.kp"),
         (lambda t: t.replace("input_gain = [[0.5, -0.5], [-0.5, 1.5]]", "input_gain = [[1.0, 1.0], [1.0, 1.0]]"), "controller"),
         (lambda t: t.replace("ts = 1e-4", "ts = 1e-4\nx0 = [0.0, 0.0]"), "simulation.x0"),
         (lambda t: t + '[[disturbance]]\nkind = "step"\namplitude = 1.0\n', "disturbance"),

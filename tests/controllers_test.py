@@ -128,3 +128,28 @@ def test_user_supplied_slotine_model_for_a_first_order_plant() -> None:
     r = simulate(mfsmc.first_order_linear(a=5.0), ctrl, Sine(), 3.0, ts)
     # n = 1: s = x̃ and the sampled sign law chatters in a band of a few k·Ts, k = F + η ≤ 1.1 + 0.1
     assert not r.diverged and r.metrics["max_abs_error"][0] < 5 * 1.2 * ts
+
+
+def test_the_fast_real_time_step_checks_as_the_slow_one_and_a_refused_sample_changes_nothing() -> None:
+    import mfsmc
+
+    laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"), mfsmc.PID(2.0, 1.0, 0.5),
+            mfsmc.TDC(2, 20.0, reaching_gain=3.0), mfsmc.IntelligentPID(2, 1.5, 10.0, 1.0, 2.0)]  # fmt: skip
+    rng = np.random.default_rng(5)
+    samples = [(tuple(rng.normal(size=3)), tuple(rng.normal(size=3))) for _ in range(20)]
+    for law in laws:
+        fresh = law.replace()
+        outs = []
+        for i, (meas, ref) in enumerate(samples):  # tuples, lists and arrays: the same numbers
+            form = (tuple, list, np.array)[i % 3]
+            outs.append(law.step(form(meas), form(ref), t=0.1 * i, dt=1e-3))
+        for bad, match in (((0.0, math.nan, 0.0), r"meas\[1\] must be finite"), ((0.0, 0.0), "length order \\+ 1 = 3"),
+                           ((0.0, "x", 0.0), r"meas\[1\] must be a number")):  # fmt: skip
+            before = law._state.copy()
+            with pytest.raises((ValueError, TypeError), match=match):
+                law.step(bad, (0.0, 0.0, 0.0), dt=1e-3)
+            np.testing.assert_array_equal(law._state, before)  # a refused sample leaves the memory alone
+        with pytest.raises(ValueError, match="dt must be a finite number > 0"):
+            law.step((0.0,) * 3, (0.0,) * 3, dt=-1.0)
+        for i, (meas, ref) in enumerate(samples):
+            assert fresh.step(meas, ref, t=0.1 * i, dt=1e-3) == outs[i]  # the slow first call, then the fast path

@@ -57,6 +57,7 @@ class BenchReport:
     actuator_ns_per_step: float
     both_ns_per_step: float
     arm_ns_per_step: float
+    step_us: dict[str, float | None]
 
     @property
     def speedup_over_python(self) -> float:
@@ -90,6 +91,34 @@ def _arm() -> tuple[Any, Any, list[Sine]]:
     bbar = arm.B(0.0, np.array([0.0, 0.0, math.pi / 2, 0.0]))
     refs = [Sine(0.5), Sine(0.5, offset=math.pi / 2)]
     return arm, ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, input_gain=bbar), refs
+
+
+def step_costs(repeats: int, calls: int = 50_000) -> dict[str, float | None]:
+    """µs per real-time ``step()`` call of each law, and of a ``simple_pid.PID`` call (None when not installed).
+
+    Each is called in a Python loop with a tuple measurement and reference,
+    as a user's control loop would; best of ``repeats`` loops of ``calls``.
+    """
+    import timeit
+
+    from mfsmc.controllers import PID, TDC, IntelligentPID
+
+    meas, ref = (0.01, 0.0, 0.2), (0.0, 0.0, 0.0)
+    laws = {"model_free": ModelFreeSMC(2, 20.0, 0.1), "model_free (boundary layer)":
+            ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"), "tdc": TDC(2, 20.0),
+            "ipid": IntelligentPID(2, 1.0, 10.0, 1.0, 2.0), "pid": PID(1.0, 0.1, 0.05)}  # fmt: skip
+    out: dict[str, float | None] = {}
+    try:
+        from simple_pid import PID as SimplePID
+
+        reference = SimplePID(1.0, 0.1, 0.05, setpoint=0.0, sample_time=None)
+        out["simple_pid.PID"] = min(timeit.repeat(lambda: reference(0.3, dt=1e-3), number=calls, repeat=repeats)) / calls * 1e6
+    except ImportError:
+        out["simple_pid.PID"] = None
+    for name, law in laws.items():
+        law.step(meas, ref, dt=1e-3)  # the first call compiles, or loads, and arms the fast path
+        out[name] = min(timeit.repeat(lambda law=law: law.step(meas, ref, dt=1e-3), number=calls, repeat=repeats)) / calls * 1e6
+    return out
 
 
 def _best(fn: object, repeats: int) -> float:
@@ -176,6 +205,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     arm, arm_ctrl, arm_refs = _arm()
     simulate(arm, arm_ctrl, arm_refs, t_final, TS)  # compile, or load from the cache
     arm_ns = _best(lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS), repeats) / STEPS * 1e9
+    step_us = step_costs(repeats)
     c_figures = run_c(repeats, compiler) if c else None
     return BenchReport(
         steps=STEPS,
@@ -194,6 +224,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         actuator_ns_per_step=cost["actuator"],
         both_ns_per_step=cost["both"],
         arm_ns_per_step=arm_ns,
+        step_us=step_us,
     )
 
 
@@ -227,6 +258,8 @@ def format_report(r: BenchReport) -> str:
         row("  + Sensor (noise, filtered estimate of ẍ)", r.sensor_ns_per_step, f"  ({r.sensor_ns_per_step / base:.2f}x)"),
         row("  + Actuator (limits, rate limit, lag)", r.actuator_ns_per_step, f"  ({r.actuator_ns_per_step / base:.2f}x)"),
         row("  + both", r.both_ns_per_step, f"  ({r.both_ns_per_step / base:.2f}x)"),
+        "  real-time step() per call, from a Python loop (µs):",
+        *[f"    {name:<42} {'not installed' if us is None else f'{us:6.2f} µs'}" for name, us in r.step_us.items()],
         "  many channels (same horizon, compiled):",
         row("  two-link arm, 2 joints (two-link-arm example)", r.arm_ns_per_step, f"  ({r.arm_ns_per_step / base:.2f}x)"),
     ]

@@ -26,6 +26,35 @@ import numpy as np
 from mfsmc.controllers.registry import LawKind
 
 
+@functools.cache
+def checked_step(step: Callable[..., float]) -> Any:
+    """``step`` behind a check of one sample given as tuples: every value finite, loaded into the law's buffers.
+
+    ``checked(p, memory, meas, ref, meas_tuple, ref_tuple, t, dt, status)``
+    returns the law's u_k, or leaves the memory alone and sets ``status[0]``
+    when a value is not finite (the caller's checks then say which).
+    """
+    import numba
+
+    inner = step
+
+    @numba.njit(error_model="numpy")
+    def checked(p, memory, meas, ref, meas_values, ref_values, t, dt, status):  # type: ignore[no-untyped-def]
+        ok = True
+        for i in range(len(meas_values)):
+            a = meas_values[i]
+            b = ref_values[i]
+            ok = ok and math.isfinite(a) and math.isfinite(b)
+            meas[i] = a
+            ref[i] = b
+        status[0] = 0.0 if ok else 1.0
+        if not ok:
+            return 0.0
+        return inner(p, memory, meas, ref, t, dt)
+
+    return checked
+
+
 class Terms(Mapping[str, float]):
     """A law's memory at the last sample, by slot name (``terms["s"]`` or ``terms.s``); ``u`` is u_{k-1}.
 
@@ -72,6 +101,7 @@ class SampledLaw(ABC):
 
     kind: ClassVar[LawKind]
     order: int
+    _fast: Any = None  # the checked step's machine code, once armed (see step)
     u_limits: tuple[float, float] | None = None
     band_follows_w: ClassVar[bool] = False  # whether quasi_sliding_gain reads max |w| (else it is fixed before the run)
 
@@ -93,12 +123,18 @@ class SampledLaw(ABC):
         cls.__init__ = recording_init  # type: ignore[method-assign]
 
     def __init__(self) -> None:
-        n = self.order
-        self._meas = np.zeros(n + 1)
-        self._ref = np.zeros(n + 1)
+        self._buffers(self.order + 1)
         self._p = self._parameters()
         self._state = self.initial_state()
+        self._needs = self._needs_dt()
+        self._status = np.zeros(1)
         self._frozen = True
+
+    def _buffers(self, width: int) -> None:
+        """One sample's measurement and reference, side by side in one array (loaded at once)."""
+        self._sample = np.zeros(2 * width)
+        self._meas = self._sample[:width]
+        self._ref = self._sample[width:]
 
     def __setattr__(self, name: str, value: Any) -> None:
         if getattr(self, "_frozen", False):
@@ -203,16 +239,89 @@ class SampledLaw(ABC):
             The input u_k, within ``u_limits`` when they are set. It is held
             until the next call.
         """
+        fast = self._fast
+        if fast is not None:  # one compiled call checks, loads and steps; anything unusual takes the path below
+            if type(meas) is not tuple:
+                meas = tuple(meas) if type(meas) is list else meas
+            if type(ref) is not tuple:
+                ref = tuple(ref) if type(ref) is list else ref
+            if dt is None and not self._needs:
+                step_dt = 0.0
+            else:
+                step_dt = dt if type(dt) is float and 0.0 < dt < math.inf else -1.0
+            if step_dt >= 0.0 and type(meas) is tuple and type(ref) is tuple:
+                try:
+                    u = fast(self._p, self._state, self._meas, self._ref, meas, ref,
+                             t if type(t) is float else float(t), step_dt, self._status)  # fmt: skip
+                except (TypeError, ValueError):
+                    u = None  # a value that is not a number, or the wrong number of them: named below
+                if u is not None and self._status[0] == 0.0:
+                    return u  # type: ignore[no-any-return]
         dt = self._take(meas, ref, dt)
-        return self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), dt)
+        u = self._call(self._p, self._state, self._meas, self._ref, float(t), dt)
+        self._arm_fast()
+        return u  # type: ignore[no-any-return]
+
+    def _arm_fast(self) -> None:
+        """After the first step: the checked step's machine code, called past Numba's dispatcher from now on."""
+        if "_fast" in self.__dict__ or not hasattr(self.compiled_step, "overloads"):
+            return
+        checked = checked_step(self.compiled_step)
+        size = self._meas.shape[0]
+        sample = (0.0,) * size
+        checked(self._p, self._state.copy(), self._meas.copy(), self._ref.copy(), sample, sample, 0.0, 0.0, self._status)
+        entry = next((c.entry_point for sig, c in checked.overloads.items()
+                      if getattr(sig[4], "count", None) == size and hasattr(c, "entry_point")), None)  # fmt: skip
+        object.__setattr__(self, "_fast", entry)
+
+    @property
+    def _call(self) -> Callable[..., Any]:
+        """The compiled step, called past Numba's dispatcher once it is compiled for these arrays.
+
+        The dispatcher works out the argument types at every call, a third of
+        a real-time step's cost; the machine code it found is called directly
+        from the second step on (the arrays and their types never change).
+        """
+        found = self.__dict__.get("_entry")
+        if found is not None:
+            return found  # type: ignore[no-any-return]
+        step = self.compiled_step
+        for signature, compiled in getattr(step, "overloads", {}).items():
+            arrays = signature[:4]
+            if all(getattr(a, "layout", "") == "C" and getattr(a, "ndim", 0) == 1 for a in arrays):
+                entry = getattr(compiled, "entry_point", None)
+                if entry is not None:
+                    object.__setattr__(self, "_entry", entry)
+                    return entry  # type: ignore[no-any-return]
+        return step
 
     def _take(self, meas: Sequence[float], ref: Sequence[float], dt: float | None) -> float:
-        """Check and load one sample's measurement and reference; the dt to pass (0.0 when none is needed)."""
+        """Check and load one sample's measurement and reference; the dt to pass (0.0 when none is needed).
+
+        The usual case — sequences of the right length, every value finite —
+        is checked at once (a sum of finite numbers is finite); anything else
+        goes through the checks that name the value at fault.
+        """
+        kind, size = type(meas), self._meas.shape[0]
+        if (kind is tuple or kind is list) and type(ref) is kind and len(meas) == size and len(ref) == size:
+            both = meas + ref  # type: ignore[operator]
+            try:
+                total = sum(both)
+                if total - total == 0.0:  # NaN or ±inf anywhere makes this NaN
+                    self._sample[:] = both
+                    if dt is None and not self._needs:
+                        return 0.0
+                    return self._dt(dt)
+            except (TypeError, ValueError):
+                pass
         self._load("meas", meas, self._meas)
         self._load("ref", ref, self._ref)
+        return self._dt(dt)
+
+    def _dt(self, dt: float | None) -> float:
         if dt is None:
-            if self._needs_dt():
-                raise ValueError(f"dt is required by {self._needs_dt()} (the time since the last sample, > 0)")
+            if self._needs:
+                raise ValueError(f"dt is required by {self._needs} (the time since the last sample, > 0)")
             return 0.0
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")

@@ -42,12 +42,11 @@ class MultiChannelLaw(SampledLaw):
     order: tuple[int, ...]  # type: ignore[assignment]
 
     def __init__(self) -> None:
-        width = sum(n + 1 for n in self.order)
-        self._meas = np.zeros(width)
-        self._ref = np.zeros(width)
+        self._buffers(sum(n + 1 for n in self.order))
         self._u = np.zeros(self.channels)
         self._p = self._parameters()
         self._state = self.initial_state()
+        self._needs = self._needs_dt()
         self._frozen = True
 
     @property
@@ -90,7 +89,7 @@ class MultiChannelLaw(SampledLaw):
             As :meth:`SampledLaw.step`.
         """
         dt = self._take(meas, ref, dt)
-        self.compiled_step(self._p, self._state, self._meas, self._ref, float(t), dt, self._u)
+        self._call(self._p, self._state, self._meas, self._ref, float(t), dt, self._u)
         return self._u.copy()
 
     def _load(self, name: str, values: Sequence[float], buffer: np.ndarray) -> None:
