@@ -446,7 +446,8 @@ def list_() -> None:
     click.echo("\nBuilt-in plants ([plant] builtin = ID, params = {…}):")
     for plant in BUILTIN_PLANTS.values():
         params = ", ".join(f"{k} = {v:g}" for k, v in plant.defaults.items())
-        click.echo(f"  {plant.id:<22} order {plant.order}  {plant.equation:<38} {params}")
+        order = ", ".join(map(str, plant.order)) if isinstance(plant.order, tuple) else str(plant.order)
+        click.echo(f"  {plant.id:<22} order {order:<5} {plant.equation:<42} {params}")
     click.echo("\nLaws ([controller] law = NAME, or law = \"module:LawClass\" for your own):")
     for kind in LAWS.values():
         keys = ", ".join(k for k in kind.table.model_fields if k != "law") if kind.table is not None else ""
