@@ -132,17 +132,18 @@ def test_user_supplied_slotine_model_for_a_first_order_plant() -> None:
 
 def test_the_fast_real_time_step_checks_as_the_slow_one_and_a_refused_sample_changes_nothing() -> None:
     import mfsmc
+    from mfsmc.controllers.base import ARM_AFTER
 
     laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"), mfsmc.PID(2.0, 1.0, 0.5),
             mfsmc.TDC(2, 20.0, reaching_gain=3.0), mfsmc.IntelligentPID(2, 1.5, 10.0, 1.0, 2.0)]  # fmt: skip
     rng = np.random.default_rng(5)
-    samples = [(tuple(rng.normal(size=3)), tuple(rng.normal(size=3))) for _ in range(20)]
+    samples = [(tuple(rng.normal(size=3)), tuple(rng.normal(size=3))) for _ in range(2 * ARM_AFTER)]
     for law in laws:
-        fresh = law.replace()
-        outs = []
-        for i, (meas, ref) in enumerate(samples):  # tuples, lists and arrays: the same numbers
+        twin = law.replace()
+        for i, (meas, ref) in enumerate(samples):  # tuples, lists and arrays: the same numbers, slow then fast
             form = (tuple, list, np.array)[i % 3]
-            outs.append(law.step(form(meas), form(ref), t=0.1 * i, dt=1e-3))
+            assert law.step(form(meas), form(ref), t=0.1 * i, dt=1e-3) == twin.step(meas, ref, t=0.1 * i, dt=1e-3)
+        assert law._fast is not None  # armed: the checks below go through the fast path first
         for bad, match in (((0.0, math.nan, 0.0), r"meas\[1\] must be finite"), ((0.0, 0.0), "length order \\+ 1 = 3"),
                            ((0.0, "x", 0.0), r"meas\[1\] must be a number")):  # fmt: skip
             before = law._state.copy()
@@ -151,5 +152,3 @@ def test_the_fast_real_time_step_checks_as_the_slow_one_and_a_refused_sample_cha
             np.testing.assert_array_equal(law._state, before)  # a refused sample leaves the memory alone
         with pytest.raises(ValueError, match="dt must be a finite number > 0"):
             law.step((0.0,) * 3, (0.0,) * 3, dt=-1.0)
-        for i, (meas, ref) in enumerate(samples):
-            assert fresh.step(meas, ref, t=0.1 * i, dt=1e-3) == outs[i]  # the slow first call, then the fast path

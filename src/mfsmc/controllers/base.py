@@ -26,6 +26,9 @@ import numpy as np
 from mfsmc.controllers.registry import LawKind
 
 
+ARM_AFTER = 64  # slow-path steps before the fast path is compiled
+
+
 @functools.cache
 def checked_step(step: Callable[..., float]) -> Any:
     """``step`` behind a check of one sample given as tuples: every value finite, loaded into the law's buffers.
@@ -263,8 +266,14 @@ class SampledLaw(ABC):
         return u  # type: ignore[no-any-return]
 
     def _arm_fast(self) -> None:
-        """After the first step: the checked step's machine code, called past Numba's dispatcher from now on."""
-        if "_fast" in self.__dict__ or not hasattr(self.compiled_step, "overloads"):
+        """After ARM_AFTER steps: the checked step's machine code, called past Numba's dispatcher from then on.
+
+        Compiling it takes a few tenths of a second, worth it only to a loop
+        that calls ``step`` many times; a few calls never pay it.
+        """
+        calls = self.__dict__.get("_calls", 0) + 1
+        object.__setattr__(self, "_calls", calls)
+        if calls < ARM_AFTER or "_fast" in self.__dict__ or not hasattr(self.compiled_step, "overloads"):
             return
         checked = checked_step(self.compiled_step)
         size = self._meas.shape[0]
