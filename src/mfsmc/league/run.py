@@ -28,6 +28,7 @@ import warnings
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers import LAWS, ComputedTorque
@@ -39,7 +40,7 @@ from mfsmc.plants.builtin import builtin_plant
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Sine
-from mfsmc.scenarios.loader import ScenarioError, import_function
+from mfsmc.scenarios.loader import ScenarioError, explain, import_function
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.batch import simulate_batch
 from mfsmc.simulation.simulate import simulate
@@ -101,16 +102,14 @@ def build_law(law: LawEntry, plant: Any, entry: PlantEntry, gains: dict[str, flo
         return ComputedTorque(plant.order, *nominal_model(plant), lam=gains["lam"], u_limits=(limits[0], limits[1]))
     kind = LAWS.find(law.law)
     assert kind is not None
-    limit_key = "output_limits" if law.law == "pid" else "u_limits"
     table = {"law": kind.name, **law.fixed, **gains}
-    if limit_key in kind.table.model_fields:
-        table[limit_key] = limits
+    for key in ("u_limits", "output_limits"):  # a law's actuator limits, as its table names them
+        if key in kind.table.model_fields:
+            table[key] = limits
     try:
         checked = kind.table.model_validate(table)
-    except Exception as err:  # pydantic's ValidationError: named as a scenario file names it
-        from mfsmc.scenarios.loader import explain
-
-        where, message = explain(err, table)  # type: ignore[arg-type]
+    except ValidationError as err:  # named as a scenario file names it
+        where, message = explain(err, table)
         raise ScenarioError("suite", f"controller.{where}", message) from None
 
     def no_imports(spec: str, key: str) -> Any:
