@@ -134,10 +134,9 @@ class SampledLaw(ABC):
         self._frozen = True
 
     def _buffers(self, width: int) -> None:
-        """One sample's measurement and reference, side by side in one array (loaded at once)."""
-        self._sample = np.zeros(2 * width)
-        self._meas = self._sample[:width]
-        self._ref = self._sample[width:]
+        """The buffers one sample's measurement and reference are loaded into."""
+        self._meas = np.zeros(width)
+        self._ref = np.zeros(width)
 
     def __setattr__(self, name: str, value: Any) -> None:
         if getattr(self, "_frozen", False):
@@ -305,24 +304,7 @@ class SampledLaw(ABC):
         return step
 
     def _take(self, meas: Sequence[float], ref: Sequence[float], dt: float | None) -> float:
-        """Check and load one sample's measurement and reference; the dt to pass (0.0 when none is needed).
-
-        The usual case — sequences of the right length, every value finite —
-        is checked at once (a sum of finite numbers is finite); anything else
-        goes through the checks that name the value at fault.
-        """
-        kind, size = type(meas), self._meas.shape[0]
-        if (kind is tuple or kind is list) and type(ref) is kind and len(meas) == size and len(ref) == size:
-            both = meas + ref  # type: ignore[operator]
-            try:
-                total = sum(both)
-                if total - total == 0.0:  # NaN or ±inf anywhere makes this NaN
-                    self._sample[:] = both
-                    if dt is None and not self._needs:
-                        return 0.0
-                    return self._dt(dt)
-            except (TypeError, ValueError):
-                pass
+        """Check and load one sample's measurement and reference; the dt to pass (0.0 when none is needed)."""
         self._load("meas", meas, self._meas)
         self._load("ref", ref, self._ref)
         return self._dt(dt)

@@ -252,16 +252,16 @@ class PerChannel(MultiChannelLaw):
 
     def __init__(self, laws: Sequence[SampledLaw]) -> None:
         laws = list(laws)
-        if not laws or not all(isinstance(law, SampledLaw) and not isinstance(law, MultiChannelLaw) for law in laws):
+        if not laws or not all(isinstance(one, SampledLaw) and not isinstance(one, MultiChannelLaw) for one in laws):
             raise TypeError("laws must be a non-empty list of single-channel laws (one per channel)")
         first = laws[0]
-        for i, law in enumerate(laws[1:], start=1):
-            if type(law) is not type(first) or law.compiled_step is not first.compiled_step:
+        for i, one in enumerate(laws[1:], start=1):
+            if type(one) is not type(first) or one.compiled_step is not first.compiled_step:
                 raise ValueError(f"laws[{i}] must be of the first law's kind and compiled step ({type(first).__name__})")
         object.__setattr__(self, "kind", first.kind)
         self.channel_laws: tuple[SampledLaw, ...] = tuple(laws)
-        self.order = tuple(law.order for law in laws)
-        self.u_limits = tuple(law.u_limits for law in laws)  # type: ignore[assignment]
+        self.order = tuple(one.order for one in laws)
+        self.u_limits = tuple(one.u_limits for one in laws)  # type: ignore[assignment]
         super().__init__()
 
     @property

@@ -179,14 +179,17 @@ def markdown(doc: dict[str, Any], figures: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+PAGE_HEAD = ("<!doctype html><meta charset='utf-8'><title>mfsmc league</title><style>body{font-family:sans-serif;"
+             "max-width:1100px;margin:auto}table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #ccc;"
+             "padding:2px 6px;font-size:13px}img{max-width:100%}</style>")
+
+
 def page(doc: dict[str, Any], figures: list[str], folder: Path) -> str:
     """report.html: the same as report.md, the figures embedded."""
     def img(path: Path) -> str:
         return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{base64.b64encode(path.read_bytes()).decode()}">'
 
-    parts = [f"<!doctype html><meta charset='utf-8'><title>mfsmc league</title><style>body{{font-family:sans-serif;"
-             f"max-width:1100px;margin:auto}}table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #ccc;"
-             f"padding:2px 6px;font-size:13px}}img{{max-width:100%}}</style>",
+    parts = [PAGE_HEAD,
              f"<h1>The league: {len(doc['suite']['law'])} laws on {len(doc['suite']['plant'])} plants</h1>",
              f"<p>mfsmc {html.escape(doc['mfsmc'])}, {html.escape(doc['suite']['source'])}, {doc['wall_s']:.0f} s.</p>",
              "<h2>Overall ranking</h2><table><tr><th>place</th><th>law</th><th>mean place</th><th>tables</th></tr>"]  # fmt: skip
@@ -196,8 +199,6 @@ def page(doc: dict[str, Any], figures: list[str], folder: Path) -> str:
     current = None
     for plant, cond, header, rows in tables(doc):
         if plant != current:
-            if current is not None:
-                parts.append("")
             parts.append(f"<h2>{html.escape(plant)}</h2>")
             if plant in figures:
                 parts += [img(folder / f"spread-{plant}.png"), img(folder / f"input-{plant}.png")]

@@ -149,15 +149,22 @@ def _score(m: dict[str, Any], t_final: float, weight: float) -> float:
     return float(iae + weight * tv)
 
 
-def _sum(per_order: Any, j: int) -> float:
-    """Entry j of a per-order list, summed over channels for a run of many channels (None counts as inf)."""
+def _entries(per_order: Any, j: int) -> list[float] | None:
+    """Entry j of a per-order metric, one per channel (None when a channel has none)."""
     values = [c[j] for c in per_order] if isinstance(per_order[0], list) else [per_order[j]]
-    return math.inf if any(v is None for v in values) else float(sum(values))
+    return None if any(v is None for v in values) else [float(v) for v in values]
+
+
+def _sum(per_order: Any, j: int) -> float:
+    """Entry j summed over channels (inf when missing)."""
+    values = _entries(per_order, j)
+    return math.inf if values is None else sum(values)
 
 
 def _worst(per_order: Any, j: int) -> float | None:
-    values = [c[j] for c in per_order] if isinstance(per_order[0], list) else [per_order[j]]
-    return None if any(v is None for v in values) else float(max(values))
+    """Entry j of the worst channel."""
+    values = _entries(per_order, j)
+    return None if values is None else max(values)
 
 
 def tune(suite: Suite, law: LawEntry, entry: PlantEntry) -> dict[str, Any]:
