@@ -123,7 +123,8 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, ref, x0, ts, substeps, boun
         for i in range(NX):
             ok = ok and abs(x[i]) <= bound
         if not ok:
-            memory[:] = state
+            for i in range(LAW_MEMORY):
+                memory[i] = state[i]
             return k
         T[k] = t
         for i in range(M):
@@ -148,7 +149,8 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, ref, x0, ts, substeps, boun
             u_out[i] = u0[i]
         rk4_channels(drift, gain, x, p_plant, bmat, t, h, substeps, OFFSETS, ORDERS, M, NX, u_out, c, e_half, e_full,
                      dist, 2 * substeps * k, f0, B0, ut, dv, xt, k1, k2, k3, k4)  # fmt: skip
-    memory[:] = state
+    for i in range(LAW_MEMORY):
+        memory[i] = state[i]
     for i in range(NX):
         x0[i] = x[i]
     for i in range(M):
@@ -192,9 +194,12 @@ def batch_cells(P_plant, bmat, P_ctrl, MEM0, coef, ref, X0, ts, substeps, bound,
     memory = np.empty(MEM0.shape[1])
     u_last = np.empty(M)
     for c in range(cells):
-        x[:] = X0[c]
-        carry[:] = 0.0
-        memory[:] = MEM0[c]
+        for i in range(NX):
+            x[i] = X0[c, i]
+        for i in range(M):
+            carry[i] = 0.0
+        for i in range(LAW_MEMORY):
+            memory[i] = MEM0[c, i]
         for k0 in range(0, samples, span):
             rows = min(span, samples - k0)
             got = closed_loop(P_plant[c], bmat[c], P_ctrl[c], memory, coef, ref[k0 : k0 + rows], x,

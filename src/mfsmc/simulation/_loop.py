@@ -110,7 +110,8 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         for i in range(n):
             ok = ok and abs(x[i]) <= bound
         if not ok:
-            memory[:] = state
+            for i in range(MEMORY):
+                memory[i] = state[i]
             return k
         T[k] = t
         for i in range(n):
@@ -129,7 +130,8 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         # Classic RK4 over the sample interval; input and disturbance at each stage time.
         u_out = rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist,
                              2 * substeps * k, f0, xt, k1, k2, k3, k4)  # fmt: skip
-    memory[:] = state
+    for i in range(MEMORY):
+        memory[i] = state[i]
     for i in range(n):
         x0[i] = x[i]
     carry[0] = u_out
