@@ -14,6 +14,13 @@ without recompiling.
 Notation follows the thesis: ``lam`` is λ, ``eta`` η, ``K`` the switching
 gain, ``phi`` the boundary-layer width φ, ``s`` the sliding variable and
 ``sdot`` its derivative.
+
+The steps that take the law's memory are inlined by Numba into the loops
+(``inline="always"``), so that the memory stays in registers; the small
+helpers they call (:func:`sgn`, :func:`sat`, :func:`surface`,
+:func:`switching_term`, :func:`apply_limits`) are compiled once, cached on
+disk, and inlined by LLVM instead: a loop copy then spends no compile time
+on them.
 """
 
 from __future__ import annotations
@@ -158,7 +165,7 @@ def pack_parameters(
     return np.concatenate([head, surface_coefficients(order, lam)])
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def sgn(y: float) -> float:
     """Signum with sgn(0) = 0."""
     if y > 0.0:
@@ -168,7 +175,7 @@ def sgn(y: float) -> float:
     return 0.0
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def sat(y: float) -> float:
     """Saturation: y for |y| ≤ 1, sgn(y) otherwise (eq. 52)."""
     if y > 1.0:
@@ -178,7 +185,7 @@ def sat(y: float) -> float:
     return y
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def surface(coef: np.ndarray, at: int, meas: np.ndarray, ref: np.ndarray, n: int) -> tuple[float, float]:
     """s and ṡ from the measured and desired derivatives (eq. 41).
 
@@ -196,7 +203,7 @@ def surface(coef: np.ndarray, at: int, meas: np.ndarray, ref: np.ndarray, n: int
     return s, sdot
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def switching_term(
     mode: float, s: float, K: float, lam: float, drive: float, phi: float, dt: float
 ) -> tuple[float, float, float]:
@@ -225,7 +232,7 @@ def switching_term(
     return w, phidot, phi_next
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def apply_limits(u: float, lo: float, hi: float) -> float:
     """Clip u to the actuator range [lo, hi] (±inf when unlimited)."""
     if u < lo:

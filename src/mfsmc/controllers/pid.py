@@ -32,7 +32,7 @@ MEMORY = Layout(("u_prev", "integral", "x_last", "started", "d_filtered", "p", "
 P_KP, P_KI, P_KD, P_MEASURED, P_CUTOFF, P_ULO, P_UHI = range(7)
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else (hi if v > hi else v)
 
