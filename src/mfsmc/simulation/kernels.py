@@ -95,9 +95,15 @@ def cache_dir() -> Path:
     return path
 
 
-def _drift3(plant: Plant) -> Callable[..., float]:
-    """The plant's drift as a compiled drift(t, x, p)."""
-    jitted = jit_copy(plant.drift, error_model="numpy", inline="always")  # with the helpers it calls
+def _drift3(plant: Plant, inline: bool = True) -> Callable[..., float]:
+    """The plant's drift as a compiled drift(t, x, p).
+
+    Inlined by Numba into the loop (``inline``), or compiled as a function of
+    its own that LLVM may inline: the loop calls the drift at five places,
+    and a long drift (the arm's trigonometry) copied into each costs seconds
+    of compile for no speed.
+    """
+    jitted = jit_copy(plant.drift, error_model="numpy", inline="always" if inline else "never")  # with its helpers
     if plant.takes_params:
         return jitted
 
@@ -314,7 +320,7 @@ _CHANNELS_TEMPLATE = Path(__file__).with_name("_channels_loop.py")
 
 def _gain4(plant: MultiChannelPlant, python: bool = False) -> Callable[..., Any]:
     """The plant's input matrix as ``gain(t, X, p, bmat)``: the constant ``bmat``, or its function's value."""
-    compile_ = pure_python if python else (lambda fn: jit_copy(fn, error_model="numpy", inline="always"))
+    compile_ = pure_python if python else (lambda fn: jit_copy(fn, error_model="numpy"))  # its own function, as the drift
     wrap = (lambda fn: fn) if python else numba.njit(error_model="numpy", inline="always")
     if plant.gain_function is None:
 
@@ -375,7 +381,7 @@ def channels_module(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
     """The copy of ``_channels_loop.py`` for this plant, law and pieces, bound (its ``closed_loop`` and ``batch_cells``)."""
     module = _load_copy(channels_key(plant, controller, pieces), _CHANNELS_TEMPLATE, "mfsmc_channels")
     if module.drift is None:
-        module.drift = _drift3(plant)
+        module.drift = _drift3(plant, inline=False)
         module.gain = _gain4(plant)
         module.control = controller.loop_step
         module.sense, module.estimate, module.actuate = pieces.sense, pieces.estimate, pieces.actuate
