@@ -11,6 +11,7 @@ import base64
 import json
 import math
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import as_completed
 from dataclasses import dataclass, field
@@ -30,6 +31,7 @@ from mfsmc.reporting.compare import SIGNALS, compare
 from mfsmc.reporting.figures import figure_set, write_figures
 from mfsmc.reporting.style import FORMATS
 from mfsmc.scenarios.loader import THESIS_CASES, thesis_case
+from mfsmc.simulation.kernels import kernel_key
 
 # Where this implementation departs from the printed thesis, and why (docs/method.md §3).
 DEPARTURES = (
@@ -185,6 +187,29 @@ def render(summary: dict[str, Any], root: Path) -> tuple[str, str]:
     return env.get_template("report.md.j2").render(**context), env.get_template("report.html.j2").render(**context)
 
 
+def compile_order(ids: Sequence[str]) -> list[str]:
+    """The cases in the order workers should take them: each compiled loop's first case before any second.
+
+    Cases that share a plant and a law share a loop. Taken in this order, no
+    two workers compile one loop at the same time: by the time a case's loop
+    is needed again, the first worker has compiled it and left it in the
+    disk cache.
+
+    Examples
+    --------
+    >>> compile_order(["mb-slotine-sign", "mb-slotine-bl", "mf-lin1-sign", "mf-lin1-bl"])
+    ['mb-slotine-sign', 'mf-lin1-sign', 'mb-slotine-bl', 'mf-lin1-bl']
+    """
+    seen: Counter[str] = Counter()
+    ranked = []
+    for i, case_id in enumerate(ids):
+        case = thesis_case(case_id)
+        key = kernel_key(case.plant, case.controller)
+        ranked.append((seen[key], i, case_id))
+        seen[key] += 1
+    return [case_id for _, _, case_id in sorted(ranked)]
+
+
 def check_request(cases: Sequence[str] | None, t_final: float | None) -> list[str]:
     """The case ids to run (all ten by default); a ValueError for an unknown id or a bad horizon."""
     ids = list(cases) if cases else list(THESIS_CASES)
@@ -247,12 +272,13 @@ def reproduce(
                     progress(case_id)
         else:
             with worker_pool(jobs) as pool:  # torn down before the staging directory, on any exit
-                futures = {pool.submit(run_case, case_id, t_final, figures_dir, figure_format): case_id for case_id in ids}
-                for done in as_completed(futures):
-                    done.result()
+                futures = {case_id: pool.submit(run_case, case_id, t_final, figures_dir, figure_format)
+                           for case_id in compile_order(ids)}  # fmt: skip
+                for done in as_completed(futures.values()):
+                    run = done.result()
                     if progress is not None:
-                        progress(futures[done])
-                runs = [f.result() for f in futures]
+                        progress(run.id)
+                runs = [futures[case_id].result() for case_id in ids]
         drawn: list[ClaimFigure] = []
         if figures_dir is not None:
             drawn = claim_figures({r.id: r.series for r in runs}, {r.id: r.metrics for r in runs}, runs[0].settle, HELD,
