@@ -64,29 +64,25 @@ def _sine_table(A: float, w: float, phase: float, offset: float, ts: float, k0: 
     for i in range(_BLOCK):
         cos_i[i] = math.cos(i * delta)
         sin_i[i] = math.sin(i * delta)
-    scale = np.empty(order + 1)
-    scale[0] = A
-    for j in range(1, order + 1):
-        scale[j] = scale[j - 1] * w
+    sn = np.empty(_BLOCK)
+    cs = np.empty(_BLOCK)
     for start in range(0, samples, _BLOCK):
         th = w * ((k0 + start) * ts) + phase
         sa = math.sin(th)
         ca = math.cos(th)
-        for i in range(min(_BLOCK, samples - start)):
-            sn = sa * cos_i[i] + ca * sin_i[i]
-            cs = ca * cos_i[i] - sa * sin_i[i]
-            k = start + i
-            for j in range(order + 1):
-                r = j % 4
-                if r == 0:
-                    out[k, j] = scale[j] * sn
-                elif r == 1:
-                    out[k, j] = scale[j] * cs
-                elif r == 2:
-                    out[k, j] = -scale[j] * sn
-                else:
-                    out[k, j] = -scale[j] * cs
-            out[k, 0] += offset
+        m = min(_BLOCK, samples - start)
+        for i in range(m):  # one block's sin and cos, then column by column: loops the compiler vectorises
+            sn[i] = sa * cos_i[i] + ca * sin_i[i]
+            cs[i] = ca * cos_i[i] - sa * sin_i[i]
+        scale = A
+        for j in range(order + 1):
+            wave = sn if j % 2 == 0 else cs
+            c = scale if j % 4 < 2 else -scale
+            for i in range(m):
+                out[start + i, j] = c * wave[i]
+            scale *= w
+        for i in range(m):
+            out[start + i, 0] += offset
 
 
 class Sine(Reference):
