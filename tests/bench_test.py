@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,3 +27,25 @@ def test_the_c_sweep_yardstick_computes_what_the_batched_loop_does() -> None:
     # the same loop; the C evaluates sin and cos where mfsmc tabulates the reference
     assert c_max_error == pytest.approx(ours["max_abs_error"][0], rel=1e-6)
     assert c_variation == pytest.approx(ours["u_total_variation"], rel=1e-9)
+
+
+def test_a_new_drift_is_compiled_in_a_cache_of_its_own(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from mfsmc.bench import new_drift_compile
+
+    monkeypatch.setenv("MFSMC_CACHE_DIR", str(tmp_path))
+    before = sorted(tmp_path.rglob("*"))
+    assert new_drift_compile() > 0.0
+    assert sorted(tmp_path.rglob("*")) == before  # the user's cache gains nothing
+    assert os.environ["MFSMC_CACHE_DIR"] == str(tmp_path)
+
+
+def test_the_first_run_benchmark_times_two_reproduce_runs_and_leaves_nothing() -> None:
+    from mfsmc.bench import first_run
+
+    before = set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*"))
+    figures = first_run(["mf-lin1-sign", "--no-figures"], t_final=0.2)
+    assert set(figures) == {"reproduce_cold_s", "reproduce_warm_s", "cold_over_warm"}
+    assert figures["cold_over_warm"] == pytest.approx(figures["reproduce_cold_s"] / figures["reproduce_warm_s"])
+    assert set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*")) == before
+    with pytest.raises(RuntimeError, match="unknown case"):
+        first_run(["no-such-case"])

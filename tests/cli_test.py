@@ -241,10 +241,12 @@ def test_help_is_complete(command: str) -> None:
 
 
 def test_bench_json_runs(tmp_path: Path) -> None:
-    code, out, _ = invoke("bench", "--repeats", "1", "--python-steps", "200", "--no-c", "--json")
+    code, out, _ = invoke("bench", "--repeats", "1", "--python-steps", "200", "--no-c", "--no-first-run", "--json")
     assert code == 0
     report = json.loads(out)
     assert report["steps"] == 300_000 and report["compiled_ns_per_step"] > 0 and report["c_fresh_ns_per_step"] is None
+    assert report["new_drift_compile_s"] > 0 and report["first_run"] is None
+    assert set(report["step_us"]) >= {"simple_pid.PID", "model_free", "tdc", "ipid", "pid"}
 
 
 def test_files_that_are_not_scenarios_say_so_in_one_line(tmp_path: Path) -> None:

@@ -17,6 +17,7 @@ import ctypes.util
 import multiprocessing
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -35,12 +36,17 @@ def _watch_parent(parent: int) -> None:
             os._exit(1)
 
 
-def die_with_parent(parent: int) -> None:
-    """In a worker: end this process when the process ``parent`` ends (the pool's initializer)."""
+def _arm_parent_death_signal() -> None:
+    """On Linux: have the kernel send this process SIGKILL the moment its parent dies."""
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+
+def die_with_parent(parent: int) -> None:
+    """In a worker: end this process when the process ``parent`` ends (the pool's initializer)."""
+    _arm_parent_death_signal()
     if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="mfsmc-parent-watch").start()
@@ -75,6 +81,13 @@ def terminate(pool: ProcessPoolExecutor) -> None:
     for proc in processes:
         with contextlib.suppress(Exception):
             proc.join(timeout=5)
+
+
+def run_child(command: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """Run a command to its end, its output captured; on Linux it is killed when this process dies."""
+    linux = sys.platform.startswith("linux")
+    return subprocess.run(command, capture_output=True, text=True, env=env,  # noqa: S603 - our own commands
+                          preexec_fn=_arm_parent_death_signal if linux else None)  # fmt: skip
 
 
 def default_jobs() -> int:

@@ -7,9 +7,12 @@ the compiled loop from the disk cache) is reported apart.
 
 from __future__ import annotations
 
+import itertools
 import math
+import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -21,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from mfsmc._processes import run_child
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.plant import Plant
@@ -58,6 +62,8 @@ class BenchReport:
     both_ns_per_step: float
     arm_ns_per_step: float
     step_us: dict[str, float | None]
+    new_drift_compile_s: float
+    first_run: dict[str, float] | None
 
     @property
     def speedup_over_python(self) -> float:
@@ -121,6 +127,66 @@ def step_costs(repeats: int, calls: int = 50_000) -> dict[str, float | None]:
     return out
 
 
+_FRESH = itertools.count()
+
+
+def new_drift_compile() -> float:
+    """Seconds the first ``simulate`` of a drift never seen before spends before its first sample.
+
+    The drift is the benchmark's mass-spring-damper with a damping no earlier
+    call used, so its loop is built from nothing (in a temporary cache
+    directory, removed after; the law's compiled pieces are the ones already
+    cached, as they are for a user who edits a plant). The figure is the
+    first run of a 10 ms horizon less a second one.
+    """
+    damping = 0.8 + 1e-3 * (next(_FRESH) + 1)
+
+    def drift(t: float, x: np.ndarray) -> float:
+        return -(damping * x[1] + 2.0 * x[0]) / 2.0
+
+    plant, ctrl, ref = Plant(2, drift, gain=0.5), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine()
+    saved = os.environ.get("MFSMC_CACHE_DIR")
+    with tempfile.TemporaryDirectory(prefix="mfsmc-bench-") as tmp:
+        os.environ["MFSMC_CACHE_DIR"] = tmp
+        try:
+            first = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 1)
+            again = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 3)
+        finally:
+            if saved is None:
+                del os.environ["MFSMC_CACHE_DIR"]
+            else:
+                os.environ["MFSMC_CACHE_DIR"] = saved
+    return first - again
+
+
+def first_run(cases: Sequence[str] = (), t_final: float | None = None) -> dict[str, float]:
+    """Seconds of ``mfsmc reproduce`` as a fresh install runs it, then again, and their ratio.
+
+    Both runs are new processes sharing two empty temporary directories as
+    Numba's and mfsmc's compile caches (removed after): the first compiles
+    everything, the second loads it. ``cases`` and ``t_final`` are
+    ``reproduce``'s (default: the whole study).
+
+    Raises
+    ------
+    RuntimeError
+        When a ``reproduce`` run fails (its last line of error output said).
+    """
+    with tempfile.TemporaryDirectory(prefix="mfsmc-first-run-") as tmp:
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp, "numba")), "MFSMC_CACHE_DIR": str(Path(tmp, "mfsmc"))}
+        command = [sys.executable, "-m", "mfsmc", "reproduce", *cases, *([] if t_final is None else ["--t-final", str(t_final)])]
+        seconds = []
+        for run in ("cold", "warm"):
+            start = time.perf_counter()
+            done = run_child([*command, "--out", str(Path(tmp, run))], env)
+            seconds.append(time.perf_counter() - start)
+            if done.returncode != 0:
+                last = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
+                raise RuntimeError(f"mfsmc reproduce failed in the first-run benchmark: {last}")
+    cold, warm = seconds
+    return {"reproduce_cold_s": cold, "reproduce_warm_s": warm, "cold_over_warm": cold / warm}
+
+
 def _best(fn: object, repeats: int) -> float:
     best = math.inf
     for _ in range(repeats):
@@ -173,7 +239,8 @@ def run_c(repeats: int, compiler: str | None = None) -> tuple[float, float, floa
     return float(fresh), float(reuse), float(x_final), cc
 
 
-def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, compiler: str | None = None) -> BenchReport:
+def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, compiler: str | None = None,
+              reproduce: bool = True) -> BenchReport:  # fmt: skip
     """Time the mf-lin2-sign case (300,000 steps, every signal recorded).
 
     Parameters
@@ -186,6 +253,9 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         Also build and time the C loop (needs a C compiler).
     compiler : str, optional
         The C compiler (default gcc, else cc).
+    reproduce : bool
+        Also time a fresh install's first ``mfsmc reproduce`` against the next
+        (:func:`first_run`, about half a minute).
     """
     plant, ctrl, ref, t_final = _case(STEPS * TS)
     start = time.perf_counter()
@@ -206,6 +276,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     simulate(arm, arm_ctrl, arm_refs, t_final, TS)  # compile, or load from the cache
     arm_ns = _best(lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS), repeats) / STEPS * 1e9
     step_us = step_costs(repeats)
+    compile_s = min(new_drift_compile() for _ in range(3))
     c_figures = run_c(repeats, compiler) if c else None
     return BenchReport(
         steps=STEPS,
@@ -225,6 +296,8 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         both_ns_per_step=cost["both"],
         arm_ns_per_step=arm_ns,
         step_us=step_us,
+        new_drift_compile_s=compile_s,
+        first_run=first_run() if reproduce else None,
     )
 
 
@@ -262,7 +335,13 @@ def format_report(r: BenchReport) -> str:
         *[f"    {name:<42} {'not installed' if us is None else f'{us:6.2f} µs'}" for name, us in r.step_us.items()],
         "  many channels (same horizon, compiled):",
         row("  two-link arm, 2 joints (two-link-arm example)", r.arm_ns_per_step, f"  ({r.arm_ns_per_step / base:.2f}x)"),
+        "  compiling:",
+        f"    {'a new drift: first simulate, before sample 0':<42} {r.new_drift_compile_s:6.2f} s",
     ]
+    if r.first_run is not None:
+        f = r.first_run
+        lines.append(f"    {'mfsmc reproduce: fresh install, next run':<42} {f['reproduce_cold_s']:6.1f} s, "
+                     f"{f['reproduce_warm_s']:.1f} s  ({f['cold_over_warm']:.2f}x)")  # fmt: skip
     return "\n".join(lines)
 
 

@@ -461,29 +461,33 @@ def list_() -> None:
 @click.option("--no-c", is_flag=True, help="Skip building and timing the C yardstick.")
 @click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the yardstick (default gcc, else cc).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
+@click.option("--no-first-run", is_flag=True,
+              help="Skip timing a fresh install's first `mfsmc reproduce` against the next (about half a minute).")
 @click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
               help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case), "
                    "and the same work in C.")  # fmt: skip
 @user_errors
-def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, sweep_cells: int | None) -> None:
+def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, no_first_run: bool,
+          sweep_cells: int | None) -> None:  # fmt: skip
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
     Prints ns per step for mfsmc.simulate (compiled, plant written as a plain Python
     function), for the same loop in pure Python, and for the same algorithm as a C loop
     built with gcc -O2 on this machine, writing into new output arrays (as a simulator
     returning its results must) and into reused ones. The first call, which compiles or
-    loads the loop from the disk cache, is reported apart.
+    loads the loop from the disk cache, is reported apart; so are the compile of a new
+    drift and a fresh install's first `mfsmc reproduce` against the next.
     """
     from mfsmc.bench import benchmark, c_compiler, format_report, format_sweep_report
 
     if not no_c:
         c_compiler(cc)  # a compiler that is not there is said now, not after the timing runs
     if sweep_cells is not None:
-        import subprocess
+        from mfsmc._processes import run_child
 
         command = [sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells), *(["--no-c"] if no_c else []),
                    *(["--cc", cc] if cc else [])]  # fmt: skip
-        done = subprocess.run(command, capture_output=True, text=True)
+        done = run_child(command)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
             raise UserError(f"the sweep benchmark failed: {last}")
@@ -493,7 +497,7 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
         else:
             click.echo(format_sweep_report(figures))
         return
-    report = benchmark(repeats=repeats, python_steps=python_steps, c=not no_c, compiler=cc)
+    report = benchmark(repeats=repeats, python_steps=python_steps, c=not no_c, compiler=cc, reproduce=not no_first_run)
     click.echo(json.dumps(report.as_dict()) if as_json else format_report(report))
 
 
