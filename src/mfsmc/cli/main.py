@@ -312,12 +312,13 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format
               help="Output directory: league.json, report.md, report.html, figures/.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print league.json's ranking and tuned gains on stdout too.")
 @click.option("--quick", is_flag=True, help="Short horizons, a small tuning budget, few draws: a check that it all runs.")
-@click.option("--jobs", type=click.IntRange(1, 256), default=1, show_default=True, help="Worker processes.")
+@click.option("--jobs", type=click.IntRange(1, 256), default=None, metavar="N",
+              help="Worker processes (default: one per core, at most 2).")
 @click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
               help="Run the plant × law pairs on a distributed.LocalCluster of N worker processes on loopback.")  # fmt: skip
 @FORCE
 @user_errors
-def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs: int, dask_local: int | None,
+def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs: int | None, dask_local: int | None,
             force: bool) -> None:  # fmt: skip
     """Rank the model-free law against the laws you would otherwise pick, tuned alike.
 
@@ -331,7 +332,7 @@ def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs
     from mfsmc.league import compare as run_league
     from mfsmc.league import load_suite
 
-    if dask_local is not None and jobs > 1:
+    if dask_local is not None and jobs is not None:
         raise UserError("give --jobs or --dask-local, not both")
     suite = load_suite(suite_file, quick_run=quick)
     pairs = len(suite.plants) * len(suite.laws)
@@ -352,7 +353,9 @@ def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs
                               dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
                 doc = run_league(suite, out, pool=client.get_executor(), force=force, progress=progress)
         else:
-            doc = run_league(suite, out, jobs=jobs, force=force, progress=progress)
+            from mfsmc._processes import default_jobs
+
+            doc = run_league(suite, out, jobs=default_jobs() if jobs is None else jobs, force=force, progress=progress)
     if as_json:
         tuned = {f"{r['plant']}/{r['law']}": r["tuned"]["gains"] for r in doc["results"] if "skipped" not in r}
         click.echo(json.dumps({"ranking": doc["ranking"]["overall"], "tuned": tuned, "wall_s": doc["wall_s"]},

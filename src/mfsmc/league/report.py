@@ -46,7 +46,9 @@ def league(suite: Suite, jobs: int = 1, pool: Executor | None = None,
             for plant, law in pairs:
                 done(run_pair(data, plant, law))
         else:
-            futures = [ex.submit(run_pair, data, plant, law) for plant, law in pairs]
+            # Law by law: pairs sharing a compiled loop (one plant, laws differing only in their switching)
+            # are then never run side by side, so no two workers compile one loop.
+            futures = [ex.submit(run_pair, data, plant, law) for plant, law in sorted(pairs, key=lambda pl: pl[::-1])]
             for fut in as_completed(futures):
                 done(fut.result())
     order = {pair: i for i, pair in enumerate(pairs)}
