@@ -186,3 +186,39 @@ def test_batch_rejects_actuators_of_the_wrong_count() -> None:
     with pytest.raises(ValueError, match=r"actuators must be one Actuator or None per cell \(1\)"):
         simulate_batch([mfsmc.mck_linear()], [mfsmc.ModelFreeSMC(2, 20.0, 0.1)], mfsmc.Sine(), 0.1, 1e-3,
                        settle=0.0, actuators=[None, None])  # fmt: skip
+
+
+def test_cells_run_one_by_one_in_python_give_the_batched_loops_metrics() -> None:
+    laws = [mfsmc.ModelFreeSMC(2, 10.0, 0.1), mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"),
+            mfsmc.ModelFreeSMC(2, 20.0, 0.1)]  # fmt: skip
+    plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(), mfsmc.mck_nonlinear().with_gain(5.0)]
+    acts = [mfsmc.Actuator(limits=(-3.0, 3.0)), None, None]
+    kw = {"x0": [None, (0.1, 1.0), None], "settle": 0.2, "actuators": acts}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+        fast = simulate_batch(plants, laws, mfsmc.Sine(), 0.5, 1e-3, **kw)
+        slow = simulate_batch(plants, laws, mfsmc.Sine(), 0.5, 1e-3, compiled=False, **kw)
+    assert [m["diverged"] for m in slow] == [False, False, True]
+    for a, b in zip(fast, slow, strict=True):
+        assert set(a) == set(b)
+        for key, value in a.items():
+            if isinstance(value, list) and None not in value:
+                np.testing.assert_allclose(b[key], value, rtol=1e-12, atol=1e-300)
+            elif isinstance(value, float):
+                assert b[key] == pytest.approx(value, rel=1e-12), key
+            else:
+                assert b[key] == value, key
+    with pytest.raises(ValueError, match=r"actuators must hold one entry per cell \(3\), got 1"):
+        simulate_batch(plants, laws, mfsmc.Sine(), 0.5, 1e-3, actuators=acts[:1], compiled=False)
+
+
+def test_many_channel_cells_run_one_by_one_in_python_give_the_batched_loops_metrics() -> None:
+    arm = mfsmc.builtin_plant("two-link-arm")
+    bbar = arm.B(0.0, np.array([0.0, 0.0, np.pi / 2, 0.0]))
+    laws = [mfsmc.ModelFreeSMC(order=(2, 2), lam=lam, eta=0.1, input_gain=bbar) for lam in (10.0, 20.0)]
+    refs = [mfsmc.Sine(0.5), mfsmc.Sine(0.5, offset=np.pi / 2)]
+    fast = simulate_batch([arm] * 2, laws, refs, 0.2, 1e-3, settle=0.1)
+    slow = simulate_batch([arm] * 2, laws, refs, 0.2, 1e-3, settle=0.1, compiled=False)
+    for a, b in zip(fast, slow, strict=True):
+        np.testing.assert_allclose(np.array(b["max_abs_error"], float), np.array(a["max_abs_error"], float), rtol=1e-9)
+        np.testing.assert_allclose(b["u_total_variation"], a["u_total_variation"], rtol=1e-9)

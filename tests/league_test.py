@@ -12,7 +12,8 @@ from click.testing import CliRunner
 import mfsmc
 from mfsmc.cli.main import cli
 from mfsmc.league.report import league
-from mfsmc.league.run import DIVERGED_COST, _score, build_law, build_plant, rank, references, summarise
+from mfsmc.league import run
+from mfsmc.league.run import DIVERGED_COST, _score, build_law, build_plant, rank, references, samples_per_pair, summarise
 from mfsmc.league.suite import parse_suite
 
 SMALL = {
@@ -139,3 +140,17 @@ def test_a_bad_suite_is_one_line_exit_2_and_nothing_written(tmp_path: Path, suit
     lines = [line for line in res.output.splitlines() if line.startswith("mfsmc: error")]
     assert len(lines) == 1 and where in lines[0], res.output
     assert not out.exists()
+
+
+def test_a_short_suite_runs_in_python_and_gives_the_compiled_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
+    one = {**SMALL, "law": SMALL["law"][:1]}
+    suite = parse_suite(one, "one")
+    assert samples_per_pair(suite) == 8 * 1001 + (1 + 4 + 2 + 3) * 2001
+    slow = league(suite)
+    monkeypatch.setattr(run, "COMPILE_S_PER_PAIR", 0.0)  # any suite now pays for compiling
+    fast = league(suite)
+    assert slow["compiled"] is False and fast["compiled"] is True
+    (a,), (b,) = fast["results"], slow["results"]
+    assert b["tuned"]["gains"] == pytest.approx(a["tuned"]["gains"], rel=1e-9)
+    for name, summary in a["conditions"].items():
+        assert b["conditions"][name] == pytest.approx(summary, rel=1e-9), name

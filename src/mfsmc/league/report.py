@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from mfsmc import __version__
 from mfsmc._output import output_directory, preflight
 from mfsmc._processes import worker_pool
-from mfsmc.league.run import CONDITIONS, rank, run_pair
+from mfsmc.league.run import CONDITIONS, compiles, rank, run_pair
 from mfsmc.league.suite import Suite
 from mfsmc.reporting import style
 
@@ -54,8 +54,12 @@ def league(suite: Suite, jobs: int = 1, pool: Executor | None = None,
     order = {pair: i for i, pair in enumerate(pairs)}
     results.sort(key=lambda r: order[(r["plant"], r["law"])])
     plants, laws = [p.name for p in suite.plants], [a.name for a in suite.laws]
-    return {"mfsmc": __version__, "suite": data, "wall_s": time.perf_counter() - start, "results": results,
-            "ranking": rank(results, plants, laws)}  # fmt: skip
+    return {"mfsmc": __version__, "suite": data, "wall_s": time.perf_counter() - start, "compiled": compiles(suite),
+            "results": results, "ranking": rank(results, plants, laws)}  # fmt: skip
+
+
+def _how(doc: dict[str, Any]) -> str:
+    return "compiled" if doc["compiled"] else "in pure Python (runs this short cost less than compiling their loops)"
 
 
 @contextmanager
@@ -158,7 +162,7 @@ def tables(doc: dict[str, Any]) -> Iterator[tuple[str, str, list[str], list[list
 def markdown(doc: dict[str, Any], figures: list[str]) -> str:
     """report.md: the overall ranking, the tuned gains, one table per plant and condition."""
     lines = [f"# The league: {len(doc['suite']['law'])} laws on {len(doc['suite']['plant'])} plants",
-             "", f"mfsmc {doc['mfsmc']}, {doc['suite']['source']}, {doc['wall_s']:.0f} s.", "",
+             "", f"mfsmc {doc['mfsmc']}, {doc['suite']['source']}, {doc['wall_s']:.0f} s, {_how(doc)}.", "",
              "## Overall ranking (mean place over every plant and condition)", "",
              "| place | law | mean place | tables |", "|---|---|---|---|"]  # fmt: skip
     for i, e in enumerate(doc["ranking"]["overall"], start=1):
@@ -193,7 +197,8 @@ def page(doc: dict[str, Any], figures: list[str], folder: Path) -> str:
 
     parts = [PAGE_HEAD,
              f"<h1>The league: {len(doc['suite']['law'])} laws on {len(doc['suite']['plant'])} plants</h1>",
-             f"<p>mfsmc {html.escape(doc['mfsmc'])}, {html.escape(doc['suite']['source'])}, {doc['wall_s']:.0f} s.</p>",
+             f"<p>mfsmc {html.escape(doc['mfsmc'])}, {html.escape(doc['suite']['source'])}, {doc['wall_s']:.0f} s, "
+             f"{_how(doc)}.</p>",
              "<h2>Overall ranking</h2><table><tr><th>place</th><th>law</th><th>mean place</th><th>tables</th></tr>"]  # fmt: skip
     for i, e in enumerate(doc["ranking"]["overall"], start=1):
         parts.append(f"<tr><td>{i}</td><td>{html.escape(e['law'])}</td><td>{e['mean_place']:.2f}</td><td>{e['ran_in']}</td></tr>")

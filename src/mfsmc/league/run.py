@@ -15,6 +15,12 @@ measured derivatives with the highest one estimated by a filtered difference
 cut to ``tight`` of the plant's. Every condition but the noise runs in the
 batched loop.
 
+**Compiled or not**: a pair's runs need three compiled loops (the batched
+one, and the recording one with and without a sensor), some 9 s of compile
+on a 2-core machine. A suite whose pair of runs would take less than that in
+pure Python (``--quick``'s: 64,000 samples a pair, about 1.3 s) runs them in
+pure Python instead; the numbers agree with the compiled ones to rounding.
+
 **Ranking**: in each plant and condition the laws are ordered by the fraction
 of runs that diverged, then by the median of max |x̃| (the position error
 after ``settle``, the worst channel); the overall ranking is by the mean of
@@ -43,10 +49,36 @@ from mfsmc.references.reference import Sine
 from mfsmc.scenarios.loader import ScenarioError, explain, import_function
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.batch import simulate_batch
-from mfsmc.simulation.simulate import simulate
+from mfsmc.simulation.simulate import sample_count, simulate
 
 CONDITIONS = ("nominal", "variation", "noise", "step", "sine", "tight")
 DIVERGED_COST = 1e6
+# What a sample costs in pure Python and what compiling a pair's three loops costs, as `mfsmc bench`
+# measures them on a 2-core machine (15-20 µs a sample; 2-3 s a loop).
+PYTHON_S_PER_SAMPLE = 20e-6
+COMPILE_S_PER_PAIR = 9.0
+
+
+def samples_per_pair(suite: Suite) -> int:
+    """The samples one plant × law pair runs: its tuning budget, then every condition's runs."""
+    lg, t, c = suite.league, suite.tuning, suite.conditions
+    runs = 1 + c.draws + c.noise_seeds + 3  # nominal, variation, noise, step, sine, tight
+    return t.evaluations * sample_count(t.t_final, lg.ts) + runs * sample_count(lg.t_final, lg.ts)
+
+
+def compiles(suite: Suite) -> bool:
+    """Whether the suite's runs are long enough that compiling their loops costs less than running them in Python.
+
+    Decided from the suite alone, never from what happens to be cached, so a
+    league gives the same numbers on a fresh install and after.
+
+    Examples
+    --------
+    >>> from mfsmc.league.suite import load_suite
+    >>> compiles(load_suite()), compiles(load_suite(quick_run=True))
+    (True, False)
+    """
+    return samples_per_pair(suite) * PYTHON_S_PER_SAMPLE > COMPILE_S_PER_PAIR
 
 
 def build_plant(entry: PlantEntry) -> Any:
@@ -180,6 +212,7 @@ def tune(suite: Suite, law: LawEntry, entry: PlantEntry) -> dict[str, Any]:
     refs = references(entry, plant)
     limits = Actuator(limits=(-entry.u_limit, entry.u_limit))
     settle = min(suite.league.settle, t.t_final / 2)
+    compiled = compiles(suite)
 
     def gains_of(z: np.ndarray) -> dict[str, float]:
         return {k: float(v) for k, v in zip(names, np.exp(np.clip(z, lo, hi)), strict=True)}
@@ -197,7 +230,7 @@ def tune(suite: Suite, law: LawEntry, entry: PlantEntry) -> dict[str, Any]:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TDEStabilityWarning)  # a search crosses the limit on purpose
                 metrics = simulate_batch([plant] * len(ok), [laws[i] for i in ok], refs, t.t_final, suite.league.ts,
-                                         settle=settle, actuators=[limits] * len(ok), threads=1)  # fmt: skip
+                                         settle=settle, actuators=[limits] * len(ok), threads=1, compiled=compiled)  # fmt: skip
             for i, m in zip(ok, metrics, strict=True):
                 out[i] = _score(m, t.t_final, t.weight)
         return out
@@ -232,13 +265,15 @@ def evaluate(suite: Suite, law: LawEntry, entry: PlantEntry, gains: dict[str, fl
     tight = Actuator(limits=(-c.tight * entry.u_limit, c.tight * entry.u_limit))
     many = isinstance(plant, MultiChannelPlant)
     m = plant.channels if many else 1
+    compiled = compiles(suite)
 
     def dist(d: Any) -> Any:
         return [d] * m if many else d
 
     def batch(plants: list[Any], actuator: Actuator = limits, disturbance: Any = None) -> list[dict[str, Any]]:
         return simulate_batch(plants, [ctrl] * len(plants), refs, lg.t_final, lg.ts, settle=lg.settle,
-                              disturbance=disturbance, actuators=[actuator] * len(plants), threads=1)  # fmt: skip
+                              disturbance=disturbance, actuators=[actuator] * len(plants), threads=1,
+                              compiled=compiled)  # fmt: skip
 
     rng = np.random.default_rng(suite.tuning.seed)
     varied = []
@@ -248,7 +283,7 @@ def evaluate(suite: Suite, law: LawEntry, entry: PlantEntry, gains: dict[str, fl
     runs: dict[str, list[dict[str, Any]]] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", TDEStabilityWarning)
-        nominal = simulate(plant, ctrl, refs, lg.t_final, lg.ts, settle=lg.settle, actuator=limits)
+        nominal = simulate(plant, ctrl, refs, lg.t_final, lg.ts, settle=lg.settle, actuator=limits, compiled=compiled)
         runs["nominal"] = [nominal.metrics]
         runs["variation"] = batch(varied)
         order = plant.order
@@ -257,7 +292,7 @@ def evaluate(suite: Suite, law: LawEntry, entry: PlantEntry, gains: dict[str, fl
             sensors = [_noisy(n, c.noise_std, seed * 1000 + i, c.noise_cutoff) for i, n in
                        enumerate(order if many else [order])]  # fmt: skip
             noisy.append(simulate(plant, ctrl, refs, lg.t_final, lg.ts, settle=lg.settle, actuator=limits,
-                                  sensor=sensors if many else sensors[0]).metrics)  # fmt: skip
+                                  sensor=sensors if many else sensors[0], compiled=compiled).metrics)  # fmt: skip
         runs["noise"] = noisy
         runs["step"] = batch([plant], disturbance=dist(StepDisturbance(c.step, lg.t_final / 2)))
         runs["sine"] = batch([plant], disturbance=dist(SineDisturbance(c.sine, c.sine_frequency)))

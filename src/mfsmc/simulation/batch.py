@@ -51,6 +51,7 @@ def simulate_batch(
     actuators: Sequence[Actuator | None] | None = None,
     bound: float = 1e10,
     threads: int | None = None,
+    compiled: bool = True,
 ) -> list[dict[str, Any]]:
     """Run many cells at once and return each one's :attr:`~mfsmc.SimulationResult.metrics`.
 
@@ -83,6 +84,11 @@ def simulate_batch(
         per cell (None: the ideal actuator), as ``simulate(actuator=...)``.
     threads : int, optional
         Threads to run the cells on (default: every CPU this process may use).
+    compiled : bool
+        False runs each cell through ``simulate(..., compiled=False)`` instead,
+        in pure Python: for a few short cells that costs less than compiling
+        the batched loop (each cell is checked, and warned about, as
+        ``simulate`` does).
 
     Examples
     --------
@@ -95,6 +101,9 @@ def simulate_batch(
     cells = len(plants)
     if cells == 0 or len(controllers) != cells:
         raise ValueError(f"give one controller per plant, at least one cell; got {cells} plants, {len(controllers)} controllers")
+    if not compiled:
+        return _one_by_one(plants, controllers, reference, t_final, ts, x0, substeps, settle, disturbance, actuators,
+                           bound)  # fmt: skip
     first = plants[0]
     if isinstance(first, MultiChannelPlant):  # references, disturbances and x0 as simulate takes them for it
         settle_ = None if settle is None else check_real("settle", settle)
@@ -181,15 +190,27 @@ def simulate_batch(
         except NumbaError:  # a drift Numba cannot compile: simulate runs it in Python, and says so
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
-                return [simulate(p, c, reference, t_final, ts, starts[i], substeps, settle, disturbance=disturbance,
-                                 actuator=acts[i], bound=bound).metrics
-                        for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
+                return _one_by_one(plants, controllers, reference, t_final, ts, starts, substeps, settle, disturbance,
+                                   acts, bound, compiled=True)  # fmt: skip
         OUT[rows] = part
     out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding) for i in range(cells)]
     if sliding:
         for m, c, bw in zip(out, controllers, band, strict=True):
             m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
     return out
+
+
+def _one_by_one(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Any, t_final: float, ts: float,
+                x0: Sequence[Any] | None, substeps: int, settle: float | None, disturbance: Any,
+                actuators: Sequence[Any] | None, bound: float, compiled: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+    """Each cell's metrics from its own ``simulate`` (in pure Python unless ``compiled``)."""
+    cells = len(plants)
+    for name, given in (("x0", x0), ("actuators", actuators)):
+        if given is not None and len(given) != cells:
+            raise ValueError(f"{name} must hold one entry per cell ({cells}), got {len(given)}")
+    return [simulate(p, c, reference, t_final, ts, None if x0 is None else x0[i], substeps, settle, bound=bound,
+                     disturbance=disturbance, actuator=None if actuators is None else actuators[i], compiled=compiled).metrics
+            for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
 
 
 def _lag_decay(actuator: Actuator | None, h: float) -> tuple[float, float]:
