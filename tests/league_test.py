@@ -11,9 +11,18 @@ from click.testing import CliRunner
 
 import mfsmc
 from mfsmc.cli.main import cli
-from mfsmc.league.report import league
 from mfsmc.league import run
-from mfsmc.league.run import DIVERGED_COST, _score, build_law, build_plant, rank, references, samples_per_pair, summarise
+from mfsmc.league.report import league
+from mfsmc.league.run import (
+    DIVERGED_COST,
+    _score,
+    build_law,
+    build_plant,
+    rank,
+    references,
+    samples_per_pair,
+    summarise,
+)
 from mfsmc.league.suite import parse_suite
 
 SMALL = {

@@ -86,7 +86,7 @@ def terminate(pool: ProcessPoolExecutor) -> None:
 def run_child(command: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     """Run a command to its end, its output captured; on Linux it is killed when this process dies."""
     linux = sys.platform.startswith("linux")
-    return subprocess.run(command, capture_output=True, text=True, env=env,  # noqa: S603 - our own commands
+    return subprocess.run(command, capture_output=True, text=True, env=env, check=False,
                           preexec_fn=_arm_parent_death_signal if linux else None)  # fmt: skip
 
 

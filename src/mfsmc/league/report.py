@@ -197,8 +197,8 @@ def page(doc: dict[str, Any], figures: list[str], folder: Path) -> str:
 
     parts = [PAGE_HEAD,
              f"<h1>The league: {len(doc['suite']['law'])} laws on {len(doc['suite']['plant'])} plants</h1>",
-             f"<p>mfsmc {html.escape(doc['mfsmc'])}, {html.escape(doc['suite']['source'])}, {doc['wall_s']:.0f} s, "
-             f"{_how(doc)}.</p>",
+             (f"<p>mfsmc {html.escape(doc['mfsmc'])}, {html.escape(doc['suite']['source'])}, {doc['wall_s']:.0f} s, "
+              f"{_how(doc)}.</p>"),
              "<h2>Overall ranking</h2><table><tr><th>place</th><th>law</th><th>mean place</th><th>tables</th></tr>"]  # fmt: skip
     for i, e in enumerate(doc["ranking"]["overall"], start=1):
         parts.append(f"<tr><td>{i}</td><td>{html.escape(e['law'])}</td><td>{e['mean_place']:.2f}</td><td>{e['ran_in']}</td></tr>")
