@@ -128,6 +128,12 @@ def test_compare_quick_writes_the_league_and_its_reports(tmp_path: Path) -> None
     assert (out / "report.md").read_text().startswith("# The league")
     assert "data:image/png;base64" in (out / "report.html").read_text()
     assert (out / "figures" / "spread-two-link-arm.png").stat().st_size > 1000
+    assert saved["compiled"] is False and "in pure Python" in (out / "report.md").read_text()
+    # The same league on a Dask cluster of two local workers: the same gains and ranking.
+    res = CliRunner().invoke(cli, ["compare", "--quick", "--out", str(tmp_path / "on-dask"), "--dask-local", "2", "--json"])
+    assert res.exit_code == 0, res.output
+    on_dask = json.loads(res.output.strip().splitlines()[-1])
+    assert on_dask["ranking"] == doc["ranking"] and on_dask["tuned"] == doc["tuned"]
 
 
 @pytest.mark.parametrize(
