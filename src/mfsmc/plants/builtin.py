@@ -72,15 +72,15 @@ def two_link_arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, f
     h = m2 * l1 * l2 * s2
     r1 = h * (2.0 * x[1] * x[3] + x[3] * x[3]) - (p[0] + m2) * g * l1 * c1 - m2 * g * l2 * c12 - fr * x[1]
     r2 = -h * x[1] * x[1] - m2 * g * l2 * c12 - fr * x[3]
-    det = m11 * m22 - m12 * m12
-    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+    inv = 1.0 / (m11 * m22 - m12 * m12)  # one division: a stage of RK4 runs this four times a sample
+    return (m22 * r1 - m12 * r2) * inv, (m11 * r2 - m12 * r1) * inv
 
 
 def two_link_arm_gain(t: float, x: np.ndarray, p: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
     """B = M(q)⁻¹, the inverse inertia: joint torques to joint accelerations."""
     m11, m12, m22 = _arm_inertia(math.cos(x[2]), p)
-    det = m11 * m22 - m12 * m12
-    return (m22 / det, -m12 / det), (-m12 / det, m11 / det)
+    inv = 1.0 / (m11 * m22 - m12 * m12)
+    return (m22 * inv, -m12 * inv), (-m12 * inv, m11 * inv)
 
 
 @dataclass(frozen=True)
