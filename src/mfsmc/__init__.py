@@ -55,6 +55,7 @@ from mfsmc.references import FunctionReference, Polynomial, Reference, Sine, Smo
 from mfsmc.sensors import BackwardDifference, FilteredDifference, Levant, Sensor, levant_differentiate
 from mfsmc.simulation import METRIC_KEYS, SimulationResult, simulate
 from mfsmc.simulation.result import MultiChannelResult
+from mfsmc.tuning import InputGainEstimate, estimate_input_gain
 
 __all__ = [
     "BUILTIN_PLANTS",
@@ -74,6 +75,8 @@ __all__ = [
     "levant_differentiate",
     "tde_margin",
     "propose_input_gain",
+    "estimate_input_gain",
+    "InputGainEstimate",
     "MatrixTDEMargin",
     "MultiChannelResult",
     "ConstantInput",
