@@ -7,6 +7,7 @@ the compiled loop from the disk cache) is reported apart.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import os
@@ -103,7 +104,7 @@ def step_costs(repeats: int, calls: int = 50_000) -> dict[str, float | None]:
     """µs per real-time ``step()`` call of each law, and of a ``simple_pid.PID`` call (None when not installed).
 
     Each is called in a Python loop with a tuple measurement and reference,
-    as a user's control loop would; best of ``repeats`` loops of ``calls``.
+    as a user's control loop would; best of ``repeats`` loops of ``calls``, the laws taking turns.
     """
     import timeit
 
@@ -113,17 +114,20 @@ def step_costs(repeats: int, calls: int = 50_000) -> dict[str, float | None]:
     laws = {"model_free": ModelFreeSMC(2, 20.0, 0.1), "model_free (boundary layer)":
             ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"), "tdc": TDC(2, 20.0),
             "ipid": IntelligentPID(2, 1.0, 10.0, 1.0, 2.0), "pid": PID(1.0, 0.1, 0.05)}  # fmt: skip
-    out: dict[str, float | None] = {}
+    calls_of: dict[str, Callable[[], object]] = {}
     try:
         from simple_pid import PID as SimplePID
 
         reference = SimplePID(1.0, 0.1, 0.05, setpoint=0.0, sample_time=None)
-        out["simple_pid.PID"] = min(timeit.repeat(lambda: reference(0.3, dt=1e-3), number=calls, repeat=repeats)) / calls * 1e6
+        calls_of["simple_pid.PID"] = lambda: reference(0.3, dt=1e-3)
     except ImportError:
-        out["simple_pid.PID"] = None
+        pass
     for name, law in laws.items():
-        law.step(meas, ref, dt=1e-3)  # the first call compiles, or loads, and arms the fast path
-        out[name] = min(timeit.repeat(lambda law=law: law.step(meas, ref, dt=1e-3), number=calls, repeat=repeats)) / calls * 1e6
+        for _ in range(100):  # the first call compiles, or loads; the fast path is armed after a few
+            law.step(meas, ref, dt=1e-3)
+        calls_of[name] = lambda law=law: law.step(meas, ref, dt=1e-3)
+    timers = {name: (lambda fn=fn: timeit.timeit(fn, number=calls) / calls * 1e6) for name, fn in calls_of.items()}
+    out: dict[str, float | None] = {"simple_pid.PID": None, **interleaved(timers, repeats)}
     return out
 
 
@@ -187,6 +191,11 @@ def first_run(cases: Sequence[str] = (), t_final: float | None = None) -> dict[s
     return {"reproduce_cold_s": cold, "reproduce_warm_s": warm, "cold_over_warm": cold / warm}
 
 
+def _twice(fn: Callable[[], object]) -> float:
+    fn()
+    return _best(fn, 1)
+
+
 def _best(fn: object, repeats: int) -> float:
     best = math.inf
     for _ in range(repeats):
@@ -228,15 +237,17 @@ def built_c(source: str, cc: str, flags: Sequence[str]) -> Iterator[Callable[...
         yield run
 
 
-def run_c(repeats: int, compiler: str | None = None) -> tuple[float, float, float, str] | None:
-    """Build the C yardstick with ``-O2`` and run it; None when no compiler is found."""
-    cc = c_compiler(compiler)
-    if cc is None:
-        return None
-    with built_c("mf_lin2_sign.c", cc, ["-O2"]) as run:
-        fresh, x_final = run(repeats, "fresh")
-        reuse, _ = run(repeats, "reuse")
-    return float(fresh), float(reuse), float(x_final), cc
+def interleaved(timers: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
+    """The best of ``repeats`` rounds of each timer, the timers taking turns within each round.
+
+    On a shared machine the speed drifts over seconds; timers that take turns
+    see the same drift, so their ratios hold even when their figures move.
+    """
+    best = dict.fromkeys(timers, math.inf)
+    for _ in range(repeats):
+        for name, timer in timers.items():
+            best[name] = min(best[name], timer())
+    return best
 
 
 def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, compiler: str | None = None,
@@ -261,40 +272,46 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     start = time.perf_counter()
     result = simulate(plant, ctrl, ref, t_final, TS)
     first = time.perf_counter() - start
-    compiled = _best(lambda: simulate(plant, ctrl, ref, t_final, TS), repeats)
     py = _best(lambda: simulate(plant, ctrl, ref, python_steps * TS, TS, settle=0.0, compiled=False), max(1, repeats // 3))
-    models = {
-        "sensor": {"sensor": BENCH_SENSOR},
-        "actuator": {"actuator": BENCH_ACTUATOR},
-        "both": {"sensor": BENCH_SENSOR, "actuator": BENCH_ACTUATOR},
-    }
-    cost = {}
-    for name, kw in models.items():
-        simulate(plant, ctrl, ref, t_final, TS, **kw)  # compile, or load from the cache
-        cost[name] = _best(lambda kw=kw: simulate(plant, ctrl, ref, t_final, TS, **kw), repeats) / STEPS * 1e9
     arm, arm_ctrl, arm_refs = _arm()
-    simulate(arm, arm_ctrl, arm_refs, t_final, TS)  # compile, or load from the cache
-    arm_ns = _best(lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS), repeats) / STEPS * 1e9
+    runs: dict[str, Callable[[], object]] = {
+        "compiled": lambda: simulate(plant, ctrl, ref, t_final, TS),
+        "sensor": lambda: simulate(plant, ctrl, ref, t_final, TS, sensor=BENCH_SENSOR),
+        "actuator": lambda: simulate(plant, ctrl, ref, t_final, TS, actuator=BENCH_ACTUATOR),
+        "both": lambda: simulate(plant, ctrl, ref, t_final, TS, sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
+        "arm": lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS),
+    }
+    for fn in runs.values():
+        fn()  # compile, or load from the cache
+    # Each turn runs twice and keeps the second: a run in a loop of runs, its memory the last one's.
+    timers: dict[str, Callable[[], float]] = {name: (lambda fn=fn: _twice(fn) / STEPS * 1e9) for name, fn in runs.items()}
+    cc = c_compiler(compiler) if c else None
+    with contextlib.ExitStack() as stack:
+        if cc is not None:
+            run = stack.enter_context(built_c("mf_lin2_sign.c", cc, ["-O2"]))
+            x_final_c = float(run(1, "fresh")[1])
+            timers["c_fresh"] = lambda: float(run(1, "fresh")[0])
+            timers["c_reuse"] = lambda: float(run(2, "reuse")[0])  # its first run touches the arrays and is not kept
+        ns = interleaved(timers, repeats)
     step_us = step_costs(repeats)
     compile_s = min(new_drift_compile() for _ in range(3))
-    c_figures = run_c(repeats, compiler) if c else None
     return BenchReport(
         steps=STEPS,
         repeats=repeats,
         first_call_ms=first * 1e3,
-        compiled_ms=compiled * 1e3,
-        compiled_ns_per_step=compiled / STEPS * 1e9,
+        compiled_ms=ns["compiled"] * STEPS / 1e6,
+        compiled_ns_per_step=ns["compiled"],
         python_steps=python_steps,
         python_ns_per_step=py / python_steps * 1e9,
-        c_fresh_ns_per_step=None if c_figures is None else c_figures[0],
-        c_reuse_ns_per_step=None if c_figures is None else c_figures[1],
-        c_compiler=None if c_figures is None else c_figures[3],
+        c_fresh_ns_per_step=ns.get("c_fresh"),
+        c_reuse_ns_per_step=ns.get("c_reuse"),
+        c_compiler=cc,
         x_final_python=float(result.x[-1, 0]),
-        x_final_c=None if c_figures is None else c_figures[2],
-        sensor_ns_per_step=cost["sensor"],
-        actuator_ns_per_step=cost["actuator"],
-        both_ns_per_step=cost["both"],
-        arm_ns_per_step=arm_ns,
+        x_final_c=None if cc is None else x_final_c,
+        sensor_ns_per_step=ns["sensor"],
+        actuator_ns_per_step=ns["actuator"],
+        both_ns_per_step=ns["both"],
+        arm_ns_per_step=ns["arm"],
         step_us=step_us,
         new_drift_compile_s=compile_s,
         first_run=first_run() if reproduce else None,
