@@ -114,3 +114,20 @@ def with_suppress_kill(proc: subprocess.Popen[bytes]) -> None:
         except ProcessLookupError:
             pass
         proc.wait()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the parent-death signal is Linux's")
+def test_a_child_command_dies_with_its_parent(tmp_path: Path) -> None:
+    """What the bench runs (reproduce twice, the sweep bench) through run_child is killed with the bench."""
+    parent = subprocess.Popen([sys.executable, "-c", "from mfsmc._processes import run_child; "
+                               "import sys; run_child([sys.executable, '-c', 'import time; time.sleep(60)'])"],
+                              start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 30.0
+    kids: list[int] = []
+    while not kids and time.monotonic() < deadline:
+        kids = [k for k in children(parent.pid) if "time.sleep(60)" in Path(f"/proc/{k}/cmdline").read_text(errors="replace")]
+        time.sleep(0.05)
+    assert kids, "the child did not start"
+    os.kill(parent.pid, signal.SIGKILL)
+    parent.wait()
+    assert gone_within(kids, 5.0)
