@@ -90,6 +90,11 @@ def run_child(command: list[str], env: dict[str, str] | None = None) -> subproce
                           preexec_fn=_arm_parent_death_signal if linux else None)  # fmt: skip
 
 
+def last_error_line(done: subprocess.CompletedProcess[str]) -> str:
+    """What a failed child said last on its error output (its exit code when it said nothing)."""
+    return (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
+
+
 def default_jobs() -> int:
     """One worker per core, at most two."""
     return max(1, min(2, os.cpu_count() or 1))

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mfsmc._processes import run_child
+from mfsmc._processes import last_error_line, run_child
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.plants.plant import Plant
@@ -185,8 +185,7 @@ def first_run(cases: Sequence[str] = (), t_final: float | None = None) -> dict[s
             done = run_child([*command, "--out", str(Path(tmp, run))], env)
             seconds.append(time.perf_counter() - start)
             if done.returncode != 0:
-                last = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
-                raise RuntimeError(f"mfsmc reproduce failed in the first-run benchmark: {last}")
+                raise RuntimeError(f"mfsmc reproduce failed in the first-run benchmark: {last_error_line(done)}")
     cold, warm = seconds
     return {"reproduce_cold_s": cold, "reproduce_warm_s": warm, "cold_over_warm": cold / warm}
 
@@ -286,6 +285,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     # Each turn runs twice and keeps the second: a run in a loop of runs, its memory the last one's.
     timers: dict[str, Callable[[], float]] = {name: (lambda fn=fn: _twice(fn) / STEPS * 1e9) for name, fn in runs.items()}
     cc = c_compiler(compiler) if c else None
+    x_final_c = None
     with contextlib.ExitStack() as stack:
         if cc is not None:
             run = stack.enter_context(built_c("mf_lin2_sign.c", cc, ["-O2"]))
@@ -307,7 +307,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         c_reuse_ns_per_step=ns.get("c_reuse"),
         c_compiler=cc,
         x_final_python=float(result.x[-1, 0]),
-        x_final_c=None if cc is None else x_final_c,
+        x_final_c=x_final_c,
         sensor_ns_per_step=ns["sensor"],
         actuator_ns_per_step=ns["actuator"],
         both_ns_per_step=ns["both"],

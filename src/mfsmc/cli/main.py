@@ -486,14 +486,13 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     if not no_c:
         c_compiler(cc)  # a compiler that is not there is said now, not after the timing runs
     if sweep_cells is not None:
-        from mfsmc._processes import run_child
+        from mfsmc._processes import last_error_line, run_child
 
         command = [sys.executable, "-m", "mfsmc.bench.sweep", str(sweep_cells), *(["--no-c"] if no_c else []),
                    *(["--cc", cc] if cc else [])]  # fmt: skip
         done = run_child(command)
         if done.returncode != 0:
-            last = (done.stderr.strip().splitlines() or [f"exit code {done.returncode}"])[-1]
-            raise UserError(f"the sweep benchmark failed: {last}")
+            raise UserError(f"the sweep benchmark failed: {last_error_line(done)}")
         figures = json.loads(done.stdout.strip().splitlines()[-1])
         if as_json:
             click.echo(json.dumps(figures))
