@@ -49,3 +49,19 @@ def test_the_first_run_benchmark_times_two_reproduce_runs_and_leaves_nothing() -
     assert set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*")) == before
     with pytest.raises(RuntimeError, match="unknown case"):
         first_run(["no-such-case"])
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")
+def test_the_exported_step_benchmark_runs_the_law_python_runs(tmp_path: Path) -> None:
+    from mfsmc.bench import TS, built_c, c_compiler, exported_c_step
+
+    law = mfsmc.ModelFreeSMC(2, lam=20.0, eta=0.1)
+    mfsmc.export_c(law, tmp_path, TS)
+    with built_c("exported_step.c", c_compiler(), ["-O2", "-I", str(tmp_path), str(tmp_path / "mfsmc_controller.c")]) as run:
+        ns, total = map(float, run(1, 3000))
+    expected = 0.0
+    for k in range(3000):
+        x = 1e-4 * (k % 2000 - 1000)
+        expected += law.step((x, 0.0, -0.5 * x), (0.0, 0.0, 0.0), dt=TS)
+    assert total == pytest.approx(expected, rel=1e-12) and ns > 0
+    assert exported_c_step(c_compiler(), 1) > 0  # type: ignore[arg-type]

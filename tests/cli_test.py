@@ -234,7 +234,7 @@ def test_list_names_cases_and_plants() -> None:
     assert "mck-linear" in out and "m = 2, c = 0.8, k = 2" in out
 
 
-@pytest.mark.parametrize("command", ["reproduce", "run", "list", "bench"])
+@pytest.mark.parametrize("command", ["reproduce", "run", "list", "bench", "export-c"])
 def test_help_is_complete(command: str) -> None:
     code, out, _ = invoke(command, "--help")
     assert code == 0 and "Usage: " in out and "--help" in out
@@ -247,6 +247,7 @@ def test_bench_json_runs(tmp_path: Path) -> None:
     assert report["steps"] == 300_000 and report["compiled_ns_per_step"] > 0 and report["c_fresh_ns_per_step"] is None
     assert report["new_drift_compile_s"] > 0 and report["first_run"] is None
     assert set(report["step_us"]) >= {"simple_pid.PID", "model_free", "tdc", "ipid", "pid"}
+    assert report["exported_c_step_ns"] is None  # --no-c: no compiler is used
 
 
 def test_files_that_are_not_scenarios_say_so_in_one_line(tmp_path: Path) -> None:

@@ -39,6 +39,7 @@ from mfsmc.controllers import (
 )
 from mfsmc.controllers.channels import PerChannel
 from mfsmc.controllers.tde import MatrixTDEMargin, TDEMargin, TDEStabilityWarning, propose_input_gain, tde_margin
+from mfsmc.deploy import export_c
 from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (
     BUILTIN_PLANTS,
@@ -76,6 +77,7 @@ __all__ = [
     "tde_margin",
     "propose_input_gain",
     "estimate_input_gain",
+    "export_c",
     "InputGainEstimate",
     "MatrixTDEMargin",
     "MultiChannelResult",

@@ -65,6 +65,7 @@ class BenchReport:
     step_us: dict[str, float | None]
     new_drift_compile_s: float
     first_run: dict[str, float] | None
+    exported_c_step_ns: float | None = None
 
     @property
     def speedup_over_python(self) -> float:
@@ -236,6 +237,16 @@ def built_c(source: str, cc: str, flags: Sequence[str]) -> Iterator[Callable[...
         yield run
 
 
+def exported_c_step(cc: str, repeats: int) -> float:
+    """ns per call of the benchmark's law exported by :func:`mfsmc.export_c` and built with ``cc -O2``."""
+    from mfsmc.deploy import export_c
+
+    with tempfile.TemporaryDirectory() as tmp:
+        export_c(ModelFreeSMC(2, lam=20.0, eta=0.1), tmp, TS)
+        with built_c("exported_step.c", cc, ["-O2", "-I", tmp, str(Path(tmp) / "mfsmc_controller.c")]) as run:
+            return float(run(repeats)[0])
+
+
 def interleaved(timers: dict[str, Callable[[], float]], repeats: int) -> dict[str, float]:
     """The best of ``repeats`` rounds of each timer, the timers taking turns within each round.
 
@@ -294,6 +305,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
             timers["c_reuse"] = lambda: float(run(2, "reuse")[0])  # its first run touches the arrays and is not kept
         ns = interleaved(timers, repeats)
     step_us = step_costs(repeats)
+    exported_ns = None if cc is None else exported_c_step(cc, repeats)
     compile_s = min(new_drift_compile() for _ in range(3))
     return BenchReport(
         steps=STEPS,
@@ -315,6 +327,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         step_us=step_us,
         new_drift_compile_s=compile_s,
         first_run=first_run() if reproduce else None,
+        exported_c_step_ns=exported_ns,
     )
 
 
@@ -350,6 +363,8 @@ def format_report(r: BenchReport) -> str:
         row("  + both", r.both_ns_per_step, f"  ({r.both_ns_per_step / base:.2f}x)"),
         "  real-time step() per call, from a Python loop (µs):",
         *[f"    {name:<42} {'not installed' if us is None else f'{us:6.2f} µs'}" for name, us in r.step_us.items()],
+        f"    {'model_free exported to C (export-c, -O2)':<42} "
+        + ("not run" if r.exported_c_step_ns is None else f"{r.exported_c_step_ns / 1e3:6.3f} µs"),
         "  many channels (same horizon, compiled):",
         row("  two-link arm, 2 joints (two-link-arm example)", r.arm_ns_per_step, f"  ({r.arm_ns_per_step / base:.2f}x)"),
         "  compiling:",

@@ -67,6 +67,7 @@ def cli() -> None:
     mfsmc sweep FILE.toml     a parameter sweep and its boundary map
     mfsmc list                the shipped cases and built-in plants
     mfsmc compare             the league: the laws you would otherwise pick, tuned alike
+    mfsmc export-c FILE.toml  the scenario's law as C99 for the real loop
     mfsmc bench               the speed benchmark
     """
 
@@ -432,6 +433,35 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
     else:
         click.echo(f"{target}: {outcome.cells} cells, {outcome.diverged} diverged; {outcome.computed_chunks} chunks "
                    f"in {outcome.wall_s:.1f} s, {outcome.throughput / 1e6:.1f} M trajectory-steps/s")  # fmt: skip
+
+
+@cli.command(name="export-c")
+@click.argument("scenario", metavar="FILE.toml|CASE")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="The directory to write NAME.h and NAME.c into.")
+@click.option("--name", default="mfsmc_controller", show_default=True,
+              help="A C identifier: the files, the type NAME_t and the functions NAME_init, NAME_step.")  # fmt: skip
+@click.option("--float", "single", is_flag=True, help="A float build, for processors without a double-precision unit.")
+@FORCE
+@user_errors
+def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> None:
+    """Write the scenario's law as C99, with its gains and sample time as constants.
+
+    \b
+    NAME_t c; NAME_init(&c);                 the memory, in a struct you own
+    every Ts: NAME_step(&c, meas, ref, u);   meas, ref: (x_i, …, x_i^(n_i)) per channel
+
+    No dynamic memory, no mutable globals; the step computes what the Python
+    law's step computes (to 1e-12 in double). The sensor, actuator and plant
+    of the scenario stay behind: the C is the law alone.
+    """
+    from mfsmc.deploy import export_c as write_c
+    from mfsmc.scenarios import load_scenario_or_case
+
+    case = load_scenario_or_case(scenario)
+    source = Path(scenario).name if Path(scenario).suffix == ".toml" else case.id
+    paths = write_c(case.controller, out, case.ts, name=name, real="float" if single else "double", source=source,
+                    force=force)  # fmt: skip
+    click.echo(f"wrote {paths[0]} and {paths[1]} ({case.controller!r}, Ts = {case.ts:g} s)")
 
 
 @cli.command(name="list")

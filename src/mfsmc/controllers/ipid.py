@@ -19,11 +19,12 @@ import numpy as np
 from mfsmc._validation import check_limits, check_nonnegative, check_order, check_real
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.registry import LawKind, Layout, register
+from mfsmc.controllers.registry import LawKind, Layout, c_source, register
 from mfsmc.tables import Pair, Positive, Table
 
 MEMORY = Layout(("u_prev", "integral", "F_hat", "u_cmd"))
-P_ORDER, P_ALPHA, P_KP, P_KI, P_KD, P_ULO, P_UHI = range(7)
+PARAMETERS = Layout(("order", "alpha", "kp", "ki", "kd", "u_lo", "u_hi"))
+P_ORDER, P_ALPHA, P_KP, P_KI, P_KD, P_ULO, P_UHI = range(PARAMETERS.size)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -87,6 +88,8 @@ class IntelligentPID(SampledLaw):
         build=lambda t, order, resolve: IntelligentPID(order, t.alpha, t.kp, t.ki, t.kd,
                                                        None if t.u_limits is None else tuple(t.u_limits)),
         description="the intelligent PID of Fliess & Join on the ultra-local model y^(n) = F + α·u",
+        parameters=PARAMETERS,
+        c_source=c_source("ipid.c"),
     )  # fmt: skip
 
     def __init__(self, order: int, alpha: float, kp: float, ki: float = 0.0, kd: float = 0.0,

@@ -85,12 +85,14 @@ STATE_SIZE = SMC_MEMORY.size
 
 def sliding_mode_kind(**kind: Any) -> LawKind:
     """The descriptor of a sliding mode law over these layouts (name, table, build, … in ``kind``)."""
-    return LawKind(memory=SMC_MEMORY, carried=SMC_CARRIED, terms=("phi", "w"), sliding=True, surface_at=P_COEF, **kind)
+    return LawKind(memory=SMC_MEMORY, carried=SMC_CARRIED, terms=("phi", "w"), sliding=True, surface_at=P_COEF,
+                   parameters=SMC_PARAMETERS, **kind)
 
 
 # The constant input (open loop).
 CONSTANT_MEMORY = Layout(("u_prev", "u_cmd"))
-P_U_CONST = 0
+CONSTANT_PARAMETERS = Layout(("u",))
+P_U_CONST = CONSTANT_PARAMETERS.index("u")
 
 
 def surface_coefficients(order: int, lam: float) -> np.ndarray:

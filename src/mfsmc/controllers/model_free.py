@@ -11,7 +11,7 @@ from pydantic import Field
 from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive, check_real, is_channels
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
-from mfsmc.controllers.registry import register
+from mfsmc.controllers.registry import c_source, register
 from mfsmc.controllers.switching import SuperTwisting, Switching, make_switching
 from mfsmc.tables import Pair, Positive, Table
 
@@ -116,6 +116,7 @@ class ModelFreeSMC(SlidingModeLaw):
         batch_step=law.model_free_batch_step,
         channels=True,
         description="the model-free sliding mode law: time-delay estimation and a switching term (eq. 40-56)",
+        c_source=c_source("model_free.c"),
     )
 
     def __new__(cls, order: Any = 1, *args: Any, **kwargs: Any) -> Any:

@@ -11,7 +11,7 @@ from typing import Literal
 from mfsmc._validation import check_order, check_real
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.registry import LawKind, register
+from mfsmc.controllers.registry import LawKind, c_source, register
 from mfsmc.tables import Table
 
 
@@ -47,6 +47,8 @@ class ConstantInput(SampledLaw):
         table=ConstantTable,
         build=lambda t, order, resolve: ConstantInput(order, t.u),
         description="a constant input: the plant's open-loop response",
+        parameters=law.CONSTANT_PARAMETERS,
+        c_source=c_source("constant.c"),
     )
 
     def __init__(self, order: int, u: float) -> None:

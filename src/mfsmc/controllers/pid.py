@@ -25,11 +25,12 @@ import numpy as np
 
 from mfsmc._validation import check_limits, check_nonnegative, check_positive
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.registry import LawKind, Layout, register
+from mfsmc.controllers.registry import LawKind, Layout, c_source, register
 from mfsmc.tables import Pair, Positive, Table
 
 MEMORY = Layout(("u_prev", "integral", "x_last", "started", "d_filtered", "p", "i", "d"))
-P_KP, P_KI, P_KD, P_MEASURED, P_CUTOFF, P_ULO, P_UHI = range(7)
+PARAMETERS = Layout(("kp", "ki", "kd", "measured", "cutoff", "u_lo", "u_hi"))
+P_KP, P_KI, P_KD, P_MEASURED, P_CUTOFF, P_ULO, P_UHI = range(PARAMETERS.size)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -113,6 +114,8 @@ class PID(SampledLaw):
         build=lambda t, order, resolve: PID(t.kp, t.ki, t.kd, None if t.output_limits is None else tuple(t.output_limits),
                                             t.derivative, t.derivative_filter, order=order),
         description="a PID on the tracking error, the integral clamped to the output limits",
+        parameters=PARAMETERS,
+        c_source=c_source("pid.c"),
     )  # fmt: skip
 
     def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0, output_limits: tuple[float, float] | None = None,

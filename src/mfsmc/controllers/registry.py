@@ -28,6 +28,13 @@ else is edited to add one:
   the step with the order and the law's :attr:`variant` as compile-time
   constants, for the batched loop to unroll and vectorise; without it the
   batched loop calls the ordinary step.
+- ``parameters`` and ``c_source`` (optional): the names of the parameter
+  array's slots, and the step written in C99 for :func:`mfsmc.export_c`: a
+  ``static inline mfsmc_real_t mfsmc_law_step(p, memory, meas, ref, t, dt)``
+  that indexes ``p`` by ``P_<name>`` and ``memory`` by ``M_<name>`` (the
+  export generates both enums from the layouts, and writes its constants with
+  ``MFSMC_R(1.0)`` so that a float build stays in float; see
+  :mod:`mfsmc.deploy.c`). A law without it cannot be exported.
 
 The compiled step of every law has one signature,
 ``step(p, memory, meas, ref, t, dt) -> u``, over the law's parameter array
@@ -88,6 +95,8 @@ class LawKind:
     batch_step: Callable[..., float] | None = None
     channels: bool = False
     description: str = ""
+    parameters: Layout | None = None
+    c_source: str = ""
 
     def __post_init__(self) -> None:
         if not self.memory.names or self.memory.names[0] != "u_prev":
@@ -106,6 +115,13 @@ class LawKind:
     def carried_slots(self) -> tuple[int, ...]:
         """The memory indices the step reads."""
         return self.memory.indices(self.carried)
+
+
+def c_source(file: str) -> str:
+    """The C99 text of a built-in law's step, ``mfsmc/controllers/c/<file>``."""
+    from importlib.resources import files
+
+    return (files("mfsmc.controllers") / "c" / file).read_text(encoding="utf-8")
 
 
 ENTRY_POINTS = "mfsmc.laws"

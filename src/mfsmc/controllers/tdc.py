@@ -18,7 +18,7 @@ from pydantic import Field
 from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.registry import LawKind, register
+from mfsmc.controllers.registry import LawKind, c_source, register
 from mfsmc.tables import Pair, Positive, Table
 
 
@@ -72,6 +72,8 @@ class TDC(SampledLaw):
                                             None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])),
         batch_step=law.model_free_batch_step,
         description="time-delay control: the model-free law without its switching term",
+        parameters=law.SMC_PARAMETERS,
+        c_source=c_source("model_free.c"),  # the model-free law's step, with w = 0
     )  # fmt: skip
 
     def __init__(self, order: int, lam: float, reaching_gain: float = 0.0, input_gain: float = 1.0,

@@ -1,0 +1,278 @@
+"""C99 for a flight computer or a microcontroller: a law, its gains and its sample time in two files.
+
+:func:`export_c` writes ``NAME.h`` and ``NAME.c``: no dynamic memory, no
+mutable globals, the law's memory in a struct the caller owns::
+
+    NAME_t c;
+    NAME_init(&c);
+    every Ts:  NAME_step(&c, meas, ref, u);
+
+``meas`` and ``ref`` hold each channel's (x_i, ẋ_i, …, x_i^(n_i)), the
+highest derivative read under the input still held, one channel after the
+other; ``u`` receives the m inputs. The step is the law's own step written
+in C (its kind's ``c_source``), over the very parameter array and initial
+memory the Python law packs, which the file holds as constants; the layouts'
+slot names become the C enums ``P_<name>`` and ``M_<name>``. So the C law
+computes what :meth:`~mfsmc.controllers.base.SampledLaw.step` computes, to
+rounding (the tests hold it to 1e-12 in double).
+
+A ``float`` build is for processors without a double-precision unit: every
+constant and operation is single precision.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mfsmc import __version__
+from mfsmc._output import output_directory
+from mfsmc.controllers import law
+from mfsmc.controllers.base import SampledLaw
+from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC, PerChannel
+from mfsmc.controllers.registry import c_source
+
+REALS = ("double", "float")
+C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto if inline int long "
+    "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
+    "_Bool _Complex _Imaginary".split()
+)
+MATH = {"double": ("sqrt", "exp", "fabs"), "float": ("sqrtf", "expf", "fabsf")}
+
+
+def export_c(controller: SampledLaw, directory: str | os.PathLike[str], ts: float, *, name: str = "mfsmc_controller",
+             real: str = "double", source: str | None = None, force: bool = False) -> list[Path]:  # fmt: skip
+    """Write the law as C99: ``directory/NAME.h`` and ``directory/NAME.c``.
+
+    Parameters
+    ----------
+    controller : SampledLaw
+        The law, of one channel or many (a law whose step calls Python
+        functions, as a model-based law's model, cannot be written in C).
+    directory : path
+        Where to write; mfsmc's own files there are replaced, nothing else is
+        touched, and a directory holding other files is refused unless
+        ``force`` (the files then go beside them, never over them).
+    ts : float
+        The sample time Ts > 0 the step is called at (the dt of every sample).
+    name : str
+        A C identifier: the files, the struct type ``NAME_t``, the functions
+        ``NAME_init`` and ``NAME_step`` and the macros ``NAME_*``.
+    real : {"double", "float"}
+        The floating-point type of the interface and of every operation.
+    source : str, optional
+        Where the law came from (a scenario file), named in the files' comment.
+    force : bool
+        Write into a directory that holds files mfsmc did not write.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The header and the source.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from mfsmc import ModelFreeSMC
+    >>> out = tempfile.mkdtemp()
+    >>> [p.name for p in export_c(ModelFreeSMC(2, lam=20.0, eta=0.1), out, ts=1e-3)]
+    ['mfsmc_controller.h', 'mfsmc_controller.c']
+    """
+    header, body = c_code(controller, ts, name=name, real=real, source=source)
+    with output_directory(directory, force) as stage:
+        (stage / f"{name}.h").write_text(header, encoding="utf-8")
+        (stage / f"{name}.c").write_text(body, encoding="utf-8")
+    return [Path(directory) / f"{name}.h", Path(directory) / f"{name}.c"]
+
+
+def c_code(controller: SampledLaw, ts: float, *, name: str = "mfsmc_controller", real: str = "double",
+           source: str | None = None) -> tuple[str, str]:  # fmt: skip
+    """The text of ``NAME.h`` and ``NAME.c`` that :func:`export_c` writes (nothing is written)."""
+    _check_name(name)
+    if real not in REALS:
+        raise ValueError(f"real must be one of {REALS}, got {real!r}")
+    if not (isinstance(ts, int | float) and not isinstance(ts, bool) and math.isfinite(ts) and ts > 0):
+        raise ValueError(f"ts must be a finite number > 0 (the sample time in seconds), got {ts!r}")
+    kind = _exportable(controller)
+    channels = controller.channels if isinstance(controller, MultiChannelLaw) else 1
+    orders = tuple(controller.order) if isinstance(controller, MultiChannelLaw) else (controller.order,)
+    memory = controller.initial_state()
+    lit = _literal_maker(real)
+    upper = name.upper()
+    origin = f"from {source}" if source else "from a law built in Python"
+    about = _comment(f"{name}: generated by mfsmc {__version__} {origin}; regenerate it rather than edit it.\n\n"
+                     f"{controller!r}\nsampled every Ts = {ts!r} s.")  # fmt: skip
+    header = f"""{about}
+#ifndef {upper}_H
+#define {upper}_H
+
+typedef {real} {name}_real_t;
+
+#define {upper}_TS {lit(ts)} /* the sample time, s: call {name}_step once per Ts */
+#define {upper}_CHANNELS {channels} /* m, the inputs u written by a step */
+#define {upper}_MEAS_LENGTH {sum(n + 1 for n in orders)} /* meas and ref: (x_i, ..., x_i^(n_i)) of each channel, n = {orders} */
+
+/* The law's memory (u_{{k-1}} and the terms of the last sample, {kind.memory.size} slots per channel) and the sample count. */
+typedef struct {{
+    {name}_real_t memory[{memory.size}];
+    unsigned long k;
+}} {name}_t;
+
+/* The state at k = 0. */
+void {name}_init({name}_t *c);
+
+/* One sample: meas is measured under the input still held, u receives the {channels} input(s) to apply until the next. */
+void {name}_step({name}_t *c, const {name}_real_t *meas, const {name}_real_t *ref, {name}_real_t *u);
+
+#endif
+"""
+    sqrt, exp, fabs = MATH[real]
+    parts = [
+        about,
+        f'#include "{name}.h"',
+        "#include <math.h>",
+        "",
+        f"#define mfsmc_real_t {name}_real_t",
+        "#define MFSMC_R(x) " + ("x" if real == "double" else "x##f") + " /* a constant of the law's precision */",
+        f"#define MFSMC_SQRT {sqrt}",
+        f"#define MFSMC_EXP {exp}",
+        f"#define MFSMC_FABS {fabs}",
+        f"#define MFSMC_PI MFSMC_R({math.pi!r})",
+        f"#define MFSMC_TS {lit(ts)}",
+        "",
+        _enum("the switching functions' codes", {f"MFSMC_{k}": getattr(law, k) for k in
+              ("SIGN", "SAT", "BOUNDARY_LAYER", "NO_SWITCHING", "SUPER_TWISTING")}),  # fmt: skip
+        _enum("the parameter array's slots", {f"P_{n}": i for i, n in enumerate(kind.parameters.names)}  # type: ignore[union-attr]
+              | {"P_SIZE": kind.parameters.size}),  # type: ignore[union-attr]
+        _enum("one channel's memory slots", {f"M_{n}": i for i, n in enumerate(kind.memory.names)}
+              | {"M_SIZE": kind.memory.size}),  # fmt: skip
+    ]
+    p = controller.parameters
+    if isinstance(controller, MultiChannelLaw):
+        parts += [_enum("the many-channel law's parameter layout", {"V_CHANNELS": law.V_CHANNELS, "V_STRIDE": law.V_STRIDE,
+                                                                     "V_BLOCKS": law.V_BLOCKS}),  # fmt: skip
+                  f"#define MFSMC_M {channels}",
+                  f"#define MFSMC_STRIDE {_stride(controller)}",
+                  f"static const int MFSMC_ORDERS[{channels}] = {{{', '.join(map(str, orders))}}};", ""]  # fmt: skip
+    parts += [_array("P", p, _parameter_names(controller, kind.parameters.names), lit,  # type: ignore[union-attr]
+                     "the law's parameters"),
+              _array("MEMORY0", memory, _memory_names(kind.memory.names, channels), lit, "the memory at k = 0"),
+              c_source("common.c"), kind.c_source]  # fmt: skip
+    if isinstance(controller, MultiChannelModelFreeSMC):
+        parts.append(c_source("model_free_vector.c"))
+        call = "    mfsmc_vector_step(P, c->memory, meas, ref, t, MFSMC_TS, u);"
+    elif isinstance(controller, PerChannel):
+        call = """    int ch, o = 0;
+    for (ch = 0; ch < MFSMC_M; ch++) {
+        u[ch] = mfsmc_law_step(P + ch * MFSMC_STRIDE, c->memory + ch * M_SIZE, meas + o, ref + o, t, MFSMC_TS);
+        o += MFSMC_ORDERS[ch] + 1;
+    }"""
+    else:
+        call = "    u[0] = mfsmc_law_step(P, c->memory, meas, ref, t, MFSMC_TS);"
+    parts.append(f"""void {name}_init({name}_t *c)
+{{
+    int i;
+    for (i = 0; i < {memory.size}; i++) {{
+        c->memory[i] = MEMORY0[i];
+    }}
+    c->k = 0;
+}}
+
+void {name}_step({name}_t *c, const mfsmc_real_t *meas, const mfsmc_real_t *ref, mfsmc_real_t *u)
+{{
+    mfsmc_real_t t = (mfsmc_real_t)c->k * MFSMC_TS;
+{call}
+    c->k++;
+}}
+""")
+    return header, "\n".join(parts)
+
+
+def _check_name(name: object) -> None:
+    if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name)) or name in C_KEYWORDS:
+        raise ValueError(f"name must be a C identifier (letters, digits and _, not starting with a digit, "
+                         f"not a C keyword), got {name!r}")  # fmt: skip
+
+
+def _exportable(controller: object) -> object:
+    """The law's kind, when the law can be written in C; else a ValueError naming why not."""
+    if not isinstance(controller, SampledLaw):
+        raise TypeError(f"controller must be an mfsmc law (ModelFreeSMC, TDC, PID, …), got {type(controller).__name__}")
+    kind = controller.kind
+    callbacks = sorted(k for k, v in getattr(controller, "_arguments", {}).items() if callable(v))
+    if callbacks:
+        raise ValueError(f"law {kind.name!r} calls Python function(s) {', '.join(callbacks)} at every sample, which "
+                         "cannot be expressed in C; export a model-free law (model_free, tdc, ipid, pid) instead")  # fmt: skip
+    if not kind.c_source or kind.parameters is None:
+        raise ValueError(f"law {kind.name!r} has no C form (its kind gives no c_source and parameters)")
+    if isinstance(controller, MultiChannelLaw) and not isinstance(controller, MultiChannelModelFreeSMC | PerChannel):
+        raise ValueError(f"{type(controller).__name__} has no C form: the many-channel model-free law and PerChannel do")
+    return kind
+
+
+def _stride(controller: MultiChannelLaw) -> int:
+    if isinstance(controller, MultiChannelModelFreeSMC):
+        return int(controller.parameters[law.V_STRIDE])
+    return controller.parameters.size // controller.channels
+
+
+def _parameter_names(controller: SampledLaw, names: Sequence[str]) -> list[str]:
+    """What each entry of the parameter array is, for the comment beside it."""
+
+    def block(prefix: str, size: int) -> list[str]:
+        return [prefix + (names[i] if i < len(names) else f"coef[{i - len(names)}]") for i in range(size)]
+
+    if isinstance(controller, MultiChannelModelFreeSMC):
+        m, stride = controller.channels, _stride(controller)
+        out = ["m", "stride"]
+        for c in range(m):
+            out += block(f"channel {c + 1}: ", stride)
+        return out + [f"inv(Bbar)[{i}][{j}]" for i in range(m) for j in range(m)]
+    if isinstance(controller, PerChannel):
+        stride = _stride(controller)
+        return [n for c in range(controller.channels) for n in block(f"channel {c + 1}: ", stride)]
+    return block("", controller.parameters.size)
+
+
+def _memory_names(names: Sequence[str], channels: int) -> list[str]:
+    if channels == 1:
+        return list(names)
+    return [f"channel {c + 1}: {n}" for c in range(channels) for n in names]
+
+
+def _literal_maker(real: str):  # type: ignore[no-untyped-def]
+    """A function writing a number as a C constant of type ``real`` that reads back to the same value."""
+
+    def literal(x: float) -> str:
+        x = float(x)
+        if math.isinf(x):
+            return "INFINITY" if x > 0 else "-INFINITY"
+        if math.isnan(x):
+            raise ValueError("a law's constant is NaN; it cannot be written in C")
+        text = repr(x) if real == "double" else str(np.float32(x))
+        if not any(ch in text for ch in ".e"):
+            text += ".0"
+        return text if real == "double" else text + "f"
+
+    return literal
+
+
+def _enum(what: str, values: dict[str, int]) -> str:
+    items = ",\n".join(f"    {k} = {v}" for k, v in values.items())
+    return f"/* {what} */\nenum {{\n{items}\n}};\n"
+
+
+def _array(name: str, values: np.ndarray, names: Sequence[str], lit, what: str) -> str:  # type: ignore[no-untyped-def]
+    rows = ",\n".join(f"    {lit(v)} /* [{i}] {n} */" for i, (v, n) in enumerate(zip(values, names, strict=True)))
+    return f"/* {what} */\nstatic const mfsmc_real_t {name}[{len(values)}] = {{\n{rows}\n}};\n"
+
+
+def _comment(text: str) -> str:
+    lines = text.replace("*/", "* /").splitlines()
+    return "/*\n" + "\n".join(f" * {line}".rstrip() for line in lines) + "\n */"
