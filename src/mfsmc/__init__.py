@@ -44,6 +44,7 @@ from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDistur
 from mfsmc.plants import (
     BUILTIN_PLANTS,
     Plant,
+    SimulatorPlant,
     builtin_plant,
     first_order_linear,
     first_order_nonlinear,
@@ -97,6 +98,7 @@ __all__ = [
     "ModelFreeSMC",
     "PerformanceWarning",
     "Plant",
+    "SimulatorPlant",
     "Polynomial",
     "Reference",
     "Saturation",

@@ -195,6 +195,57 @@ class SampledLaw(ABC):
         return 0.0
 
     # -- shared machinery ------------------------------------------------------
+    def to_nlsys(self, ts: float, name: str | None = None) -> Any:
+        """The law as a discrete-time python-control ``NonlinearIOSystem`` sampled every ``ts`` (needs python-control).
+
+        Its inputs are the measurement then the reference, named as a run's
+        columns (``x0`` … ``xn``, ``xd0`` … ``xdn``; ``_i`` after each for channel
+        i of many), its outputs the inputs u (``u``, or ``u_1`` …), its states the
+        law's memory by slot name. Each update runs the law's compiled step;
+        start it from ``initial_state=ctrl.initial_state()``.
+
+        Examples
+        --------
+        >>> import control, numpy as np
+        >>> from mfsmc import TDC
+        >>> law = TDC(1, lam=5.0, input_gain=2.0)
+        >>> sys = law.to_nlsys(1e-3)
+        >>> sys.input_labels, sys.output_labels, sys.isdtime()
+        (['x0', 'x1', 'xd0', 'xd1'], ['u'], True)
+        >>> samples = np.array([[0.1, 0.1], [0.4, 0.0], [0.0, 0.0], [0.0, 0.0]])   # x, ẋ, x_d, ẋ_d at t = 0, Ts
+        >>> r = control.input_output_response(sys, np.array([0.0, 1e-3]), samples, initial_state=law.initial_state())
+        >>> r.outputs[0].tolist()   # −(ẋ − ẋ_d)/b̄ from u_{-1} = 0, then from u_0 = −0.2
+        [-0.2, -0.2]
+        """
+        from mfsmc._optional import require
+        from mfsmc._validation import check_positive
+
+        ct = require("control", "control", "to_nlsys")
+        ts = check_positive("ts", ts)
+        orders = self.order if isinstance(self.order, tuple) else (self.order,)
+        many = isinstance(self.order, tuple)
+        m, width = len(orders), self._meas.shape[0]
+        step, p = self.compiled_step, self.parameters
+
+        def run(t: float, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+            memory = np.array(x, dtype=np.float64)
+            values = np.asarray(u, dtype=np.float64)
+            meas, ref, out = np.ascontiguousarray(values[:width]), np.ascontiguousarray(values[width:]), np.zeros(m)
+            if many:
+                step(p, memory, meas, ref, float(t), ts, out)
+            else:
+                out[0] = step(p, memory, meas, ref, float(t), ts)
+            return memory, out
+
+        def label(stem: str, i: int) -> str:
+            return f"{stem}_{i + 1}" if many else stem
+
+        inputs = [label(f"{kind}{j}", i) for kind in ("x", "xd") for i, n in enumerate(orders) for j in range(n + 1)]
+        states = [label(slot, i) for i in range(m) for slot in self.kind.memory.names]
+        return ct.nlsys(lambda t, x, u, params: run(t, x, u)[0], lambda t, x, u, params: run(t, x, u)[1],
+                        inputs=inputs, outputs=[label("u", i) for i in range(m)], states=states, dt=ts,
+                        name=name or self.kind.name)  # fmt: skip
+
     @property
     def parameters(self) -> np.ndarray:
         """A read-only copy of the parameter array."""

@@ -11,10 +11,12 @@ from mfsmc.plants.builtin import (
     two_link_arm,
 )
 from mfsmc.plants.plant import Plant
+from mfsmc.plants.simulator import SimulatorPlant
 
 __all__ = [
     "BUILTIN_PLANTS",
     "Plant",
+    "SimulatorPlant",
     "builtin_plant",
     "first_order_linear",
     "first_order_nonlinear",

@@ -106,6 +106,21 @@ class Plant:
         """The highest derivative x^(n) = f(t, x) + b·u."""
         return self.f(t, x) + self.gain * u
 
+    @staticmethod
+    def from_iosys(sys: Any, order: Any = None, **options: Any) -> Any:
+        """A continuous python-control ``StateSpace`` or ``NonlinearIOSystem`` as a plant (an
+        :class:`~mfsmc.plants.iosys.IOSystemPlant`; ``options`` are its).
+
+        Examples
+        --------
+        >>> import control
+        >>> Plant.from_iosys(control.ss(control.tf([2.0], [1.0, 3.0, 0.0]))).order   # 2/(s² + 3s)
+        2
+        """
+        from mfsmc.plants.iosys import IOSystemPlant
+
+        return IOSystemPlant(sys, order, **options)
+
     def with_params(self, **changes: float) -> Plant:
         """A copy with some parameters changed (names must exist); a built-in's b follows (b = 1/m)."""
         unknown = set(changes) - set(self.params)

@@ -67,7 +67,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         warned = not warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state").stable
 
     meas0 = [np.append(start[o : o + n], f_start[i]) for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
-    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant, ts, meas0)
+    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant.order, ts, meas0)
     actuate, pa, sa = _actuators(actuator, m, delay)
     wmax = max(plant.order) + 1
     pieces = Pieces(sense, estimate, actuate)
@@ -133,9 +133,19 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
             "compiled": kernel.compiled, "sensor": repr(sensor), "actuator": repr(actuator),
             "disturbance": repr(disturbance), "computation_delay": delay, "settle": settle, "t_end": (samples - 1) * ts,
             "channels": m}  # fmt: skip
+    return many_channel_result(controller, plant.order, (t_, x_, xd_, u_, uc_), terms, ts, settle, diverged, t_diverged,
+                               info, every, streams)  # fmt: skip
+
+
+def many_channel_result(controller: Any, orders: tuple[int, ...], signals: tuple[np.ndarray, ...],  # noqa: PLR0913
+                        terms: dict[str, np.ndarray], ts: float, settle: float, diverged: bool, t_diverged: float | None,
+                        info: dict[str, Any], every: int, streams: list[MetricStream] | None) -> MultiChannelResult:  # fmt: skip
+    """The result of a many-channel run from its recorded ``signals`` (t, X, X_d, U, U_cmd) and terms, with each
+    channel's own result (and its metrics, from ``streams`` when the run streamed them)."""
+    t_, x_, xd_, u_, uc_ = signals
     channels = []
-    for i, n in enumerate(plant.order):
-        lo = plant.offsets[i] + i
+    lo = 0
+    for i, n in enumerate(orders):
         law_i = _sliding_law(controller, i)
         streamed = None if streams is None else streams[i].metrics(diverged, t_diverged)
         channel_terms = {name: a[:, i] for name, a in terms.items()}
@@ -149,6 +159,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
             switching=None if law_i is None else law_i.switching.name, quasi_sliding_gain=gain, diverged=diverged,
             t_diverged=t_diverged, info={**info, "channel": i + 1}, record_every=every, streamed_metrics=streamed,
         ))  # fmt: skip
+        lo += n + 1
     return MultiChannelResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, channels=tuple(channels), ts=ts,
                               settle=settle, diverged=diverged, t_diverged=t_diverged, info=info, record_every=every)  # fmt: skip
 
@@ -232,11 +243,11 @@ def _reals(value: object, shape: tuple[int, ...], what: str, expected: str) -> n
     return arr
 
 
-def _sensors(sensor: Any, plant: MultiChannelPlant, ts: float, meas0: list[np.ndarray]) -> tuple[Any, ...]:
+def _sensors(sensor: Any, orders: tuple[int, ...], ts: float, meas0: list[np.ndarray]) -> tuple[Any, ...]:
     """Each channel's sensor resolved for its order: the shared steps, their tables one row per channel, the noise."""
-    m = plant.channels
+    m = len(orders)
     if sensor is None:
-        setups = [ideal_setup(n) for n in plant.order]
+        setups = [ideal_setup(n) for n in orders]
         draws: list[Any] = [None] * m
     else:
         sensors = [sensor] * m if isinstance(sensor, Sensor) else _per_channel_objects("sensor", sensor, m, Sensor)
@@ -245,7 +256,7 @@ def _sensors(sensor: Any, plant: MultiChannelPlant, ts: float, meas0: list[np.nd
                        for i in range(m)]  # fmt: skip
         if any(s is None for s in sensors) and any(s is not None for s in sensors):
             sensors = [Sensor() if s is None else s for s in sensors]
-        setups = [ideal_setup(n) if s is None else s.resolve(n, ts, meas0[i]) for i, (s, n) in enumerate(zip(sensors, plant.order, strict=True))]
+        setups = [ideal_setup(n) if s is None else s.resolve(n, ts, meas0[i]) for i, (s, n) in enumerate(zip(sensors, orders, strict=True))]
         draws = [None if s is None else s.noise_source(setup.sigma) for s, setup in zip(sensors, setups, strict=True)]
     for what in ("sense", "estimate"):
         if len({getattr(s, what) for s in setups}) > 1:

@@ -37,6 +37,7 @@ class SignalTable:
     settle: float
     diverged: bool
     t_diverged: float | None
+    info: dict[str, Any]
 
     def columns(self) -> dict[str, np.ndarray]:
         raise NotImplementedError
@@ -72,6 +73,33 @@ class SignalTable:
         except ImportError as err:
             raise ImportError('to_parquet needs pandas and pyarrow: pip install "mfsmc[parquet]"') from err
         return path
+
+    def to_timeresponse(self) -> Any:
+        """The run as a python-control ``TimeResponseData`` with named signals (needs python-control).
+
+        Its inputs are the applied inputs (``u``, or ``u_1`` … per channel), its
+        outputs every other column of :meth:`columns` (x0 …, xd0 …, u_cmd, the
+        law's terms), so python-control's plots and tools take the run as it is.
+
+        Examples
+        --------
+        >>> from mfsmc import ModelFreeSMC, Sine, mck_linear, simulate
+        >>> r = simulate(mck_linear(), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine(), t_final=0.02, ts=1e-3)
+        >>> resp = r.to_timeresponse()
+        >>> resp.input_labels, resp.output_labels[:4], resp.outputs.shape   # x, ẋ, ẍ, x_d, … u_cmd, s, ṡ, φ, w
+        (['u'], ['x0', 'x1', 'x2', 'xd0'], (11, 21))
+        """
+        from mfsmc._optional import require
+
+        ct = require("control", "control", "to_timeresponse")
+        cols = self.columns()
+        t = cols.pop("t")
+        inputs = [k for k in cols if k == "u" or (k.startswith("u_") and k[2:].isdigit())]
+        outputs = [k for k in cols if k not in inputs]
+        return ct.TimeResponseData(t, np.array([cols[k] for k in outputs]), inputs=np.array([cols[k] for k in inputs]),
+                                   output_labels=outputs, input_labels=inputs, issiso=False,
+                                   title=f"mfsmc: {self.info.get('controller', '')} on {self.info.get('plant', '')}",
+                                   sysname=str(self.info.get("plant", "")))  # fmt: skip
 
     def to_pandas(self) -> Any:
         """The signals as a pandas DataFrame indexed by t (needs pandas)."""

@@ -18,11 +18,13 @@ from mfsmc.controllers.tde import warn_if_unstable
 from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
+from mfsmc.plants.simulator import SimulatorPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.channels import simulate_channels
 from mfsmc.simulation.kernels import Pieces, compiled_kernel, python_kernel, run_kernel
 from mfsmc.simulation.result import MetricStream, SimulationResult
+from mfsmc.simulation.simulator import simulate_simulator
 
 
 def sample_count(t_final: float, ts: float) -> int:
@@ -77,8 +79,9 @@ def simulate(
 
     Parameters
     ----------
-    plant : Plant
-        The plant x^(n) = f(t, x) + b·u.
+    plant : Plant or SimulatorPlant
+        The plant x^(n) = f(t, x) + b·u (of one channel or many), or a
+        simulator mfsmc steps sample by sample (run in Python).
     controller : ModelFreeSMC or SlotineSMC
         The law, run every ``ts``; it is not changed by the run.
     reference : Reference
@@ -146,11 +149,12 @@ def simulate(
     (201, True)
     """
     channels = isinstance(plant, MultiChannelPlant)
-    if not isinstance(plant, Plant) and not channels:
-        raise TypeError(f"plant must be an mfsmc.Plant, got {type(plant).__name__}")
+    simulator = isinstance(plant, SimulatorPlant)
+    if not isinstance(plant, Plant) and not channels and not simulator:
+        raise TypeError(f"plant must be an mfsmc.Plant or a SimulatorPlant, got {type(plant).__name__}")
     if not isinstance(controller, SampledLaw):
         raise TypeError(f"controller must be an mfsmc controller (ModelFreeSMC, SlotineSMC), got {type(controller).__name__}")
-    if not isinstance(reference, Reference) and not channels:
+    if not isinstance(reference, Reference) and not channels and not simulator:
         raise TypeError(f"reference must be an mfsmc reference (e.g. mfsmc.Sine), got {type(reference).__name__}")
     ts = check_positive("ts", ts)
     t_final = check_positive("t_final", t_final)
@@ -163,6 +167,11 @@ def simulate(
     bound = check_positive("bound", bound)
     delay = check_nonnegative_int("computation_delay", computation_delay)
     every = check_nonnegative_int("record_every", record_every)
+    if simulator:
+        if substeps != 1:
+            raise ValueError(f"substeps must be 1 for a simulator plant, which integrates itself; got {substeps}")
+        return simulate_simulator(plant, controller, reference, t_final, ts, x0, settle, bound, sensor, actuator,  # type: ignore[no-any-return]
+                                  disturbance, delay, every)  # fmt: skip
     if channels:  # sensors, actuators, disturbances and references one per channel
         return simulate_channels(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, compiled,  # type: ignore[return-value]
                                  sensor, actuator, disturbance, delay, every)  # fmt: skip

@@ -1,0 +1,220 @@
+"""The sampled loop around a plant that is a simulator (docs/method.md §2), in Python.
+
+Sample for sample the loop of the compiled plants, with the plant's
+integration replaced by the simulator's own step:
+
+1. the sample is the simulator's X(t_k) and, where it gives them, each
+   channel's highest derivative under the inputs still held (else the
+   estimators supply them from the measured derivatives);
+2. each channel's sensor and estimator turn it into what the law reads;
+3. the law writes the m commands and each actuator (limits, rate limit,
+   computation delay; no lag, as the simulator holds its input) the inputs;
+4. recorded: t_k, X with the highest derivatives under the new inputs (the
+   estimate, when the simulator gives none), the inputs, the terms and, for
+   a law with a sliding variable, s and ṡ;
+5. the simulator advances by Ts under the inputs, held.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mfsmc._resources import check_fits
+from mfsmc._validation import check_vector
+from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
+from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC
+from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.tde import warn_if_unstable_matrix
+from mfsmc.controllers.law import surface
+from mfsmc.plants.simulator import SimulatorPlant
+from mfsmc.references.reference import Reference
+from mfsmc.sensors.sensor import Sensor
+from mfsmc.simulation.channels import (
+    _actuators,
+    _per_channel_objects,
+    _sensors,
+    _sliding_law,
+    TDE_CHECKS,
+    _stream,
+    many_channel_result,
+)
+from mfsmc.simulation.result import MetricStream, SimulationResult
+
+
+def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913, PLR0915
+                       x0: object, settle: float, bound: float, sensor: Any, actuator: Any, disturbance: Any,
+                       delay: int, every: int) -> Any:  # fmt: skip
+    """The run of :func:`mfsmc.simulate` for a :class:`~mfsmc.plants.simulator.SimulatorPlant`."""
+    from mfsmc.simulation.simulate import _switching, sample_count
+
+    orders, m, nx = plant.orders, plant.channels, plant.state_size
+    many = isinstance(controller, MultiChannelLaw)
+    law_orders = tuple(controller.order) if many else (controller.order,)
+    if law_orders != orders or (m > 1 and not many):
+        raise ValueError(f"plant {plant.name!r} has channels of order {orders}; the controller's are {law_orders}")
+    if disturbance is not None:
+        raise ValueError("disturbance must be None for a simulator plant: disturb the simulator itself")
+    refs = [reference] if not many else _per_channel_objects("reference", reference, m, Reference, allow_none=False)
+    if not many and not isinstance(reference, Reference):
+        raise TypeError(f"reference must be an mfsmc reference (e.g. mfsmc.Sine), got {type(reference).__name__}")
+    samples = sample_count(t_final, ts)
+    width = nx + m
+    kind = controller.kind
+    n_terms = len(kind.terms)
+    check_fits(f"simulate: {samples:,} samples of the simulator plant {plant.name!r}",
+               8.0 * samples * (3 * width + 1 + m * (4 + n_terms)),
+               "shorten the run: a simulator plant records every sample")  # fmt: skip
+    ref = np.empty((samples, width))
+    lows = [o + i for i, o in enumerate(plant.offsets)]  # channel i's first column in a sample of all channels
+    for r, n, lo in zip(refs, orders, lows, strict=True):
+        r.fill(ts, n, 0, ref[:, lo : lo + n + 1])
+    state_cols = np.concatenate([np.arange(lo, lo + n) for lo, n in zip(lows, orders, strict=True)])
+    if x0 is not None and not plant.can_set_state:
+        raise ValueError(f"x0 cannot be given for plant {plant.name!r}: it starts at its own initial state")
+    start = check_vector("x0", x0, nx) if x0 is not None else ref[0, state_cols].copy()
+    plant.reset(start.copy() if plant.can_set_state else None)
+    x = _measured(plant, nx)
+    given = plant.highest(np.zeros(m)) is not None  # whether the simulator gives the highest derivatives
+    if not given:
+        sensor = _estimating(sensor, orders, plant.name)
+    meas0 = [np.append(x[o : o + n], 0.0) for o, n in zip(plant.offsets, orders, strict=True)]
+    if given:
+        hd = _highest(plant, np.zeros(m), m)
+        meas0 = [np.append(x[o : o + n], hd[i]) for i, (o, n) in enumerate(zip(plant.offsets, orders, strict=True))]
+    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, orders, ts, meas0)
+    noise = [np.zeros((samples, n + 1)) if d is None else d(samples) for d, n in zip(draws, orders, strict=True)]
+    actuate, pa, sa = _actuators(actuator, m, delay)
+    if np.any(pa[:, PA_TAU] > 0.0):
+        raise ValueError("actuator lag must be 0 for a simulator plant, which holds its input over a sample: "
+                         "model the lag in the simulator")  # fmt: skip
+
+    T, U, UC = np.empty(samples), np.empty((samples, m)), np.empty((samples, m))
+    X = np.empty((samples, width))
+    S, SD = np.zeros((samples, m)), np.zeros((samples, m))
+    TERMS = np.empty((samples, m, n_terms))
+    state = controller.initial_state()
+    p_ctrl = controller.parameters.copy()
+    coef = np.atleast_2d(controller.coefficients)
+    step = controller.compiled_step
+    size = kind.memory.size
+    term_slots = kind.term_slots
+    true_meas = [np.empty(n + 1) for n in orders]
+    meas_i = [np.empty(n + 1) for n in orders]
+    meas, u_cmd, u_out = np.empty(width), np.zeros(m), np.zeros(m)
+    chans = list(enumerate(zip(plant.offsets, orders, lows, strict=True)))
+    done = 0
+    for k in range(samples):
+        t = k * ts
+        if k > 0:
+            x = _measured(plant, nx)
+        hd = _highest(plant, u_out, m) if given else np.zeros(m)
+        for i, (o, n, lo) in chans:
+            true_meas[i][:n] = x[o : o + n]
+            true_meas[i][n] = hd[i]
+            u_fb = sense(ps[i], ss[i], k, true_meas[i], u_out[i], noise[i][k], meas_i[i])
+            u_fb = estimate(pe[i], se[i], k, meas_i[i], u_fb, ts)
+            if pa[i, PA_FEEDBACK_APPLIED] > 0.0:
+                state[i * size] = u_fb  # u_{k-1}: the input that produced the measurement
+            meas[lo : lo + n + 1] = meas_i[i]
+        if many:
+            step(p_ctrl, state, meas, ref[k], t, ts, u_cmd)
+        else:
+            u_cmd[0] = step(p_ctrl, state, meas, ref[k], t, ts)
+        u0 = np.array([actuate(pa[i], sa[i], k, u_cmd[i], u_out[i], ts)[0] for i in range(m)])
+        hd_after = _highest(plant, u0, m) if given else np.array([meas_i[i][n] for i, n in enumerate(orders)])
+        worst = max(np.abs(x).max(), np.abs(hd_after).max(), np.abs(u0).max(), np.abs(u_cmd).max())
+        if not worst <= bound:  # beyond the bound, or not finite (NaN compares false)
+            break
+        T[k] = t
+        for i, (o, n, lo) in chans:
+            X[k, lo : lo + n] = x[o : o + n]
+            X[k, lo + n] = hd_after[i]
+            if kind.sliding:
+                S[k, i], SD[k, i] = surface(coef[i], 0, X[k, lo : lo + n + 1], ref[k, lo : lo + n + 1], n)  # eq. 41
+            for j, slot in enumerate(term_slots):
+                TERMS[k, i, j] = state[i * size + slot]
+        U[k], UC[k] = u0, u_cmd
+        done = k + 1
+        u_out = u0
+        if k < samples - 1:
+            plant.advance(u_out.copy(), ts)
+
+    diverged = done < samples
+    t_diverged = done * ts if diverged else None
+    _check_tde(plant, controller, [start, *X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, state_cols]])
+    names = (("s", "sdot") if kind.sliding else ()) + kind.terms
+    columns = ([S[:done], SD[:done]] if kind.sliding else []) + [TERMS[:done, :, j] for j in range(n_terms)]
+    signals = (T[:done], X[:done], ref[:done], U[:done], UC[:done])
+    terms = dict(zip(names, columns, strict=True))
+    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": 1, "compiled": False,
+            "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(None), "computation_delay": delay,
+            "settle": settle, "t_end": (samples - 1) * ts, "simulator": repr(plant),
+            "highest_derivative": "measured" if given else "estimated"}  # fmt: skip
+    streams = None
+    if every != 1:  # the metrics of every sample; then only every k-th is kept
+        streams = [_stream(controller, i, n, ts, settle) if many else
+                   MetricStream(n, ts, settle, getattr(controller, "eta", None), _switching(controller),
+                                lambda w_max: controller.quasi_sliding_gain(np.array([w_max])), True)
+                   for i, n in enumerate(orders)]  # fmt: skip
+        for i, (n, lo) in enumerate(zip(orders, lows, strict=True)):
+            cols = slice(lo, lo + n + 1)
+            streams[i].add(T[:done], X[:done, cols] - ref[:done, cols], U[:done, i], {k: v[:, i] for k, v in terms.items()})
+        keep = slice(0, done, every) if every else slice(0, 0)
+        signals = tuple(a[keep] for a in signals)
+        terms = {k: v[keep] for k, v in terms.items()}
+    if many:
+        return many_channel_result(controller, orders, signals, terms, ts, settle, diverged, t_diverged,
+                                   {**info, "channels": m}, every, streams)  # fmt: skip
+    t_, x_, xd_, u_, uc_ = signals
+    one = {k: v[:, 0] for k, v in terms.items()}
+    gain = None
+    if kind.sliding:
+        gain = controller.quasi_sliding_gain(one["w"] if streams is None else np.array([streams[0].w_max]))
+    return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_[:, 0], u_commanded=uc_[:, 0], terms=one, ts=ts, settle=settle,
+                            eta=getattr(controller, "eta", None) if kind.sliding else None,
+                            switching=_switching(controller), quasi_sliding_gain=gain, diverged=diverged,
+                            t_diverged=t_diverged, info=info, record_every=every,
+                            streamed_metrics=None if streams is None else streams[0].metrics(diverged, t_diverged))  # fmt: skip
+
+
+def _check_tde(plant: SimulatorPlant, controller: Any, states: list[np.ndarray]) -> None:
+    """For a plant that gives its input matrix (``input_matrix(x)``) and a model-free law: warn when
+    ρ(I − B·B̄⁻¹) ≥ 1 at a state of the run, as the compiled loops do."""
+    gain_at = getattr(plant, "input_matrix", None)
+    if gain_at is None or not isinstance(controller, MultiChannelModelFreeSMC | ModelFreeSMC):
+        return
+    Bs = np.array([np.atleast_2d(gain_at(x)) for x in states if np.all(np.isfinite(x))])
+    if len(Bs):
+        warn_if_unstable_matrix(Bs, np.atleast_2d(controller.input_gain), "at states of the run")
+
+
+def _measured(plant: SimulatorPlant, nx: int) -> np.ndarray:
+    x = np.asarray(plant.measure(), dtype=np.float64).ravel()
+    if x.shape != (nx,):
+        raise ValueError(f"plant {plant.name!r}: measure() must return X, {nx} values (x_i … x_i^(n_i−1) of each "
+                         f"channel), got {x.shape[0]}")  # fmt: skip
+    return x
+
+
+def _highest(plant: SimulatorPlant, u: np.ndarray, m: int) -> np.ndarray:
+    hd = plant.highest(u.copy())
+    if hd is None:
+        raise ValueError(f"plant {plant.name!r}: highest() gave the highest derivatives once, then None")
+    hd = np.asarray(hd, dtype=np.float64).ravel()
+    if hd.shape != (m,):
+        raise ValueError(f"plant {plant.name!r}: highest() must return {m} value(s), one per channel, got {hd.shape[0]}")
+    return hd
+
+
+def _estimating(sensor: Any, orders: tuple[int, ...], name: str) -> Any:
+    """The sensors when the simulator gives no highest derivative: each must estimate it (a backward difference by default)."""
+    if sensor is None:
+        return [Sensor(measured_up_to=n - 1) for n in orders]
+    sensors = sensor if isinstance(sensor, list | tuple) else [sensor] * len(orders)
+    for s, n in zip(sensors, orders, strict=False):
+        if s is None or s.measured_up_to is None or s.measured_up_to >= n:
+            raise ValueError(f"plant {name!r} gives no highest derivative: each sensor must estimate it "
+                             f"(measured_up_to < {n}, e.g. Sensor(measured_up_to={n - 1}))")  # fmt: skip
+    return sensor
