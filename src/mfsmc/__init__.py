@@ -38,11 +38,13 @@ from mfsmc.controllers import (
     slotine_li_example,
 )
 from mfsmc.controllers.channels import PerChannel
+from mfsmc.controllers.inverse_dynamics import InverseDynamics
 from mfsmc.controllers.tde import MatrixTDEMargin, TDEMargin, TDEStabilityWarning, propose_input_gain, tde_margin
 from mfsmc.deploy import export_c
 from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (
     BUILTIN_PLANTS,
+    MujocoPlant,
     Plant,
     SimulatorPlant,
     builtin_plant,
@@ -87,6 +89,7 @@ __all__ = [
     "LAWS",
     "PID",
     "PerChannel",
+    "InverseDynamics",
     "TDC",
     "ComputedTorque",
     "IntelligentPID",
@@ -97,6 +100,7 @@ __all__ = [
     "register",
     "ModelFreeSMC",
     "PerformanceWarning",
+    "MujocoPlant",
     "Plant",
     "SimulatorPlant",
     "Polynomial",

@@ -10,11 +10,13 @@ from mfsmc.plants.builtin import (
     slotine,
     two_link_arm,
 )
+from mfsmc.plants.mujoco_plant import MujocoPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.plants.simulator import SimulatorPlant
 
 __all__ = [
     "BUILTIN_PLANTS",
+    "MujocoPlant",
     "Plant",
     "SimulatorPlant",
     "builtin_plant",
