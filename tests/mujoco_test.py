@@ -161,3 +161,16 @@ def test_a_sample_must_be_whole_mujoco_steps() -> None:
         simulate(plant, ModelFreeSMC((2,), lam=20.0, eta=0.1, input_gain=[0.5]), [Sine()], 0.1, 2.5e-4 * 1.5)
     with pytest.raises(ValueError, match="no such MJCF file"):
         MujocoPlant("no-such-model.xml")
+
+
+def test_the_arms_example_runs() -> None:
+    """examples/mujoco_arms.py, whose table the README quotes, over a short horizon."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "mujoco_arms.py"
+    out = subprocess.run([sys.executable, str(script), "--t-final", "0.2"], check=True, capture_output=True, text=True,
+                         timeout=300).stdout.splitlines()  # fmt: skip
+    rows = [line for line in out if line.startswith("| reacher") or line.startswith("| Pusher")]
+    assert len(rows) == 8 and not any("diverged" in row for row in rows)

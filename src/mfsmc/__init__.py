@@ -44,6 +44,7 @@ from mfsmc.deploy import export_c
 from mfsmc.disturbances import BandLimitedNoise, FunctionDisturbance, SineDisturbance, StepDisturbance
 from mfsmc.plants import (
     BUILTIN_PLANTS,
+    FMUPlant,
     MujocoPlant,
     Plant,
     SimulatorPlant,
@@ -100,6 +101,7 @@ __all__ = [
     "register",
     "ModelFreeSMC",
     "PerformanceWarning",
+    "FMUPlant",
     "MujocoPlant",
     "Plant",
     "SimulatorPlant",

@@ -10,12 +10,14 @@ from mfsmc.plants.builtin import (
     slotine,
     two_link_arm,
 )
+from mfsmc.plants.fmu import FMUPlant
 from mfsmc.plants.mujoco_plant import MujocoPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.plants.simulator import SimulatorPlant
 
 __all__ = [
     "BUILTIN_PLANTS",
+    "FMUPlant",
     "MujocoPlant",
     "Plant",
     "SimulatorPlant",
