@@ -166,6 +166,32 @@ def test_float_build_is_single_precision_throughout(case: str, tmp_path: Path) -
     assert np.abs(u_c[:, 0] - u_py).max() > 0 or case == "constant"  # it is single precision, not double
 
 
+def test_the_applied_input_set_in_c_is_the_one_set_in_python(tmp_path: Path) -> None:
+    """NAME_set_applied, as SampledLaw.set_applied: the u_{k-1} of the next step, one channel and many."""
+    for law, meas, ref, applied in [
+        (ModelFreeSMC(2, 20.0, 0.1, input_gain=0.5), [0.1, 0.0, 0.2], [0.0] * 3, [0.7]),
+        (ModelFreeSMC(order=(2, 1), lam=10.0, eta=0.1, input_gain=[[2.0, 1.0], [0.0, 1.0]]), [0.1, 0.0, 0.2, 0.0, 0.3],
+         [0.0] * 5, [0.7, -0.4]),
+    ]:  # fmt: skip
+        lib = build(law, tmp_path / str(len(applied)), 1e-3)
+        python = law.replace()
+        python.step(meas, ref, dt=1e-3)
+        python.set_applied(applied if len(applied) > 1 else applied[0])
+        expected = np.atleast_1d(python.step(meas, ref, dt=1e-3))
+        c_real = ctypes.c_double
+
+        class State(ctypes.Structure):
+            _fields_ = [("memory", c_real * law.initial_state().size), ("k", ctypes.c_ulong)]
+
+        state, u = State(), (c_real * len(applied))()
+        m, r = (c_real * len(meas))(*meas), (c_real * len(ref))(*ref)
+        lib.ctrl_init(ctypes.byref(state))
+        lib.ctrl_step(ctypes.byref(state), m, r, u)
+        lib.ctrl_set_applied(ctypes.byref(state), (c_real * len(applied))(*applied))
+        lib.ctrl_step(ctypes.byref(state), m, r, u)
+        np.testing.assert_allclose(list(u), expected, rtol=0, atol=1e-15)
+
+
 def test_two_controllers_link_into_one_program(tmp_path: Path) -> None:
     """Names keep two exported laws apart: one double, one float, in one program, each as in Python."""
     export_c(ModelFreeSMC(2, 20.0, 0.1, input_gain=0.5), tmp_path / "a", 1e-3, name="pitch")

@@ -401,6 +401,27 @@ class SampledLaw(ABC):
         """The input applied at the last sample, u_{k-1} of the next one."""
         return float(self._state[0])
 
+    def set_applied(self, u: float) -> None:
+        """Tell the law the input actually applied since its last step: the u_{k-1} its next step reads.
+
+        By default that is the law's own output. Where the actuator does not
+        apply it — a motor that lags, saturates or is rebuilt from measured
+        rotor speeds — time-delay estimation needs the input that produced the
+        measurement, f̂ = x^(n)_meas − b̄·u_{k-1}.
+
+        Examples
+        --------
+        >>> from mfsmc import ModelFreeSMC
+        >>> ctrl = ModelFreeSMC(1, lam=20.0, eta=0.1)
+        >>> ctrl.set_applied(0.5)
+        >>> ctrl.u, ctrl.step((0.0, 0.0), (0.0, 0.0))   # u_k = u_{k-1} − (ṡ + w)/b̄ = 0.5
+        (0.5, 0.5)
+        """
+        v = float(u)
+        if not math.isfinite(v):
+            raise ValueError(f"u must be a finite number, got {u!r}")
+        self._state[0] = v
+
 
 class SlidingModeLaw(SampledLaw):
     """A law with a sliding variable s (eq. 41): ``lam``, ``eta``, a ``switching`` and the memory slots s, ṡ, φ, w."""

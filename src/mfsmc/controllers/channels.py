@@ -110,6 +110,13 @@ class MultiChannelLaw(SampledLaw):
         """The inputs applied at the last sample."""
         return self._state[:: self.kind.memory.size].copy()
 
+    def set_applied(self, u: Sequence[float]) -> None:  # type: ignore[override]
+        """:meth:`SampledLaw.set_applied` for the m inputs (u_1, …, u_m)."""
+        values = np.asarray(u, dtype=np.float64).ravel()
+        if values.shape != (self.channels,) or not np.all(np.isfinite(values)):
+            raise ValueError(f"u must be {self.channels} finite numbers, one per channel, got {u!r}")
+        self._state[:: self.kind.memory.size] = values
+
 
 def _pairs(name: str, value: object, m: int) -> list[object]:
     """Actuator limits per channel: None, one pair (lo, hi) for all, or a list of m pairs (or None)."""

@@ -130,6 +130,10 @@ void {name}_init({name}_t *c);
 /* One sample: meas is measured under the input still held, u receives the {channels} input(s) to apply until the next. */
 void {name}_step({name}_t *c, const {name}_real_t *meas, const {name}_real_t *ref, {name}_real_t *u);
 
+/* The input(s) actually applied since the last step, when the actuator did not apply what the law asked (a lag,
+   a saturation, a rotor speed measured): the u_{{k-1}} of the next step's time-delay estimate. */
+void {name}_set_applied({name}_t *c, const {name}_real_t *u);
+
 #endif
 """
     sqrt, exp, fabs = MATH[real]
@@ -189,6 +193,14 @@ void {name}_step({name}_t *c, const mfsmc_real_t *meas, const mfsmc_real_t *ref,
     mfsmc_real_t t = (mfsmc_real_t)c->k * MFSMC_TS;
 {call}
     c->k++;
+}}
+
+void {name}_set_applied({name}_t *c, const mfsmc_real_t *u)
+{{
+    int i;
+    for (i = 0; i < {channels}; i++) {{
+        c->memory[i * M_SIZE + M_u_prev] = u[i];
+    }}
 }}
 """)
     return header, "\n".join(parts)
