@@ -25,18 +25,17 @@ from mfsmc._resources import check_fits
 from mfsmc._validation import check_vector
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
 from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC
+from mfsmc.controllers.law import surface
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import warn_if_unstable_matrix
-from mfsmc.controllers.law import surface
 from mfsmc.plants.simulator import SimulatorPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.channels import (
+    TDE_CHECKS,
     _actuators,
     _per_channel_objects,
     _sensors,
-    _sliding_law,
-    TDE_CHECKS,
     _stream,
     many_channel_result,
 )
