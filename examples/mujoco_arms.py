@@ -20,7 +20,17 @@ import warnings
 
 import numpy as np
 
-from mfsmc import PID, InverseDynamics, ModelFreeSMC, MujocoPlant, PerChannel, Sine, propose_input_gain, simulate, tde_margin
+from mfsmc import (
+    PID,
+    InverseDynamics,
+    ModelFreeSMC,
+    MujocoPlant,
+    PerChannel,
+    Sine,
+    propose_input_gain,
+    simulate,
+    tde_margin,
+)
 
 
 def reacher() -> tuple[MujocoPlant, list[Sine], tuple[float, float]]:

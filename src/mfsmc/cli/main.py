@@ -68,6 +68,7 @@ def cli() -> None:
     mfsmc list                the shipped cases and built-in plants
     mfsmc compare             the league: the laws you would otherwise pick, tuned alike
     mfsmc export-c FILE.toml  the scenario's law as C99 for the real loop
+    mfsmc uas                 the model-free law flying RotorPy's quadrotors
     mfsmc bench               the speed benchmark
     """
 
@@ -462,6 +463,52 @@ def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> 
     paths = write_c(case.controller, out, case.ts, name=name, real="float" if single else "double", source=source,
                     force=force)  # fmt: skip
     click.echo(f"wrote {paths[0]} and {paths[1]} ({case.controller!r}, Ts = {case.ts:g} s)")
+
+
+@cli.command()
+@click.option("--vehicles", multiple=True, metavar="NAME[,NAME…]",
+              help="crazyflie and/or hummingbird (repeat, separate with commas, or list after the option); default both.")  # fmt: skip
+@click.argument("more_vehicles", nargs=-1, metavar="[VEHICLE]...")
+@click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-uas"), show_default=True,
+              help="Where report.html, report.md, uas.json and the figures go.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"runs": [...]} on stdout.')
+@click.option("--quick", is_flag=True, help="The circle in calm air and in gusts, 5 s flights: a check that it all flies.")
+@click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
+              help="Worker processes (default: one per core, at most 2).")  # fmt: skip
+@click.option("--t-final", type=click.FloatRange(min=3.0, max=600.0), default=None, metavar="S",
+              help="Seconds of flight (default 10; 5 with --quick).")  # fmt: skip
+@FIGURE_FORMAT
+@FORCE
+@user_errors
+def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], out: Path, as_json: bool, quick: bool, jobs: int | None,
+        t_final: float | None, figure_format: str, force: bool) -> None:  # fmt: skip
+    """The model-free cascade against RotorPy's geometric controller (SE3Control).
+
+    Every vehicle × trajectory (hover step, circle, Lissajous, minimum snap) × wind (none,
+    constant 2 m/s, Dryden gusts) × payload (nominal, +30 % the controller does not know), both
+    controllers, 100 Hz; RMS and max position error over t ≥ 2 s and whether the vehicle
+    crashed. Needs the uas extra: pip install "mfsmc[uas]".
+    """
+    from mfsmc._output import output_directory, preflight
+    from mfsmc._processes import default_jobs
+    from mfsmc.uas.bench import matrix, run_matrix
+    from mfsmc.uas.report import summary, write_report
+
+    names = _split_cases(vehicles) + list(more_vehicles)
+    cases = matrix(names or ("crazyflie", "hummingbird"), quick)
+    preflight(out, force)
+    seconds = t_final if t_final is not None else (5.0 if quick else 10.0)
+    with click.progressbar(length=len(cases), label="flights", file=sys.stderr, show_eta=True) as bar:
+        flights = run_matrix(cases, seconds, jobs or default_jobs(), progress=lambda c: bar.update(1))
+    doc = summary(flights)
+    with output_directory(out, force) as stage:
+        (stage / "uas.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+        write_report(flights, stage, figure_format)
+    if as_json:
+        click.echo(json.dumps(doc, allow_nan=False))
+        return
+    crashed = sum(r["crashed"] for r in doc["runs"])
+    click.echo(f"wrote {out}/report.html, report.md, uas.json: {len(flights)} flights, {crashed} crashed")
 
 
 @cli.command(name="list")
