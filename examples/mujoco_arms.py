@@ -50,18 +50,6 @@ def pusher() -> tuple[MujocoPlant, list[Sine], tuple[float, float]]:
     return plant, [Sine(0.2, omega=1.5, offset=c) for c in mid], (20.0, 2.0)
 
 
-def gains_along(plant: MujocoPlant, refs: list[Sine], seed: int = 1) -> np.ndarray:
-    """B = M(q)⁻¹ at 40 states within ±0.6 rad of the path's start (seeded)."""
-    rng = np.random.default_rng(seed)
-    start = np.array([r.table(1e-3, 1, 2)[0, 0] for r in refs])
-    states = []
-    for _ in range(40):
-        x = np.zeros(2 * plant.channels)
-        x[0::2] = start + rng.uniform(-0.6, 0.6, plant.channels)
-        states.append(x)
-    return np.array([plant.input_matrix(x) for x in states])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--t-final", type=float, default=10.0)
@@ -71,7 +59,7 @@ def main() -> None:
     for arm, make in (("reacher (2 joints)", reacher), ("Pusher (7 joints)", pusher)):
         plant, refs, (kp, kd) = make()
         m, limits = plant.channels, plant.torque_limits
-        gains = gains_along(plant, refs)
+        gains = plant.input_matrices([r.table(1e-3, 1, 2)[0, 0] for r in refs], spread=0.6)  # B along the path
         found = propose_input_gain(gains, "full" if m <= 3 else "diagonal").input_gain
         decentral = np.diag(1.0 / np.diag(np.linalg.inv(gains[0])))
         laws = {

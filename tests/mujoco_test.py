@@ -75,16 +75,9 @@ def reacher() -> MujocoPlant:
 REFS = [Sine(0.5, omega=2.0), Sine(0.5, omega=2.0, offset=math.pi / 2)]
 
 
-def sampled_gains(plant: MujocoPlant, refs: list[Sine], seed: int = 1) -> np.ndarray:
-    """B = M(q)⁻¹ at states around the reference, where the run will go."""
-    rng = np.random.default_rng(seed)
-    start = np.array([r.table(1e-3, 1, 2)[0, 0] for r in refs])
-    states = []
-    for _ in range(40):
-        x = np.zeros(2 * plant.channels)
-        x[0::2] = start + rng.uniform(-0.6, 0.6, plant.channels)
-        states.append(x)
-    return np.array([plant.input_matrix(x) for x in states])
+def sampled_gains(plant: MujocoPlant, refs: list[Sine]) -> np.ndarray:
+    """B = M(q)⁻¹ at states around the reference's start, where the run will go."""
+    return plant.input_matrices([r.table(1e-3, 1, 2)[0, 0] for r in refs], spread=0.6)
 
 
 def test_the_reacher_needs_a_coupled_input_gain_and_the_helper_finds_it() -> None:

@@ -203,5 +203,19 @@ class MujocoPlant(SimulatorPlant):
         mj.mj_fullM(self.model, d, self._M)
         return np.linalg.inv(self._M)[np.ix_(self._dof, self._dof)]
 
+    def input_matrices(self, around: Sequence[float], spread: float, count: int = 40, seed: int = 1) -> np.ndarray:
+        """B at ``count`` joint positions drawn uniformly within ±``spread`` of ``around`` (one per channel), seeded:
+        the samples of B where a run will go, for :func:`mfsmc.propose_input_gain` and :func:`mfsmc.tde_margin`."""
+        center = np.asarray(around, dtype=np.float64)
+        if center.shape != (self.channels,) or not np.all(np.isfinite(center)):
+            raise ValueError(f"around must be {self.channels} finite joint positions, got {around!r}")
+        rng = np.random.default_rng(seed)
+        out = np.empty((count, self.channels, self.channels))
+        for k in range(count):
+            x = np.zeros(2 * self.channels)
+            x[0::2] = center + rng.uniform(-spread, spread, self.channels)
+            out[k] = self.input_matrix(x)
+        return out
+
     def __repr__(self) -> str:
         return f"MujocoPlant({self.name!r}, joints={self.joints}, timestep={self.timestep:g})"
