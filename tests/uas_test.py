@@ -36,6 +36,13 @@ def test_gusts_and_an_unknown_payload_below_se3(vehicle: str) -> None:
     assert not ours.crashed and ours.rms_position_error < se3.rms_position_error
 
 
+def test_the_boundary_layer_tracks_as_the_sign_with_less_chatter() -> None:
+    case = Case("crazyflie", "circle", "none", "nominal", "model_free")
+    layer, sign = fly(case, T), fly(case, T, switching="sign")
+    assert layer.rms_position_error < 1.2 * sign.rms_position_error
+    assert layer.rotor_variation() < 0.5 * sign.rotor_variation()  # type: ignore[operator]
+
+
 @pytest.mark.parametrize("law", ["tdc", "ipid", "pid"])
 def test_every_law_of_the_plug_in_interface_sits_in_the_cascade(law: str) -> None:
     from rotorpy.environments import Environment
@@ -97,7 +104,8 @@ def test_mfsmc_uas_quick_json_and_report(tmp_path: Path) -> None:
     assert done.exit_code == 0, done.output
     doc = json.loads(done.output.strip().splitlines()[-1])
     assert len(doc["runs"]) == 4 and set(doc["runs"][0]) == {"vehicle", "trajectory", "wind", "payload", "controller",
-                                                             "rms_position_error", "max_position_error", "crashed"}  # fmt: skip
+                                                             "rms_position_error", "max_position_error", "crashed",
+                                                             "rotor_variation"}  # fmt: skip
     assert not any(r["crashed"] for r in doc["runs"])
     assert {p.name for p in out.iterdir()} >= {"report.html", "report.md", "uas.json", "figures"}
     assert len(list((out / "figures").glob("*.png"))) == 2 and "SE3Control" in (out / "report.md").read_text()

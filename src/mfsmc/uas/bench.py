@@ -58,9 +58,18 @@ class Flight:
     x_ref: np.ndarray
     rotor_speeds: np.ndarray
 
+    def rotor_variation(self) -> float | None:
+        """The rotors' total variation per second over t ≥ 2 s (rad/s per s, the mean over rotors): their chatter."""
+        after = self.t >= SETTLE
+        if self.crashed or after.sum() < 2:
+            return None
+        span = float(self.t[after][-1] - self.t[after][0])
+        return float(np.abs(np.diff(self.rotor_speeds[after], axis=0)).sum(axis=0).mean() / span)
+
     def row(self) -> dict[str, Any]:
         return {**asdict(self.case), "rms_position_error": self.rms_position_error,
-                "max_position_error": self.max_position_error, "crashed": self.crashed}  # fmt: skip
+                "max_position_error": self.max_position_error, "crashed": self.crashed,
+                "rotor_variation": self.rotor_variation()}  # fmt: skip
 
 
 def matrix(vehicles: Sequence[str] = VEHICLES, quick: bool = False) -> list[Case]:
@@ -114,11 +123,11 @@ def make_wind(name: str, seed: int = 0) -> Any:
     raise ValueError(f"wind must be one of {WINDS}, got {name!r}")
 
 
-def make_controller(name: str, params: dict[str, Any]) -> Any:
+def make_controller(name: str, params: dict[str, Any], switching: str = "boundary_layer") -> Any:
     if name == "model_free":
         from mfsmc.uas.cascade import rotorpy_controller
 
-        return rotorpy_controller(params, rate=RATE)
+        return rotorpy_controller(params, rate=RATE, switching=switching)
     if name == "se3":
         from rotorpy.controllers.quadrotor_control import SE3Control
 
@@ -126,8 +135,9 @@ def make_controller(name: str, params: dict[str, Any]) -> Any:
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
 
 
-def fly(case: Case, t_final: float = 10.0, seed: int = 0) -> Flight:
-    """One run of the matrix in RotorPy (about 0.4 s of computing per second of flight)."""
+def fly(case: Case, t_final: float = 10.0, seed: int = 0, switching: str = "boundary_layer") -> Flight:
+    """One run of the matrix in RotorPy (about 0.4 s of computing per second of flight); ``switching`` is
+    the model-free cascade's."""
     from rotorpy.environments import Environment
     from rotorpy.vehicles.multirotor import Multirotor
 
@@ -142,7 +152,7 @@ def fly(case: Case, t_final: float = 10.0, seed: int = 0) -> Flight:
     state = {"x": start, "v": np.asarray(traj.update(0.0)["x_dot"], dtype=np.float64) if case.trajectory != "hover_step"
              else np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3), "wind": np.zeros(3),
              "rotor_speeds": np.full(4, hover)}  # fmt: skip
-    controller = _Guard(make_controller(case.controller, nominal))
+    controller = _Guard(make_controller(case.controller, nominal, switching))
     env = Environment(vehicle=Multirotor(true, initial_state=state), controller=controller, trajectory=traj,
                       wind_profile=make_wind(case.wind, seed), sim_rate=RATE)  # fmt: skip
     try:

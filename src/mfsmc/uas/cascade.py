@@ -47,7 +47,8 @@ DEFAULTS: dict[str, float] = {
 }
 
 
-def axis_law(law: str, order: int, lam: float, reaching: float, K: float, bbar: float) -> SampledLaw:
+def axis_law(law: str, order: int, lam: float, reaching: float, K: float, bbar: float,
+             switching: str = "boundary_layer") -> SampledLaw:
     """One axis's law of the cascade, from the surface slope λ, the reaching gain k_s and b̄.
 
     The companions get the gains that make them the model-free law without its
@@ -56,7 +57,7 @@ def axis_law(law: str, order: int, lam: float, reaching: float, K: float, bbar: 
     integral for the steady force it has no estimate of, and no estimate at all.
     """
     if law == "model_free":
-        return ModelFreeSMC(order, lam=lam, eta=K, K=K, reaching_gain=reaching, input_gain=bbar)
+        return ModelFreeSMC(order, lam=lam, eta=K, K=K, reaching_gain=reaching, input_gain=bbar, switching=switching)
     if law == "tdc":
         return TDC(order, lam=lam, reaching_gain=reaching, input_gain=bbar)
     if law == "ipid":
@@ -74,7 +75,8 @@ class CascadeController:
     roll, pitch, yaw).
     """
 
-    def __init__(self, quad_params: Mapping[str, Any], law: str, rate: float, gains: Mapping[str, float]) -> None:
+    def __init__(self, quad_params: Mapping[str, Any], law: str, rate: float, gains: Mapping[str, float],
+                 switching: str = "boundary_layer") -> None:  # fmt: skip
         self.ts = 1.0 / rate
         self.mass = float(quad_params["mass"])
         self.inertia = np.array([quad_params["Ixx"], quad_params["Iyy"], quad_params["Izz"]], dtype=np.float64)
@@ -89,9 +91,9 @@ class CascadeController:
         self.law, self.gains = law, dict(gains)
         g = self.gains
         scale = g["bbar_scale"]
-        self.position = PerChannel([axis_law(law, 2, g["lam_pos"], g["reaching_pos"], g["K_pos"], scale / self.mass)
-                                    for _ in range(3)])  # fmt: skip
-        self.attitude = PerChannel([axis_law(law, 2, g["lam_att"], g["reaching_att"], g["K_att"], scale / i)
+        self.position = PerChannel([axis_law(law, 2, g["lam_pos"], g["reaching_pos"], g["K_pos"], scale / self.mass,
+                                             switching) for _ in range(3)])  # fmt: skip
+        self.attitude = PerChannel([axis_law(law, 2, g["lam_att"], g["reaching_att"], g["K_att"], scale / i, switching)
                                     for i in self.inertia])  # fmt: skip
         self.decay = float(np.exp(-self.ts / self.tau_m)) if self.tau_m > 0 else 0.0
         self._last: dict[str, np.ndarray] | None = None
@@ -156,7 +158,7 @@ class CascadeController:
 
 
 def rotorpy_controller(quad_params: Mapping[str, Any], law: str = "model_free", rate: float = 100.0,
-                       **options: float) -> CascadeController:  # fmt: skip
+                       switching: str = "boundary_layer", **options: float) -> CascadeController:  # fmt: skip
     """A RotorPy controller: the cascade of :mod:`mfsmc.uas.cascade`, each loop an mfsmc law.
 
     Parameters
@@ -168,6 +170,9 @@ def rotorpy_controller(quad_params: Mapping[str, Any], law: str = "model_free", 
         The law of every loop.
     rate : float
         The rate (Hz) RotorPy calls ``update`` at: its ``Environment(sim_rate=…)``.
+    switching : {"boundary_layer", "sign", "sat", "super_twisting"}
+        The model-free law's switching function (``law="model_free"``): the boundary layer by
+        default, which tracks as the sign does with a fifth of its rotor-speed chatter.
     **options : float
         Overrides of the gains: ``lam_pos``, ``reaching_pos``, ``K_pos``, ``lam_att``,
         ``reaching_att``, ``K_att``, ``bbar_scale``, and ``max_tilt`` (degrees; defaults in ``DEFAULTS``).
@@ -194,5 +199,7 @@ def rotorpy_controller(quad_params: Mapping[str, Any], law: str = "model_free", 
     for key, value in gains.items():
         if not (np.isfinite(value) and value > 0):
             raise ValueError(f"{key} must be a finite number > 0, got {value}")
-    return CascadeController(quad_params, law, float(rate), gains)
+    if switching != "boundary_layer" and law != "model_free":
+        raise ValueError(f"switching is the model-free law's; law {law!r} has none")
+    return CascadeController(quad_params, law, float(rate), gains, switching)
 

@@ -70,16 +70,22 @@ def write_report(flights: Sequence[Flight], stage: Path, figure_format: str = "p
     (stage / "figures").mkdir(exist_ok=True)
     groups = [list(g) for _, g in itertools.groupby(flights, key=_setting)]
     lines = ["# mfsmc uas: the model-free cascade against SE3Control in RotorPy", "",
-             "Errors over t ≥ 2 s, in millimetres; `heavy` is 30 % more mass than the controller is told.", "",
-             "| vehicle | trajectory | wind | payload | " + " | ".join(f"{LABEL[c]} RMS | max" for c in CONTROLLERS) + " |",
-             "|---|---|---|---|" + "---|---|" * len(CONTROLLERS)]  # fmt: skip
+             "Errors over t ≥ 2 s, in millimetres; `heavy` is 30 % more mass than the controller is told; the rotors'"
+             " chatter is their total variation a second (rad/s per s).", "",
+             "| vehicle | trajectory | wind | payload | " + " | ".join(f"{LABEL[c]} RMS | max | chatter" for c in CONTROLLERS)
+             + " |", "|---|---|---|---|" + "---|---|---|" * len(CONTROLLERS)]  # fmt: skip
     rows_html = []
     for g in groups:
         by = {f.case.controller: f for f in g}
         cells = []
         for c in CONTROLLERS:
             f = by.get(c)
-            cells += ["crashed", "—"] if f is not None and f.crashed else [_fmt(f and f.rms_position_error), _fmt(f and f.max_position_error)]
+            if f is not None and f.crashed:
+                cells += ["crashed", "—", "—"]
+            else:
+                chatter = None if f is None else f.rotor_variation()
+                cells += [_fmt(f and f.rms_position_error), _fmt(f and f.max_position_error),
+                          "—" if chatter is None else f"{chatter:.0f}"]  # fmt: skip
         lines.append("| " + " | ".join(_setting(g[0])) + " | " + " | ".join(cells) + " |")
         rows_html.append("<tr>" + "".join(f"<td>{html.escape(v)}</td>" for v in (*_setting(g[0]), *cells)) + "</tr>")
     lines.append("")
@@ -91,7 +97,8 @@ def write_report(flights: Sequence[Flight], stage: Path, figure_format: str = "p
         figures_html.append(f'<figure><img src="figures/{html.escape(name)}" alt="{html.escape(name)}"></figure>')
     (stage / "report.md").write_text("\n".join(lines), encoding="utf-8")
     head = "".join(f"<th>{html.escape(h)}</th>" for h in ("vehicle", "trajectory", "wind", "payload",
-                   *itertools.chain.from_iterable((f"{LABEL[c]} RMS (mm)", "max (mm)") for c in CONTROLLERS)))  # fmt: skip
+                   *itertools.chain.from_iterable((f"{LABEL[c]} RMS (mm)", "max (mm)", "chatter (rad/s per s)")
+                                                  for c in CONTROLLERS)))  # fmt: skip
     page = (f"<!doctype html><html><head><meta charset='utf-8'><title>mfsmc uas</title><style>body{{font-family:sans-serif;"
             f"margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:3px 8px}}img{{max-width:100%}}"
             f"</style></head><body><h1>The model-free cascade against SE3Control in RotorPy</h1><p>Errors over t ≥ 2 s; "
