@@ -121,6 +121,7 @@ def test_inverse_dynamics_inverts_the_model() -> None:
     np.testing.assert_allclose(plant.highest(tau), [1e-3, -2e-3], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_the_pusher_s_seven_joints() -> None:
     """Gymnasium's Pusher, contacts off, from mid-range: the helper's diagonal B̄ tracks its seven joints."""
     import gymnasium
@@ -156,6 +157,7 @@ def test_a_sample_must_be_whole_mujoco_steps() -> None:
         MujocoPlant("no-such-model.xml")
 
 
+@pytest.mark.slow
 def test_the_arms_example_runs() -> None:
     """examples/mujoco_arms.py, whose table the README quotes, over a short horizon."""
     import subprocess

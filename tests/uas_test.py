@@ -19,23 +19,14 @@ from mfsmc.uas.wind import DrydenWind  # noqa: E402
 T = 4.0  # s of flight: past the 2 s the errors are taken after
 
 
-@pytest.mark.parametrize("vehicle", ["crazyflie", "hummingbird"])
-def test_calm_circle_within_one_and_a_half_times_se3(vehicle: str) -> None:
-    """The Crazyflie's rotors lag 72 ms: the cascade feeds its laws the wrench the measured rotor speeds give."""
-    ours = fly(Case(vehicle, "circle", "none", "nominal", "model_free"), T)
-    se3 = fly(Case(vehicle, "circle", "none", "nominal", "se3"), T)
-    assert not ours.crashed and not se3.crashed
-    assert ours.rms_position_error < 1.5 * se3.rms_position_error
-    assert ours.rms_position_error < 0.01  # metres
-
-
-@pytest.mark.parametrize("vehicle", ["crazyflie", "hummingbird"])
+@pytest.mark.parametrize("vehicle", ["crazyflie", pytest.param("hummingbird", marks=pytest.mark.slow)])
 def test_gusts_and_an_unknown_payload_below_se3(vehicle: str) -> None:
     ours = fly(Case(vehicle, "hover_step", "gusts", "heavy", "model_free"), T)
     se3 = fly(Case(vehicle, "hover_step", "gusts", "heavy", "se3"), T)
     assert not ours.crashed and ours.rms_position_error < se3.rms_position_error
 
 
+@pytest.mark.slow
 def test_the_boundary_layer_tracks_as_the_sign_with_less_chatter() -> None:
     case = Case("crazyflie", "circle", "none", "nominal", "model_free")
     layer, sign = fly(case, T), fly(case, T, switching="sign")
@@ -43,7 +34,7 @@ def test_the_boundary_layer_tracks_as_the_sign_with_less_chatter() -> None:
     assert layer.rotor_variation() < 0.5 * sign.rotor_variation()  # type: ignore[operator]
 
 
-@pytest.mark.parametrize("law", ["tdc", "ipid", "pid"])
+@pytest.mark.parametrize("law", ["tdc", pytest.param("ipid", marks=pytest.mark.slow), pytest.param("pid", marks=pytest.mark.slow)])
 def test_every_law_of_the_plug_in_interface_sits_in_the_cascade(law: str) -> None:
     from rotorpy.environments import Environment
     from rotorpy.trajectories.hover_traj import HoverTraj
@@ -84,31 +75,37 @@ def test_the_laws_read_the_wrench_the_rotor_speeds_give_not_their_own_commands()
 
 
 def test_dryden_gusts_have_their_sigma_and_correlation_time() -> None:
-    wind = DrydenWind(mean=(2.0, 0.0, 0.0), sigma=(1.0, 0.8, 0.5), length=(4.0, 4.0, 2.0), seed=3, dt=0.01)
-    g = np.array([wind.update(k * 0.01, np.zeros(3)) for k in range(200_000)])
+    wind = DrydenWind(mean=(2.0, 0.0, 0.0), sigma=(1.0, 0.8, 0.5), length=(2.0, 2.0, 1.0), seed=3, dt=0.01)
+    g = np.array([wind.update(k * 0.01, np.zeros(3)) for k in range(100_000)])  # 1000 correlation times of u
     np.testing.assert_allclose(g.std(axis=0), [1.0, 0.8, 0.5], rtol=0.05)
     u = g[:, 0] - g[:, 0].mean()
     spectrum = np.fft.rfft(u, 2 * len(u))
     ac = np.fft.irfft(spectrum * np.conj(spectrum))[: len(u)]
     lag = np.argmax(ac / ac[0] < np.exp(-1.0)) * 0.01
-    assert lag == pytest.approx(4.0 / 2.0, rel=0.1)  # L/V
-    again = DrydenWind(mean=(2.0, 0.0, 0.0), sigma=(1.0, 0.8, 0.5), length=(4.0, 4.0, 2.0), seed=3, dt=0.01)
+    assert lag == pytest.approx(2.0 / 2.0, rel=0.1)  # L/V
+    again = DrydenWind(mean=(2.0, 0.0, 0.0), sigma=(1.0, 0.8, 0.5), length=(2.0, 2.0, 1.0), seed=3, dt=0.01)
     assert np.array_equal(again.update(1.0, np.zeros(3)), g[100])  # seeded: the same gusts
     assert np.array_equal(wind.update(1.0, np.zeros(3)), g[100])  # going back in time starts it again
 
 
-def test_mfsmc_uas_quick_json_and_report(tmp_path: Path) -> None:
+def test_mfsmc_uas_quick_flies_both_vehicles_within_the_targets(tmp_path: Path) -> None:
+    """The circle in calm air within 1.5× SE3Control's RMS error, in gusts below it, on both vehicles, through
+    RotorPy itself; the JSON and the report."""
     out = tmp_path / "uas"
-    done = CliRunner().invoke(cli, ["uas", "--quick", "--vehicles", "crazyflie", "--json", "--out", str(out),
-                                    "--t-final", "3", "--jobs", "2"])  # fmt: skip
+    done = CliRunner().invoke(cli, ["uas", "--quick", "--json", "--out", str(out), "--t-final", "4", "--jobs", "2"])
     assert done.exit_code == 0, done.output
     doc = json.loads(done.output.strip().splitlines()[-1])
-    assert len(doc["runs"]) == 4 and set(doc["runs"][0]) == {"vehicle", "trajectory", "wind", "payload", "controller",
+    assert len(doc["runs"]) == 8 and set(doc["runs"][0]) == {"vehicle", "trajectory", "wind", "payload", "controller",
                                                              "rms_position_error", "max_position_error", "crashed",
                                                              "rotor_variation"}  # fmt: skip
     assert not any(r["crashed"] for r in doc["runs"])
+    rms = {(r["vehicle"], r["wind"], r["controller"]): r["rms_position_error"] for r in doc["runs"]}
+    for vehicle in ("crazyflie", "hummingbird"):
+        assert rms[vehicle, "none", "model_free"] < 1.5 * rms[vehicle, "none", "se3"]
+        assert rms[vehicle, "none", "model_free"] < 0.01  # metres
+        assert rms[vehicle, "gusts", "model_free"] < rms[vehicle, "gusts", "se3"]
     assert {p.name for p in out.iterdir()} >= {"report.html", "report.md", "uas.json", "figures"}
-    assert len(list((out / "figures").glob("*.png"))) == 2 and "SE3Control" in (out / "report.md").read_text()
+    assert len(list((out / "figures").glob("*.png"))) == 4 and "SE3Control" in (out / "report.md").read_text()
 
 
 def test_the_matrix_and_bad_input() -> None:
