@@ -78,10 +78,8 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
     given = plant.highest(np.zeros(m)) is not None  # whether the simulator gives the highest derivatives
     if not given:
         sensor = _estimating(sensor, orders, plant.name)
-    meas0 = [np.append(x[o : o + n], 0.0) for o, n in zip(plant.offsets, orders, strict=True)]
-    if given:
-        hd = _highest(plant, np.zeros(m), m)
-        meas0 = [np.append(x[o : o + n], hd[i]) for i, (o, n) in enumerate(zip(plant.offsets, orders, strict=True))]
+    hd0 = _highest(plant, np.zeros(m), m) if given else np.zeros(m)
+    meas0 = [np.append(x[o : o + n], hd0[i]) for i, (o, n) in enumerate(zip(plant.offsets, orders, strict=True))]
     sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, orders, ts, meas0)
     noise = [np.zeros((samples, n + 1)) if d is None else d(samples) for d, n in zip(draws, orders, strict=True)]
     actuate, pa, sa = _actuators(actuator, m, delay)
