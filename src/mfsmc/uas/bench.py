@@ -166,11 +166,17 @@ def fly(case: Case, t_final: float = 10.0, seed: int = 0, switching: str = "boun
     x, ref = np.asarray(result["state"]["x"]), np.asarray(result["flat"]["x"])
     rotors = np.asarray(result["state"]["rotor_speeds"])
     crashed = controller.crashed or not _inside(x, np.asarray(result["state"]["q"]))
+    rms, most = position_errors(t, x, ref, crashed)
+    return Flight(case, rms, most, rms is None, t, x, ref, rotors)
+
+
+def position_errors(t: np.ndarray, x: np.ndarray, ref: np.ndarray, crashed: bool) -> tuple[float | None, float | None]:
+    """The RMS and the largest distance to the reference over t ≥ 2 s (m); ``None`` for a crash or no such sample."""
     error = np.linalg.norm(x - ref, axis=1)
     after = (t >= SETTLE) & np.isfinite(error)
     if crashed or not after.any():
-        return Flight(case, None, None, True, t, x, ref, rotors)
-    return Flight(case, float(np.sqrt(np.mean(error[after] ** 2))), float(error[after].max()), False, t, x, ref, rotors)
+        return None, None
+    return float(np.sqrt(np.mean(error[after] ** 2))), float(error[after].max())
 
 
 class _Crash(Exception):

@@ -76,7 +76,7 @@ class CascadeController:
     """
 
     def __init__(self, quad_params: Mapping[str, Any], law: str, rate: float, gains: Mapping[str, float],
-                 switching: str = "boundary_layer") -> None:  # fmt: skip
+                 switching: str = "boundary_layer", applied_feedback: Any = True) -> None:  # fmt: skip
         self.ts = 1.0 / rate
         self.mass = float(quad_params["mass"])
         self.inertia = np.array([quad_params["Ixx"], quad_params["Iyy"], quad_params["Izz"]], dtype=np.float64)
@@ -89,6 +89,7 @@ class CascadeController:
         self.f_to_TM = np.vstack([np.ones(len(rotors)), arms, (self.k_m / self.k_eta) * directions])
         self.TM_to_f = np.linalg.pinv(self.f_to_TM)
         self.law, self.gains = law, dict(gains)
+        self.applied_feedback = feedback_loops(applied_feedback)
         g = self.gains
         scale = g["bbar_scale"]
         self.position = PerChannel([axis_law(law, 2, g["lam_pos"], g["reaching_pos"], g["K_pos"], scale / self.mass,
@@ -128,9 +129,14 @@ class CascadeController:
         last = self._last
         acc = np.zeros(3) if last is None else (v - last["v"]) / self.ts
         wdot = np.zeros(3) if last is None else (w - last["w"]) / self.ts
-        # the input that produced the measured accelerations: the mean of the applied wrench over the last sample
-        self.position.set_applied(force if last is None else 0.5 * (force + last["force"]))
-        self.attitude.set_applied(moments if last is None else 0.5 * (moments + last["moments"]))
+        if last is None:  # the first sample: the wrench applied now
+            self.position.set_applied(force)
+            self.attitude.set_applied(moments)
+        else:  # the input that produced the measured accelerations: the mean applied wrench over the last sample
+            if "position" in self.applied_feedback:
+                self.position.set_applied(0.5 * (force + last["force"]))
+            if "attitude" in self.applied_feedback:
+                self.attitude.set_applied(0.5 * (moments + last["moments"]))
         self._last = {"v": v, "w": w, "force": force, "moments": moments}
 
         xd, vd, ad = (np.asarray(flat_output[k], dtype=np.float64) for k in ("x", "x_dot", "x_ddot"))
@@ -157,8 +163,31 @@ class CascadeController:
                 "cmd_v": vd, "cmd_acc": F / self.mass}  # fmt: skip
 
 
+FEEDBACK_LOOPS = ("position", "attitude")
+
+
+def feedback_loops(applied_feedback: Any) -> frozenset[str]:
+    """The loops ``applied_feedback`` names: ``True`` both, ``False`` none, or a collection of loop names.
+
+    Examples
+    --------
+    >>> sorted(feedback_loops(True)), sorted(feedback_loops(["attitude"]))
+    (['attitude', 'position'], ['attitude'])
+    """
+    if isinstance(applied_feedback, bool | np.bool_):
+        return frozenset(FEEDBACK_LOOPS) if applied_feedback else frozenset()
+    if isinstance(applied_feedback, str) or not hasattr(applied_feedback, "__iter__"):
+        raise ValueError(f"applied_feedback must be True, False or a collection of {FEEDBACK_LOOPS}, "
+                         f"got {applied_feedback!r}")  # fmt: skip
+    loops = frozenset(applied_feedback)
+    if not loops <= set(FEEDBACK_LOOPS):
+        raise ValueError(f"applied_feedback names loops of {FEEDBACK_LOOPS}, got {sorted(map(str, loops))}")
+    return loops
+
+
 def rotorpy_controller(quad_params: Mapping[str, Any], law: str = "model_free", rate: float = 100.0,
-                       switching: str = "boundary_layer", **options: float) -> CascadeController:  # fmt: skip
+                       switching: str = "boundary_layer", applied_feedback: Any = True,
+                       **options: float) -> CascadeController:  # fmt: skip
     """A RotorPy controller: the cascade of :mod:`mfsmc.uas.cascade`, each loop an mfsmc law.
 
     Parameters
@@ -173,6 +202,12 @@ def rotorpy_controller(quad_params: Mapping[str, Any], law: str = "model_free", 
     switching : {"boundary_layer", "sign", "sat", "super_twisting"}
         The model-free law's switching function (``law="model_free"``): the boundary layer by
         default, which tracks as the sign does with a fifth of its rotor-speed chatter.
+    applied_feedback : bool or collection of {"position", "attitude"}
+        The loops whose laws take as u_{k-1} the wrench applied, rebuilt from the measured
+        rotor speeds: both (``True``, the default), some, or none (``False``); the others take
+        their own last output, as a plain time-delay estimator does (from the wrench applied at
+        the first sample). Without it the position loops diverge: the attitude loop and the
+        tilt limit stand between the force they ask for and the force applied.
     **options : float
         Overrides of the gains: ``lam_pos``, ``reaching_pos``, ``K_pos``, ``lam_att``,
         ``reaching_att``, ``K_att``, ``bbar_scale``, and ``max_tilt`` (degrees; defaults in ``DEFAULTS``).
@@ -201,5 +236,5 @@ def rotorpy_controller(quad_params: Mapping[str, Any], law: str = "model_free", 
             raise ValueError(f"{key} must be a finite number > 0, got {value}")
     if switching != "boundary_layer" and law != "model_free":
         raise ValueError(f"switching is the model-free law's; law {law!r} has none")
-    return CascadeController(quad_params, law, float(rate), gains, switching)
+    return CascadeController(quad_params, law, float(rate), gains, switching, applied_feedback)
 

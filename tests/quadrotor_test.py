@@ -1,0 +1,173 @@
+"""The compiled quadrotor against RotorPy's Multirotor and by hand; the compiled cascade against the Python one
+and against RotorPy's own loop."""
+
+from __future__ import annotations
+
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rotorpy")
+
+from mfsmc.uas import rotorpy_controller  # noqa: E402
+from mfsmc.uas.bench import make_trajectory, vehicle_params  # noqa: E402
+from mfsmc.uas.flight import Reference, fly_compiled  # noqa: E402
+from mfsmc.uas.quadrotor import GRAVITY, ROTORS, Quadrotor, derivative  # noqa: E402
+
+WIND = np.array([1.0, 0.5, 0.0])
+
+
+def tight_multirotor(params: dict, aero: bool, state: dict | None = None):  # type: ignore[no-untyped-def]
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    kwargs = {} if state is None else {"initial_state": state}
+    return Multirotor(params, aero=aero, integrator_kwargs={"method": "DOP853", "rtol": 1e-11, "atol": 1e-12}, **kwargs)
+
+
+def as_dict(s: np.ndarray, wind: np.ndarray = WIND) -> dict[str, np.ndarray]:
+    return {"x": s[0:3].copy(), "v": s[3:6].copy(), "q": s[6:10].copy(), "w": s[10:13].copy(), "wind": wind.copy(),
+            "rotor_speeds": s[13:].copy()}  # fmt: skip
+
+
+@pytest.mark.parametrize(("vehicle", "aero"), [("crazyflie", False), ("crazyflie", True), ("hummingbird", True),
+                                               pytest.param("hummingbird", False, marks=pytest.mark.slow)])  # fmt: skip
+def test_the_compiled_quadrotor_moves_as_rotorpys_multirotor(vehicle: str, aero: bool) -> None:
+    """The same rotor-speed commands (seeded, ±3 % about hover, a new one every 10 ms) and the same wind for 2 s:
+    RotorPy's Multirotor integrated to 1e-11 and the compiled RK4 (steps of 1 ms or τ_m/4) give the same states."""
+    params = vehicle_params(vehicle)
+    quad = Quadrotor.from_rotorpy(params, aero=aero)
+    rp = tight_multirotor(params, aero)
+    s = quad.state(v=(0.3, -0.2, 0.1))
+    theirs = as_dict(s)
+    rng = np.random.default_rng(7)
+    worst = np.zeros(5)
+    for _ in range(200):
+        cmd = quad.hover_speed() * (1.0 + 0.03 * rng.standard_normal(4))
+        theirs = rp.step(theirs, {"cmd_motor_speeds": cmd}, 0.01)
+        theirs["wind"] = WIND
+        s = quad.step(s, cmd, 0.01, wind=WIND)
+        parts = [(0, 3, "x"), (3, 6, "v"), (6, 10, "q"), (10, 13, "w"), (13, 17, "rotor_speeds")]
+        worst = np.maximum(worst, [np.abs(s[a:b] - theirs[k]).max() for a, b, k in parts])
+    assert np.linalg.norm(s[0:3]) > 0.5  # it went somewhere: the check is not of a vehicle at rest
+    # measured: 3e-10 m (Crazyflie), 2e-6 m (Hummingbird, τ_m = 5 ms) in position
+    assert worst[0] < 1e-5 and worst[1] < 1e-5 and worst[2] < 1e-6 and worst[3] < 1e-5 and worst[4] < 1e-3
+
+
+def test_by_hand_hover_thrust_yaw_moment_and_free_fall() -> None:
+    quad = Quadrotor.from_rotorpy(vehicle_params("crazyflie"), aero=False)
+    v, inertia, inv_inertia, rotors = quad.packed()
+    w0, d = 1800.0, 50.0
+    speeds = np.array([w0 + d, w0 - d, w0 + d, w0 - d])  # rotors 1 and 3 turn one way: a pure yaw moment
+    s = quad.state(rotor_speeds=speeds)
+    out = np.zeros_like(s)
+    derivative(s, speeds, np.zeros(3), v, inertia, inv_inertia, rotors, out)
+    thrust = quad.k_eta * np.sum(speeds**2)
+    assert out[5] == pytest.approx(thrust / quad.mass - GRAVITY, rel=1e-12)
+    assert out[12] == pytest.approx(8 * quad.k_m * w0 * d / inertia[2, 2], rel=1e-12)  # k_m·Σ±ϖ² = 8·k_m·ϖ0·δ
+    assert np.abs(out[10:12]).max() < 1e-9 * abs(out[12])  # no roll or pitch: the thrusts are symmetric
+    assert np.all(out[ROTORS:] == 0.0)  # the rotors are at their command
+    hover = quad.step(quad.state(x=(0, 0, 1)), [quad.hover_speed()] * 4, 0.5)
+    assert np.abs(hover[:13] - quad.state(x=(0, 0, 1))[:13]).max() < 1e-12
+    off = quad.replace(tau_m=0.0, speed_limits=(0.0, 2500.0))  # rotors stopped at once: free fall, exact in RK4
+    fall = off.step(off.state(x=(0, 0, 5), v=(1.0, 0.0, 0.0)), [0.0] * 4, 0.5)
+    assert fall[0] == pytest.approx(0.5, abs=1e-12) and fall[2] == pytest.approx(5 - 0.5 * GRAVITY * 0.25, abs=1e-12)
+
+
+def test_a_tumbling_body_keeps_its_energy_and_momentum() -> None:
+    """Rotors stopped and an asymmetric inertia with products: the torque-free body's kinetic energy and its angular
+    momentum's length are invariants; RK4 keeps them to 1e-9 over 2 s."""
+    params = {**vehicle_params("hummingbird"), "Ixy": 4e-4, "Iyz": -2e-4, "Ixz": 1e-4, "Iyy": 0.005}
+    quad = Quadrotor.from_rotorpy(params, aero=False, tau_m=0.0)
+    s = quad.state(w=(3.0, -1.0, 2.0), rotor_speeds=np.zeros(4))
+    inertia = quad.inertia
+
+    def invariants(s: np.ndarray) -> tuple[float, float]:
+        w = s[10:13]
+        return 0.5 * w @ inertia @ w, float(np.linalg.norm(inertia @ w))
+
+    e0, h0 = invariants(s)
+    for _ in range(200):
+        s = quad.step(s, np.zeros(4), 0.01)
+    e1, h1 = invariants(s)
+    assert abs(e1 / e0 - 1) < 1e-9 and abs(h1 / h0 - 1) < 1e-9
+    assert abs(np.linalg.norm(s[6:10]) - 1.0) < 1e-15
+
+
+def python_flight(quad: Quadrotor, ctrl, ref: Reference) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The Python cascade flying the compiled plant sample by sample: the reference twin of the compiled loop."""
+    ctrl.reset()
+    s, xs = quad.state(x=ref.x[0], v=ref.x_dot[0]), []
+    for k in range(ref.t.size):
+        if not np.all(np.isfinite(s)) or 1 - 2 * (s[6] ** 2 + s[7] ** 2) <= 0 or np.abs(s[:3]).max() > 10 or s[2] < -1:
+            break
+        xs.append(s[:3].copy())
+        flat = {"x": ref.x[k], "x_dot": ref.x_dot[k], "x_ddot": ref.x_ddot[k], "yaw": ref.yaw[k]}
+        with np.errstate(all="ignore"):
+            command = ctrl.update(ref.t[k], as_dict(s), flat)["cmd_motor_speeds"]
+        s = quad.step(s, command, ctrl.ts)
+    return np.array(xs)
+
+
+@pytest.mark.parametrize(("vehicle", "feedback"), [("crazyflie", True), ("crazyflie", ["attitude"]),
+                                                   ("hummingbird", True), ("hummingbird", False)])  # fmt: skip
+def test_the_compiled_cascade_is_the_python_cascade(vehicle: str, feedback: object) -> None:
+    params = vehicle_params(vehicle)
+    ctrl = rotorpy_controller(params, applied_feedback=feedback)
+    traj, _ = make_trajectory("lissajous")
+    ref = Reference.sample(traj, ctrl.ts, 3.0)
+    quad = Quadrotor.from_rotorpy(params, mass=1.3 * params["mass"])  # a payload the controller is not told of
+    flight = fly_compiled(quad, ctrl, ref)
+    theirs = python_flight(quad, ctrl, ref)
+    assert flight.x.shape == theirs.shape
+    assert np.abs(flight.x - theirs).max() < 1e-9
+    assert flight.crashed == (theirs.shape[0] < ref.t.size)
+
+
+@pytest.mark.parametrize("vehicle", ["crazyflie", pytest.param("hummingbird", marks=pytest.mark.slow)])
+def test_the_compiled_flight_is_rotorpys_flight(vehicle: str) -> None:
+    """The cascade in RotorPy's Environment (Multirotor with its aerodynamics, a constant wind, integrated to 1e-11)
+    and in the compiled loop: the same path (measured: 3e-12 m for the Crazyflie, 3e-9 m for the Hummingbird)."""
+    from rotorpy.environments import Environment
+    from rotorpy.wind.default_winds import ConstantWind
+
+    params = vehicle_params(vehicle)
+    ctrl = rotorpy_controller(params)
+    traj, _ = make_trajectory("lissajous")
+    ref = Reference.sample(traj, ctrl.ts, 2.5)
+    quad = Quadrotor.from_rotorpy(params)
+    flight = fly_compiled(quad, ctrl, ref, wind=(2.0, 0.0, 0.0))
+    ctrl.reset()
+    start = as_dict(quad.state(x=ref.x[0], v=ref.x_dot[0]), np.zeros(3))
+    env = Environment(vehicle=tight_multirotor(params, True, start), controller=ctrl, trajectory=traj,
+                      wind_profile=ConstantWind(2.0, 0.0, 0.0), sim_rate=100)  # fmt: skip
+    r = env.run(t_final=2.5, terminate=False, plot=False, animate_bool=False, verbose=False)
+    x = np.asarray(r["state"]["x"])[: ref.t.size]
+    assert not flight.crashed and x.shape == flight.x.shape
+    assert np.abs(x - flight.x).max() < 1e-7
+    assert flight.rms_position_error is not None and flight.rms_position_error < 0.05
+
+
+def test_bad_input_names_what_is_wrong() -> None:
+    params = vehicle_params("crazyflie")
+    with pytest.raises(ValueError, match="quad_params has no"):
+        Quadrotor.from_rotorpy({"mass": 1.0})
+    with pytest.raises(ValueError, match="unknown override"):
+        Quadrotor.from_rotorpy(params, Ixx=1.0)
+    with pytest.raises(ValueError, match="tau_m must be"):
+        Quadrotor.from_rotorpy(params, tau_m=-0.01)
+    with pytest.raises(ValueError, match="inertia"):
+        Quadrotor.from_rotorpy({**params, "Ixx": -1.0})
+    quad = Quadrotor.from_rotorpy(params)
+    with pytest.raises(ValueError, match="command must be 4"):
+        quad.step(quad.state(), [1.0, 2.0], 0.01)
+    with pytest.raises(ValueError, match="q must be 4"):
+        quad.state(q=(0.0, 0.0, 1.0))
+    with pytest.raises(ValueError, match="applied_feedback"):
+        rotorpy_controller(params, applied_feedback=["rotors"])
+    with pytest.raises(ValueError, match="applied_feedback"):
+        rotorpy_controller(params, applied_feedback="position")
+    traj, _ = make_trajectory("circle")
+    with pytest.raises(ValueError, match="sliding mode laws"):
+        fly_compiled(quad, rotorpy_controller(params, law="ipid"), Reference.sample(traj, 0.01, 3.0))
+    with pytest.raises(ValueError, match="controller's period"):
+        fly_compiled(quad, rotorpy_controller(params), Reference.sample(traj, 0.02, 3.0))
