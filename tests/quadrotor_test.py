@@ -1,17 +1,22 @@
 """The compiled quadrotor against RotorPy's Multirotor and by hand; the compiled cascade against the Python one
-and against RotorPy's own loop."""
+and against RotorPy's own loop; the map of where the cascade breaks."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
 pytest.importorskip("rotorpy")
 
+from mfsmc.cli.main import cli  # noqa: E402
 from mfsmc.uas import rotorpy_controller  # noqa: E402
 from mfsmc.uas.bench import make_trajectory, vehicle_params  # noqa: E402
 from mfsmc.uas.flight import Reference, fly_compiled  # noqa: E402
+from mfsmc.uas.lag_map import lag_map, rows  # noqa: E402
 from mfsmc.uas.quadrotor import GRAVITY, ROTORS, Quadrotor, derivative  # noqa: E402
 
 WIND = np.array([1.0, 0.5, 0.0])
@@ -147,6 +152,23 @@ def test_the_compiled_flight_is_rotorpys_flight(vehicle: str) -> None:
     assert flight.rms_position_error is not None and flight.rms_position_error < 0.05
 
 
+def test_the_map_the_crazyflie_needs_the_applied_force_in_its_position_loops() -> None:
+    """The Crazyflie as built (τ_m = 72 ms, b̄ nominal): it flies with the applied wrench fed back to both loops or to
+    the position loops alone, and crashes when the position loops take their own commands; below b̄/2 … 2·b̄ the
+    error grows with b̄ (the correction per sample shrinks as 1/b̄)."""
+    ds = lag_map("crazyflie", tau_m=[0.072], bbar_scale=[1.0, 2.0, 4.0], feedback=["both", "position", "attitude", "none"],
+                 lag_inversion=[True], t_final=4.0)  # fmt: skip
+    crashed = ds["crashed"].sel(lag_inversion=True, tau_m=0.072)
+    assert not crashed.sel(feedback="both").any() and not crashed.sel(feedback="position", bbar_scale=1.0)
+    assert crashed.sel(feedback="attitude").all() and crashed.sel(feedback="none").all()
+    rms = ds["rms_position_error"].sel(lag_inversion=True, feedback="both", tau_m=0.072).values
+    assert np.all(np.diff(rms) > 0)
+    assert ds["flown"].sel(feedback="none").max() < 4.0 and ds["flown"].sel(feedback="both").min() == pytest.approx(4.0)
+    doc = rows(ds)
+    assert len(doc["cells"]) == 12 and json.dumps(doc, allow_nan=False)
+    assert all((c["rms_position_error"] is None) == c["crashed"] for c in doc["cells"])
+
+
 def test_bad_input_names_what_is_wrong() -> None:
     params = vehicle_params("crazyflie")
     with pytest.raises(ValueError, match="quad_params has no"):
@@ -171,3 +193,25 @@ def test_bad_input_names_what_is_wrong() -> None:
         fly_compiled(quad, rotorpy_controller(params, law="ipid"), Reference.sample(traj, 0.01, 3.0))
     with pytest.raises(ValueError, match="controller's period"):
         fly_compiled(quad, rotorpy_controller(params), Reference.sample(traj, 0.02, 3.0))
+    for kwargs, match in [({"vehicle": "x"}, "vehicle must be"), ({"trajectory": "x"}, "trajectory must be"),
+                          ({"tau_m": [0.01, 0.005]}, "tau_m must increase"), ({"bbar_scale": [0.0]}, "bbar_scale must"),
+                          ({"feedback": ["some"]}, "feedback must"), ({"t_final": 1.0}, "t_final")]:  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            lag_map(**kwargs)  # type: ignore[arg-type]
+
+
+def test_mfsmc_uas_map_writes_the_map_and_refuses_bad_input(tmp_path: Path) -> None:
+    out = tmp_path / "map"
+    args = ["uas-map", "--vehicle", "hummingbird", "--tau-m", "0.005", "--bbar-scale", "0.5:2:3", "--feedback", "both,none",
+            "--lag-inversion", "on", "--t-final", "3", "--jobs", "1", "--out", str(out), "--json"]  # fmt: skip
+    r = CliRunner().invoke(cli, args)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.output)
+    assert len(doc["cells"]) == 6 and {c["feedback"] for c in doc["cells"]} == {"both", "none"}
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["lag_map.json", "lag_map.nc",
+                                                                                   "lag_map.png"]  # fmt: skip
+    assert json.loads((out / "lag_map.json").read_text()) == doc
+    for bad in (["--tau-m", "0:1:2"], ["--bbar-scale", "1:2"], ["--feedback", "rotors"], ["--tau-m", "-1"]):
+        fresh = tmp_path / "bad"
+        r = CliRunner().invoke(cli, ["uas-map", *bad, "--out", str(fresh)])
+        assert r.exit_code == 2 and "Traceback" not in r.output and not fresh.exists(), (bad, r.output)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import math
 import signal
 import sys
 import threading
@@ -69,6 +70,7 @@ def cli() -> None:
     mfsmc compare             the league: the laws you would otherwise pick, tuned alike
     mfsmc export-c FILE.toml  the scenario's law as C99 for the real loop
     mfsmc uas                 the model-free law flying RotorPy's quadrotors
+    mfsmc uas-map             where the cascade breaks: rotor lag × b̄, compiled quadrotor
     mfsmc bench               the speed benchmark
     """
 
@@ -509,6 +511,69 @@ def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], out: Path, as_jso
         return
     crashed = sum(r["crashed"] for r in doc["runs"])
     click.echo(f"wrote {out}/report.html, report.md, uas.json: {len(flights)} flights, {crashed} crashed")
+
+
+def _geometric(option: str, text: str) -> list[float]:
+    """``LO:HI:N`` as N geometrically spaced values from LO to HI (or one value)."""
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            return [float(parts[0])]
+        if len(parts) == 3:
+            lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
+            if 0 < lo < hi < math.inf and 2 <= count <= 200:
+                return [lo * (hi / lo) ** (i / (count - 1)) for i in range(count)]
+    except ValueError:
+        pass
+    raise UserError(f"{option} must be a value or LO:HI:N with 0 < LO < HI and 2 <= N <= 200, got {text!r}")
+
+
+@cli.command(name="uas-map")
+@click.option("--vehicle", type=click.Choice(["crazyflie", "hummingbird"]), default="crazyflie", show_default=True)
+@click.option("--trajectory", type=click.Choice(["hover_step", "circle", "lissajous", "minsnap"]), default="circle",
+              show_default=True)  # fmt: skip
+@click.option("--tau-m", default="0.002:0.2:13", show_default=True, metavar="LO:HI:N",
+              help="The rotors' time constants (s), geometrically spaced.")  # fmt: skip
+@click.option("--bbar-scale", default="0.25:16:13", show_default=True, metavar="LO:HI:N",
+              help="b̄ over its nominal 1/m, 1/I_i, geometrically spaced.")  # fmt: skip
+@click.option("--feedback", multiple=True, metavar="LOOPS[,LOOPS…]",
+              help="Which loops read the applied wrench: both, position, attitude, none (default all four).")  # fmt: skip
+@click.option("--lag-inversion", type=click.Choice(["both", "on", "off"]), default="both", show_default=True,
+              help="Whether the mixer knows τ_m and inverts the lag, or not, or both panels.")  # fmt: skip
+@click.option("--t-final", type=click.FloatRange(min=3.0, max=600.0), default=10.0, show_default=True, metavar="S")
+@click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
+              help="Worker processes (default: one per core, at most 2).")  # fmt: skip
+@click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-uas-map"), show_default=True,
+              help="Where lag_map.nc, lag_map.json and the figure go.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"vehicle", "trajectory", "cells"} on stdout.')
+@FIGURE_FORMAT
+@FORCE
+@user_errors
+def uas_map(vehicle: str, trajectory: str, tau_m: str, bbar_scale: str, feedback: Sequence[str], lag_inversion: str,
+            t_final: float, jobs: int | None, out: Path, as_json: bool, figure_format: str, force: bool) -> None:  # fmt: skip
+    """Where the model-free cascade breaks, as the rotor lag τ_m and the b̄ scaling vary.
+
+    Every cell a 10 s flight of a compiled quadrotor (RotorPy's model and vehicle parameters)
+    under the cascade of ``mfsmc uas``; panels for which loops read the wrench applied (rebuilt
+    from the rotor speeds) and whether the lag is inverted. Needs the uas extra.
+    """
+    from mfsmc._output import output_directory, preflight
+    from mfsmc._processes import default_jobs
+    from mfsmc.uas.lag_map import lag_map, rows, write_lag_map
+
+    taus, scales = _geometric("--tau-m", tau_m), _geometric("--bbar-scale", bbar_scale)
+    loops = _split_cases(feedback) or ["both", "position", "attitude", "none"]
+    inversions = {"both": [True, False], "on": [True], "off": [False]}[lag_inversion]
+    preflight(out, force)
+    ds = lag_map(vehicle, trajectory, taus, scales, loops, inversions, t_final, jobs or default_jobs())
+    with output_directory(out, force) as stage:
+        write_lag_map(ds, stage, figure_format)
+    if as_json:
+        click.echo(json.dumps(rows(ds), allow_nan=False))
+        return
+    crashed = int(ds["crashed"].sum())
+    click.echo(f"wrote {out}/lag_map.{figure_format}, lag_map.nc, lag_map.json: {ds['crashed'].size} flights, "
+               f"{crashed} crashed")  # fmt: skip
 
 
 @cli.command(name="list")

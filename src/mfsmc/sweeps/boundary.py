@@ -69,15 +69,15 @@ def draw_boundary_map(ds: Any) -> Figure:
                 grid_e, grid_d = e.transpose(dims[1], dims[0]).values, d.transpose(dims[1], dims[0]).values
             with np.errstate(divide="ignore"):
                 log_e = np.where(grid_d == 0, np.log10(grid_e), np.nan)
-            mesh = ax.pcolormesh(_edges(x), _edges(y), log_e, cmap="viridis", shading="flat")
-            ax.pcolormesh(_edges(x), _edges(y), np.where(grid_d == 1, 1.0, np.nan), cmap=ListedColormap([style.VERMILION]),
+            mesh = ax.pcolormesh(cell_edges(x), cell_edges(y), log_e, cmap="viridis", shading="flat")
+            ax.pcolormesh(cell_edges(x), cell_edges(y), np.where(grid_d == 1, 1.0, np.nan), cmap=ListedColormap([style.VERMILION]),
                           shading="flat")  # fmt: skip
             fig.colorbar(mesh, ax=ax, label=r"$\log_{10}\max|\tilde{x}|$")
             ax.set_xlabel(axes[0])
             ax.set_ylabel(axes[1] if len(axes) > 1 else "")
-            if _is_log(x):
+            if is_log_spaced(x):
                 ax.set_xscale("log")
-            if len(y) > 1 and _is_log(y):
+            if len(y) > 1 and is_log_spaced(y):
                 ax.set_yscale("log")
             if facet is not None:
                 ax.set_title(f"{axes[2]} = {ds[dims[2]].values[facet]:g}", fontsize=9)
@@ -85,10 +85,10 @@ def draw_boundary_map(ds: Any) -> Figure:
     return fig
 
 
-def _edges(v: np.ndarray) -> np.ndarray:
+def cell_edges(v: np.ndarray) -> np.ndarray:
     if len(v) == 1:
         return np.array([v[0] - 0.5, v[0] + 0.5])
-    if _is_log(v):
+    if is_log_spaced(v):
         lv = np.log(v)
         mid = (lv[1:] + lv[:-1]) / 2
         return np.exp(np.concatenate([[lv[0] - (mid[0] - lv[0])], mid, [lv[-1] + (lv[-1] - mid[-1])]]))
@@ -96,7 +96,7 @@ def _edges(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
-def _is_log(v: np.ndarray) -> bool:
+def is_log_spaced(v: np.ndarray) -> bool:
     if len(v) < 3 or np.any(v <= 0):
         return False
     ratios = v[1:] / v[:-1]
