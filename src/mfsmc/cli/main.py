@@ -522,7 +522,9 @@ def _geometric(option: str, text: str) -> list[float]:
         if len(parts) == 3:
             lo, hi, count = float(parts[0]), float(parts[1]), int(parts[2])
             if 0 < lo < hi < math.inf and 2 <= count <= 200:
-                return [lo * (hi / lo) ** (i / (count - 1)) for i in range(count)]
+                import numpy as np
+
+                return [float(v) for v in np.geomspace(lo, hi, count)]  # as the library's defaults are spaced
     except ValueError:
         pass
     raise UserError(f"{option} must be a value or LO:HI:N with 0 < LO < HI and 2 <= N <= 200, got {text!r}")
