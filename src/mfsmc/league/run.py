@@ -50,9 +50,9 @@ from mfsmc.scenarios.loader import ScenarioError, explain, import_function
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.batch import simulate_batch
 from mfsmc.simulation.simulate import sample_count, simulate
+from mfsmc.tuning.search import REFUSED_COST, per_channel, score, search
 
 CONDITIONS = ("nominal", "variation", "noise", "step", "sine", "tight")
-DIVERGED_COST = 1e6
 # What a sample costs in pure Python and what compiling a pair's three loops costs, as `mfsmc bench`
 # measures them on a 2-core machine (15-20 µs a sample; 2-3 s a loop).
 PYTHON_S_PER_SAMPLE = 20e-6
@@ -171,88 +171,42 @@ def nominal_model(plant: Plant) -> tuple[Any, Any]:
     return fhat, ghat
 
 
-def _score(m: dict[str, Any], t_final: float, weight: float) -> float:
-    """The tuning cost of one run's metrics."""
-    if m["diverged"]:
-        return DIVERGED_COST * (2.0 - (m["t_diverged"] or 0.0) / t_final)
-    iae = _sum(m["iae"], 0)
-    tv = m["u_total_variation"]
-    tv = sum(tv) if isinstance(tv, list) else tv
-    return float(iae + weight * tv)
-
-
-def _entries(per_order: Any, j: int) -> list[float] | None:
-    """Entry j of a per-order metric, one per channel (None when a channel has none)."""
-    values = [c[j] for c in per_order] if isinstance(per_order[0], list) else [per_order[j]]
-    return None if any(v is None for v in values) else [float(v) for v in values]
-
-
-def _sum(per_order: Any, j: int) -> float:
-    """Entry j summed over channels (inf when missing)."""
-    values = _entries(per_order, j)
-    return math.inf if values is None else sum(values)
-
-
 def _worst(per_order: Any, j: int) -> float | None:
     """Entry j of the worst channel."""
-    values = _entries(per_order, j)
+    values = per_channel(per_order, j)
     return None if values is None else max(values)
 
 
 def tune(suite: Suite, law: LawEntry, entry: PlantEntry) -> dict[str, Any]:
     """The law's gains on the nominal plant, by the suite's budget and cost; returns them, their cost and the trail."""
-    from scipy.optimize import minimize
-    from scipy.stats import qmc
-
     plant = build_plant(entry)
     names = tuned_names(law, plant)
-    lo = np.log([law.tune[k][0] for k in names])
-    hi = np.log([law.tune[k][1] for k in names])
     t = suite.tuning
     refs = references(entry, plant)
     limits = Actuator(limits=(-entry.u_limit, entry.u_limit))
     settle = min(suite.league.settle, t.t_final / 2)
     compiled = compiles(suite)
 
-    def gains_of(z: np.ndarray) -> dict[str, float]:
-        return {k: float(v) for k, v in zip(names, np.exp(np.clip(z, lo, hi)), strict=True)}
-
-    def costs(points: list[np.ndarray]) -> list[float]:
+    def costs(points: list[dict[str, float]]) -> list[float]:
         laws = []
-        for z in points:
+        for gains in points:
             try:
-                laws.append(build_law(law, plant, entry, gains_of(z)))
+                laws.append(build_law(law, plant, entry, gains))
             except (ValueError, TypeError):
                 laws.append(None)  # a point the law refuses (K < eta, say): the worst cost
         ok = [i for i, c in enumerate(laws) if c is not None]
-        out = [DIVERGED_COST * 3] * len(points)
+        out = [REFUSED_COST] * len(points)
         if ok:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TDEStabilityWarning)  # a search crosses the limit on purpose
                 metrics = simulate_batch([plant] * len(ok), [laws[i] for i in ok], refs, t.t_final, suite.league.ts,
                                          settle=settle, actuators=[limits] * len(ok), threads=1, compiled=compiled)  # fmt: skip
             for i, m in zip(ok, metrics, strict=True):
-                out[i] = _score(m, t.t_final, t.weight)
+                out[i] = score(m, t.t_final, t.weight)
         return out
 
-    first = t.evaluations // 2
-    sample = qmc.LatinHypercube(d=len(names), seed=t.seed).random(first)
-    points = [lo + u * (hi - lo) for u in sample]
-    trail = list(zip(points, costs(points), strict=True))
-    best_z, best_cost = min(trail, key=lambda pc: pc[1])
-    budget = t.evaluations - first
-    if budget > 0:
-        simplex = np.array([best_z] + [best_z + 0.1 * (hi - lo) * np.eye(len(names))[i] for i in range(len(names))])
-
-        def objective(z: np.ndarray) -> float:
-            c = costs([z])[0]
-            trail.append((np.clip(z, lo, hi), c))
-            return c
-
-        minimize(objective, best_z, method="Nelder-Mead",
-                 options={"maxfev": budget, "initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-12})  # fmt: skip
-        best_z, best_cost = min(trail, key=lambda pc: pc[1])
-    return {"gains": gains_of(best_z), "cost": best_cost, "evaluations": len(trail)}
+    found = search(costs, {k: (law.tune[k][0], law.tune[k][1]) for k in names}, t.evaluations, t.seed)
+    return {"gains": found.gains, "cost": found.cost, "evaluations": found.evaluations}
 
 
 def evaluate(suite: Suite, law: LawEntry, entry: PlantEntry, gains: dict[str, float]) -> dict[str, Any]:
