@@ -68,6 +68,7 @@ def cli() -> None:
     mfsmc sweep FILE.toml     a parameter sweep and its boundary map
     mfsmc list                the shipped cases and built-in plants
     mfsmc compare             the league: the laws you would otherwise pick, tuned alike
+    mfsmc tune FILE.toml      the league's tuner on your scenario: a tuned scenario file
     mfsmc export-c FILE.toml  the scenario's law as C99 for the real loop
     mfsmc uas                 the model-free law flying RotorPy's quadrotors
     mfsmc uas-map             where the cascade breaks: rotor lag × b̄, compiled quadrotor
@@ -511,6 +512,53 @@ def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], out: Path, as_jso
         return
     crashed = sum(r["crashed"] for r in doc["runs"])
     click.echo(f"wrote {out}/report.html, report.md, uas.json: {len(flights)} flights, {crashed} crashed")
+
+
+@cli.command()
+@click.argument("scenario", metavar="SCENARIO.toml|CASE")
+@click.option("--law", type=click.Choice(["model_free", "tdc", "ipid", "pid"]), default=None,
+              help="The law to tune (default the scenario's own).")  # fmt: skip
+@click.option("--budget", type=click.IntRange(4, 10_000), default=64, show_default=True, metavar="N",
+              help="Runs of the scenario: half a seeded Latin hypercube, half Nelder-Mead.")  # fmt: skip
+@click.option("--seed", type=click.IntRange(0), default=0, show_default=True)
+@click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-tune"), show_default=True,
+              help="Where tuned.toml, tune.json and the before-and-after figure go.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print tune.json's object on stdout.")
+@FIGURE_FORMAT
+@FORCE
+@user_errors
+def tune(scenario: str, law: str | None, budget: int, seed: int, out: Path, as_json: bool, figure_format: str,
+         force: bool) -> None:  # fmt: skip
+    """Tune a scenario's law on the scenario as it runs, and write the tuned scenario file.
+
+    The cost is the league's: the IAE of the position error after settle + 1e-4 times the total
+    variation of u. The gains searched and their ranges are the league's; the scenario's other
+    controller keys stay. Prints how much the tuned law gains over the scenario's own.
+    """
+    from mfsmc._output import output_directory, preflight
+    from mfsmc.scenarios import load_scenario_or_case
+    from mfsmc.tuning.scenario import tune_scenario
+
+    case = load_scenario_or_case(scenario)
+    preflight(out, force)
+    result = tune_scenario(case, law, budget, seed)
+    with output_directory(out, force) as stage:
+        result.write(stage, figure_format)
+    if as_json:
+        click.echo(json.dumps(result.summary(), allow_nan=False))
+        return
+    before, after = result.before.metrics, result.after.metrics
+
+    def worst(m: dict[str, Any]) -> str:
+        if m["diverged"]:
+            return "diverged"
+        e = m["max_abs_error"][0]
+        return f"{max(c[0] for c in m['max_abs_error']) if isinstance(e, list) else e:.3g}"
+
+    gain = "no better than the scenario's own law" if result.improvement <= 1 else f"{result.improvement:.3g}x lower"
+    click.echo(f"{result.law} on {case.id}: cost {result.before.cost:.4g} -> {result.after.cost:.4g} ({gain}); "
+               f"max |x - x_d| {worst(before)} -> {worst(after)}; wrote {out}/tuned.toml, tune.json, "
+               f"before-after.{figure_format}")  # fmt: skip
 
 
 def _geometric(option: str, text: str) -> list[float]:

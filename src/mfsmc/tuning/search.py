@@ -64,7 +64,7 @@ class SearchResult:
 
 
 def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: dict[str, tuple[float, float]],
-           evaluations: int, seed: int = 0) -> SearchResult:  # fmt: skip
+           evaluations: int, seed: int = 0, start: dict[str, float] | None = None) -> SearchResult:  # fmt: skip
     """Minimise a cost over gains within ``ranges`` (log scale) with ``evaluations`` runs.
 
     Parameters
@@ -78,6 +78,9 @@ def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: d
         The budget: half a seeded Latin hypercube, half Nelder–Mead from its best point.
     seed : int
         The Latin hypercube's seed.
+    start : dict, optional
+        Gains to try first, in the first batch (within the ranges; one of the budget's runs):
+        the search then never ends worse than where it started.
 
     Examples
     --------
@@ -96,8 +99,10 @@ def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: d
         return {k: float(v) for k, v in zip(names, np.exp(np.clip(z, lo, hi)), strict=True)}
 
     first = evaluations // 2
-    sample = qmc.LatinHypercube(d=len(names), seed=seed).random(first)
+    sample = qmc.LatinHypercube(d=len(names), seed=seed).random(first - (start is not None))
     points = [lo + u * (hi - lo) for u in sample]
+    if start is not None:
+        points.insert(0, np.clip(np.log([float(start[k]) for k in names]), lo, hi))
     trail = list(zip(points, [float(c) for c in costs([gains_of(z) for z in points])], strict=True))
     best_z, best_cost = min(trail, key=lambda pc: pc[1])
     budget = evaluations - first
