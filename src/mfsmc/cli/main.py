@@ -114,7 +114,7 @@ def reproduce(out: Path, cases: Sequence[str], case_ids: Sequence[str], t_final:
     Runs the thesis's ten cases at its settings (Ts = 1e-4 s, 30 s, λ = 20,
     η = K = 0.1, x_d = sin(πt/2)) and writes OUT/summary.json (metrics, published values,
     ratios, the five claims decided from the numbers), OUT/report.html (one self-contained
-    page with the figures), OUT/report.md and OUT/figures/<case>/*.png.
+    page with the figures), OUT/report.md and ``OUT/figures/<case>/*.png``.
 
     Case ids may follow the options too: `mfsmc reproduce --cases mf-lin1-sign mf-lin2-sign`.
     """
@@ -295,7 +295,7 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format
     delay       with and without one sample of computation delay
     saturation  actuator limits, with the applied or the commanded input fed back
 
-    Writes OUT/study.json and OUT/*.png and prints the study's finding in one line.
+    Writes OUT/study.json and ``OUT/*.png`` and prints the study's finding in one line.
     """
     from mfsmc._output import preflight
     from mfsmc.studies import run_study, write_study

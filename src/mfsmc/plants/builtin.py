@@ -181,22 +181,22 @@ def builtin_plant(plant_id: str, **params: float) -> Plant:
 
 
 def first_order_linear(a: float = 5.0) -> Plant:
-    """ẋ + a·x = u (thesis cases mf-lin1-*)."""
+    """ẋ + a·x = u (thesis cases ``mf-lin1-*``)."""
     return builtin_plant("first-order-linear", a=a)
 
 
 def first_order_nonlinear(a: float = 5.0) -> Plant:
-    """ẋ − a·x² = u (thesis cases mf-non1-*)."""
+    """ẋ − a·x² = u (thesis cases ``mf-non1-*``)."""
     return builtin_plant("first-order-nonlinear", a=a)
 
 
 def mck_linear(m: float = 2.0, c: float = 0.8, k: float = 2.0) -> Plant:
-    """m·ẍ + c·ẋ + k·x = u, b = 1/m (thesis cases mf-lin2-*)."""
+    """m·ẍ + c·ẋ + k·x = u, b = 1/m (thesis cases ``mf-lin2-*``)."""
     return builtin_plant("mck-linear", m=m, c=c, k=k)
 
 
 def mck_nonlinear(m: float = 2.0, c: float = 0.8, k: float = 2.0) -> Plant:
-    """m·ẍ + c·ẋ² + k·x = u, b = 1/m (thesis cases mf-non2-*)."""
+    """m·ẍ + c·ẋ² + k·x = u, b = 1/m (thesis cases ``mf-non2-*``)."""
     return builtin_plant("mck-nonlinear", m=m, c=c, k=k)
 
 
@@ -224,5 +224,5 @@ def two_link_arm(**params: float) -> Any:
 
 
 def slotine(a0: float = 1.0, a1: float = 1.0) -> Plant:
-    """ẍ = −a(t)·ẋ²·cos 3x + u, a(t) = a0 + a1·|sin t| (thesis cases mb-slotine-*)."""
+    """ẍ = −a(t)·ẋ²·cos 3x + u, a(t) = a0 + a1·|sin t| (thesis cases ``mb-slotine-*``)."""
     return builtin_plant("slotine", a0=a0, a1=a1)
