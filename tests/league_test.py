@@ -14,8 +14,6 @@ from mfsmc.cli.main import cli
 from mfsmc.league import run
 from mfsmc.league.report import league
 from mfsmc.league.run import (
-    DIVERGED_COST,
-    _score,
     build_law,
     build_plant,
     rank,
@@ -24,6 +22,7 @@ from mfsmc.league.run import (
     summarise,
 )
 from mfsmc.league.suite import parse_suite
+from mfsmc.tuning.search import DIVERGED_COST, score
 
 SMALL = {
     "league": {"ts": 1e-3, "t_final": 2.0, "settle": 0.5},
@@ -55,7 +54,7 @@ def test_every_law_gets_the_same_budget_and_its_reported_cost_is_a_fresh_runs(sm
         ctrl = build_law(law, plant, entry, r["tuned"]["gains"])
         run = mfsmc.simulate(plant, ctrl, references(entry, plant), 1.0, 1e-3, settle=0.5,
                              actuator=mfsmc.Actuator(limits=(-30.0, 30.0)))  # fmt: skip
-        assert _score(run.metrics, 1.0, 1e-4) == pytest.approx(r["tuned"]["cost"], rel=1e-9)
+        assert score(run.metrics, 1.0, 1e-4) == pytest.approx(r["tuned"]["cost"], rel=1e-9)
 
 
 def test_the_evaluation_runs_every_condition_with_its_draws(small: dict) -> None:
@@ -97,7 +96,7 @@ def test_the_ranking_puts_divergence_first_then_the_median_error() -> None:
 def test_a_diverged_run_costs_more_than_any_finished_one() -> None:
     early = {"diverged": True, "t_diverged": 0.1}
     late = {"diverged": True, "t_diverged": 0.9}
-    assert _score(early, 1.0, 1e-4) > _score(late, 1.0, 1e-4) >= DIVERGED_COST
+    assert score(early, 1.0, 1e-4) > score(late, 1.0, 1e-4) >= DIVERGED_COST
 
 
 def test_single_channel_laws_run_on_each_joint_and_a_law_that_cannot_run_is_left_out() -> None:
@@ -129,11 +128,27 @@ def test_compare_quick_writes_the_league_and_its_reports(tmp_path: Path) -> None
     assert "data:image/png;base64" in (out / "report.html").read_text()
     assert (out / "figures" / "spread-two-link-arm.png").stat().st_size > 1000
     assert saved["compiled"] is False and "in pure Python" in (out / "report.md").read_text()
-    # The same league on a Dask cluster of two local workers: the same gains and ranking.
-    res = CliRunner().invoke(cli, ["compare", "--quick", "--out", str(tmp_path / "on-dask"), "--dask-local", "2", "--json"])
-    assert res.exit_code == 0, res.output
-    on_dask = json.loads(res.output.strip().splitlines()[-1])
-    assert on_dask["ranking"] == doc["ranking"] and on_dask["tuned"] == doc["tuned"]
+
+
+def test_on_a_dask_cluster_the_league_is_the_same(small: dict) -> None:
+    """Two local Dask workers run the pairs: the same gains, results and ranking as in one process."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+        on_dask = league(parse_suite(SMALL, "small"), pool=client.get_executor())
+    assert on_dask["results"] == small["results"] and on_dask["ranking"] == small["ranking"]
+
+
+@pytest.mark.slow
+def test_compare_quick_on_a_dask_cluster_from_the_command_line(tmp_path: Path) -> None:
+    """The default suite, --quick, with --dask-local 2 and with --jobs 2: the same gains and ranking."""
+    runs = []
+    for where, flags in (("local", ["--jobs", "2"]), ("on-dask", ["--dask-local", "2"])):
+        res = CliRunner().invoke(cli, ["compare", "--quick", "--out", str(tmp_path / where), *flags, "--json"])
+        assert res.exit_code == 0, res.output
+        runs.append(json.loads(res.output.strip().splitlines()[-1]))
+    assert runs[0]["ranking"] == runs[1]["ranking"] and runs[0]["tuned"] == runs[1]["tuned"]
 
 
 @pytest.mark.parametrize(
