@@ -52,6 +52,8 @@ def user_errors(fn: F) -> F:
 
 FIGURE_FORMAT = click.option("--format", "figure_format", type=click.Choice(["png", "svg", "pdf"]), default="png",
                              show_default=True, help="The figures' file format.")  # fmt: skip
+JOBS = click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
+                    help="Worker processes (default: one per core, at most 2).")  # fmt: skip
 FORCE = click.option("--force", is_flag=True,
                      help="Write into OUT even when it holds files mfsmc did not write (beside them; none is touched).")  # fmt: skip
 
@@ -476,8 +478,7 @@ def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> 
               help="Where report.html, report.md, uas.json and the figures go.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"runs": [...]} on stdout.')
 @click.option("--quick", is_flag=True, help="The circle in calm air and in gusts, 5 s flights: a check that it all flies.")
-@click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
-              help="Worker processes (default: one per core, at most 2).")  # fmt: skip
+@JOBS
 @click.option("--t-final", type=click.FloatRange(min=3.0, max=600.0), default=None, metavar="S",
               help="Seconds of flight (default 10; 5 with --quick).")  # fmt: skip
 @FIGURE_FORMAT
@@ -591,8 +592,7 @@ def _geometric(option: str, text: str) -> list[float]:
 @click.option("--lag-inversion", type=click.Choice(["both", "on", "off"]), default="both", show_default=True,
               help="Whether the mixer knows τ_m and inverts the lag, or not, or both panels.")  # fmt: skip
 @click.option("--t-final", type=click.FloatRange(min=3.0, max=600.0), default=10.0, show_default=True, metavar="S")
-@click.option("--jobs", type=click.IntRange(1, 64), default=None, metavar="N",
-              help="Worker processes (default: one per core, at most 2).")  # fmt: skip
+@JOBS
 @click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-uas-map"), show_default=True,
               help="Where lag_map.nc, lag_map.json and the figure go.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"vehicle", "trajectory", "cells"} on stdout.')

@@ -143,6 +143,21 @@ def ranges_for(law: str, table: dict[str, Any]) -> dict[str, tuple[float, float]
     return dict(RANGES[law])
 
 
+def starting_gains(scenario: Scenario, law: str, ranges: dict[str, tuple[float, float]],
+                   table: dict[str, Any]) -> dict[str, float] | None:  # fmt: skip
+    """The scenario's own gains, where the search starts (a gain not in its table: the law's value of it, as built);
+    ``None`` for another law, or gains of one value per channel."""
+    if law != table.get("law", "model_free") or law != scenario.controller.kind.name:
+        return None
+    start = {}
+    for name in ranges:
+        value = table.get(name, getattr(scenario.controller, name, None))
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            return None
+        start[name] = float(value)
+    return start
+
+
 def build(table: dict[str, Any], scenario: Scenario) -> SampledLaw:
     """The law of a ``[controller]`` table for the scenario's plant (a single-channel law on every channel of many)."""
     kind = LAWS.find(str(table.get("law", "model_free")))
@@ -166,6 +181,9 @@ def build(table: dict[str, Any], scenario: Scenario) -> SampledLaw:
 def tune_scenario(scenario: Scenario, law: str | None = None, budget: int = 64, seed: int = 0,
                   weight: float = WEIGHT) -> TuneResult:  # fmt: skip
     """Tune one law's gains on a scenario as it runs; the tuned ``[controller]`` and how much it gained.
+
+    The search starts from the scenario's own gains (where they lie within the ranges); when it
+    finds nothing better than the scenario's own law, that law is the result, unchanged.
 
     Parameters
     ----------
@@ -231,13 +249,15 @@ def tune_scenario(scenario: Scenario, law: str | None = None, budget: int = 64, 
             out.append(score(metrics, horizon, weight))
         return out
 
-    start = {k: float(base[k]) for k in ranges if isinstance(base.get(k), int | float)}
     found = search(lambda points: costs([{**base, **p} for p in points]), ranges, budget, seed,
-                   start=start if len(start) == len(ranges) else None)  # fmt: skip
+                   start=starting_gains(scenario, name, ranges, base))  # fmt: skip
     tuned = {**base, **found.gains}
     result = TuneResult(scenario, name, ranges, Outcome(own, math.nan, {}), Outcome(tuned, found.cost, {}),
                         found.evaluations, weight, seed, source_data)  # fmt: skip
-    before = result.run(None).metrics
-    after = result.run(tuned).metrics
-    return replace(result, before=Outcome(own, score(before, horizon, weight), before),
-                   after=Outcome(tuned, score(after, horizon, weight), after))  # fmt: skip
+    metrics = result.run(None).metrics
+    before = Outcome(own, score(metrics, horizon, weight), metrics)
+    metrics = result.run(tuned).metrics
+    after = Outcome(tuned, score(metrics, horizon, weight), metrics)
+    if after.cost >= before.cost and name == own["law"]:  # nothing better found: the scenario's own law stands
+        after = before
+    return replace(result, before=before, after=after)

@@ -79,8 +79,8 @@ def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: d
     seed : int
         The Latin hypercube's seed.
     start : dict, optional
-        Gains to try first, in the first batch (within the ranges; one of the budget's runs):
-        the search then never ends worse than where it started.
+        Gains to try first, in the first batch (clipped into the ranges; one of the budget's
+        runs): the search then never ends worse than that point.
 
     Examples
     --------
@@ -102,7 +102,7 @@ def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: d
     sample = qmc.LatinHypercube(d=len(names), seed=seed).random(first - (start is not None))
     points = [lo + u * (hi - lo) for u in sample]
     if start is not None:
-        points.insert(0, np.clip(np.log([float(start[k]) for k in names]), lo, hi))
+        points.insert(0, np.clip(np.log(np.maximum([float(start[k]) for k in names], 1e-300)), lo, hi))  # 0: the low end
     trail = list(zip(points, [float(c) for c in costs([gains_of(z) for z in points])], strict=True))
     best_z, best_cost = min(trail, key=lambda pc: pc[1])
     budget = evaluations - first
