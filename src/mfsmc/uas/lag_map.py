@@ -29,6 +29,10 @@ from matplotlib.colors import ListedColormap
 
 from mfsmc.reporting import style
 from mfsmc.sweeps.boundary import cell_edges
+from mfsmc.uas.bench import RATE, SETTLE, TRAJECTORIES, VEHICLES, make_trajectory, vehicle_params
+from mfsmc.uas.cascade import rotorpy_controller
+from mfsmc.uas.flight import Reference, fly_compiled
+from mfsmc.uas.quadrotor import Quadrotor
 
 FEEDBACK = {"both": ("position", "attitude"), "position": ("position",), "attitude": ("attitude",), "none": ()}
 TAU_M = tuple(float(v) for v in np.geomspace(0.002, 0.2, 13))  # s
@@ -54,8 +58,6 @@ def lag_map(vehicle: str = "crazyflie", trajectory: str = "circle", tau_m: Seque
     """
     import xarray as xr
 
-    from mfsmc.uas.bench import TRAJECTORIES, VEHICLES
-
     if vehicle not in VEHICLES:
         raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
     if trajectory not in TRAJECTORIES:
@@ -63,11 +65,11 @@ def lag_map(vehicle: str = "crazyflie", trajectory: str = "circle", tau_m: Seque
     taus = _axis("tau_m", tau_m, strictly_positive=False)
     scales = _axis("bbar_scale", bbar_scale, strictly_positive=True)
     unknown = [f for f in feedback if f not in FEEDBACK]
-    if unknown or not feedback:
-        raise ValueError(f"feedback must name some of {tuple(FEEDBACK)}, got {list(feedback)}")
+    if unknown or not feedback or len(set(feedback)) != len(feedback):
+        raise ValueError(f"feedback must name some of {tuple(FEEDBACK)}, each once, got {list(feedback)}")
     inversions = [bool(v) for v in lag_inversion]
-    if not inversions:
-        raise ValueError("lag_inversion must hold True, False or both")
+    if not inversions or len(set(inversions)) != len(inversions):
+        raise ValueError(f"lag_inversion must hold True, False or both, each once, got {list(lag_inversion)}")
     if not (3.0 <= t_final <= 600.0):
         raise ValueError(f"t_final must be 3 to 600 s (the errors are taken after 2 s), got {t_final}")
     panels = list(itertools.product(inversions, list(feedback)))
@@ -83,8 +85,6 @@ def lag_map(vehicle: str = "crazyflie", trajectory: str = "circle", tau_m: Seque
     data = {name: np.stack([r[i] for r in results]).reshape(shape) for i, name in
             enumerate(("rms_position_error", "max_position_error", "crashed", "flown"))}  # fmt: skip
     dims = ("lag_inversion", "feedback", "tau_m", "bbar_scale")
-    from mfsmc.uas.bench import vehicle_params
-
     nominal = vehicle_params(vehicle)
     return xr.Dataset(
         {"rms_position_error": (dims, data["rms_position_error"], {"units": "m"}),
@@ -94,7 +94,7 @@ def lag_map(vehicle: str = "crazyflie", trajectory: str = "circle", tau_m: Seque
         coords={"lag_inversion": inversions, "feedback": list(feedback), "tau_m": ("tau_m", taus, {"units": "s"}),
                 "bbar_scale": scales},
         attrs={"vehicle": vehicle, "trajectory": trajectory, "t_final": t_final, "nominal_tau_m": float(nominal["tau_m"]),
-               "rate": 100.0, "settle": 2.0},
+               "rate": RATE, "settle": SETTLE},
     )  # fmt: skip
 
 
@@ -111,11 +111,6 @@ def _axis(name: str, values: Sequence[float], strictly_positive: bool) -> np.nda
 def _panel(vehicle: str, trajectory: str, taus: np.ndarray, scales: np.ndarray, feedback: str, inversion: bool,
            t_final: float) -> tuple[np.ndarray, ...]:  # fmt: skip
     """One (feedback, lag_inversion) panel: every τ_m × b̄ scale, flown."""
-    from mfsmc.uas.bench import RATE, make_trajectory, vehicle_params
-    from mfsmc.uas.cascade import rotorpy_controller
-    from mfsmc.uas.flight import Reference, fly_compiled
-    from mfsmc.uas.quadrotor import Quadrotor
-
     params = vehicle_params(vehicle)
     traj, _ = make_trajectory(trajectory)
     reference = Reference.sample(traj, 1.0 / RATE, t_final)
