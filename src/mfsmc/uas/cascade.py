@@ -33,6 +33,7 @@ import numpy as np
 from mfsmc.controllers import PID, TDC, IntelligentPID, ModelFreeSMC
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.channels import PerChannel
+from mfsmc.uas import geometry
 
 LAWS = ("model_free", "tdc", "ipid", "pid")
 DEFAULTS: dict[str, float] = {
@@ -97,6 +98,7 @@ class CascadeController:
         self.attitude = PerChannel([axis_law(law, 2, g["lam_att"], g["reaching_att"], g["K_att"], scale / i, switching)
                                     for i in self.inertia])  # fmt: skip
         self.decay = float(np.exp(-self.ts / self.tau_m)) if self.tau_m > 0 else 0.0
+        self.tan_tilt = float(np.tan(np.radians(self.gains["max_tilt"])))
         self._last: dict[str, np.ndarray] | None = None
 
     def reset(self) -> None:
@@ -108,21 +110,21 @@ class CascadeController:
     def tilt_limited(self, F: np.ndarray) -> np.ndarray:
         """The force the position laws ask for, at least a tenth of the weight upwards and within ``max_tilt``
         of the vertical (the laws learn what was applied at the next sample, from the rotor speeds)."""
-        up = max(float(F[2]), 0.1 * self.mass * 9.81)
-        side = float(np.hypot(F[0], F[1]))
-        most = up * np.tan(np.radians(self.gains["max_tilt"]))
-        scale = 1.0 if side <= most else most / side
-        return np.array([F[0] * scale, F[1] * scale, up])
+        out = np.array(F, dtype=np.float64)
+        geometry.tilt_limit(out, self.mass, self.tan_tilt)
+        return out
 
     def applied_wrench(self, rotor_speeds: np.ndarray) -> tuple[float, np.ndarray]:
         """The collective thrust (N) and body moments (N·m) the rotors give at these speeds."""
-        tm = self.f_to_TM @ (self.k_eta * np.asarray(rotor_speeds, dtype=np.float64) ** 2)
-        return float(tm[0]), tm[1:]
+        moments = np.zeros(3)
+        thrust = geometry.applied_wrench(np.asarray(rotor_speeds, dtype=np.float64), self.f_to_TM, self.k_eta, moments)
+        return thrust, moments
 
     def update(self, t: float, state: Mapping[str, Any], flat_output: Mapping[str, Any]) -> dict[str, Any]:
         from scipy.spatial.transform import Rotation
 
-        R = Rotation.from_quat(state["q"]).as_matrix()
+        R = np.zeros((3, 3))
+        geometry.rotation(np.asarray(state["q"], dtype=np.float64), R)
         x, v, w = (np.asarray(state[k], dtype=np.float64) for k in ("x", "v", "w"))
         thrust, moments = self.applied_wrench(state["rotor_speeds"])
         force = thrust * R[:, 2]  # the world force applied by the rotors
@@ -143,21 +145,12 @@ class CascadeController:
         meas = np.column_stack([x, v, acc]).ravel()
         ref = np.column_stack([xd, vd, ad]).ravel()
         F = self.tilt_limited(self.position.step(meas, ref, t=t, dt=self.ts))
-        b3 = F / np.linalg.norm(F)
-        yaw = float(flat_output["yaw"])
-        b2 = np.cross(b3, [np.cos(yaw), np.sin(yaw), 0.0])
-        b2 /= np.linalg.norm(b2)
-        R_des = np.column_stack([np.cross(b2, b3), b2, b3])
-        S = 0.5 * (R_des.T @ R - R.T @ R_des)
-        e_R = np.array([-S[1, 2], S[0, 2], -S[0, 1]])
-        T = float(F @ R[:, 2])
+        R_des, e_R = np.zeros((3, 3)), np.zeros(3)
+        T = geometry.attitude_error(F, float(flat_output["yaw"]), R, R_des, e_R)
         M = self.attitude.step(np.column_stack([e_R, w, wdot]).ravel(), np.zeros(9), t=t, dt=self.ts)
-
-        thrusts = self.TM_to_f @ np.concatenate([[T], M])
-        target = np.sqrt(np.clip(thrusts, 0.0, None) / self.k_eta)
-        rotor = np.asarray(state["rotor_speeds"], dtype=np.float64)
-        command = (target - rotor * self.decay) / (1.0 - self.decay)  # there in one sample, through the lag
-        command = np.clip(command, *self.speed_limits)
+        command = np.zeros(self.f_to_TM.shape[1])  # the speeds that reach the mixer's targets in one sample
+        geometry.rotor_commands(T, M, self.TM_to_f, self.k_eta, np.asarray(state["rotor_speeds"], dtype=np.float64),
+                                self.decay, *self.speed_limits, command)  # fmt: skip
         return {"cmd_motor_speeds": command, "cmd_motor_thrusts": self.k_eta * command**2, "cmd_thrust": T,
                 "cmd_moment": M, "cmd_q": Rotation.from_matrix(R_des).as_quat(), "cmd_w": np.zeros(3),
                 "cmd_v": vd, "cmd_acc": F / self.mass}  # fmt: skip

@@ -22,7 +22,8 @@ import numpy as np
 from mfsmc.controllers.law import model_free_step
 from mfsmc.uas.bench import BOX, position_errors
 from mfsmc.uas.cascade import CascadeController
-from mfsmc.uas.quadrotor import GRAVITY, ROTORS, Q, Quadrotor, V, W, advance
+from mfsmc.uas.geometry import applied_wrench, attitude_error, rotation, rotor_commands, tilt_limit
+from mfsmc.uas.quadrotor import ROTORS, Q, Quadrotor, V, W, advance
 
 
 @dataclass(frozen=True)
@@ -144,12 +145,11 @@ def fly_compiled(vehicle: Quadrotor, controller: CascadeController, reference: R
 @numba.njit(cache=True, error_model="numpy")
 def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to_f, c_mass, c_k_eta, decay, lo, hi,
          tan_tilt, feedback_position, feedback_attitude, ts, ref_x, ref_v, ref_a, ref_yaw, winds, box, x_rec, rotor_rec):  # fmt: skip
-    """The flight's loop; returns the samples flown (fewer than the reference's when the vehicle crashed)."""
+    """The flight's loop: :meth:`CascadeController.update` sample by sample, its geometry the same compiled
+    functions; returns the samples flown (fewer than the reference's when the vehicle crashed)."""
     n_rotors = rotors.shape[0]
     scratch = np.zeros((6, s.shape[0]))
     meas, ref = np.zeros(3), np.zeros(3)
-    applied = np.zeros(n_rotors)
-    tm = np.zeros(4)
     force, moments, last_force, last_moments = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     last_v, last_w = np.zeros(3), np.zeros(3)
     F, M, e_r = np.zeros(3), np.zeros(3), np.zeros(3)
@@ -157,11 +157,10 @@ def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to
     command = np.zeros(n_rotors)
     for k in range(ref_x.shape[0]):
         t = k * ts
-        qi, qj, qk, qw = s[Q], s[Q + 1], s[Q + 2], s[Q + 3]
         finite = True
         for i in range(s.shape[0]):
             finite = finite and math.isfinite(s[i])
-        if not finite or 1.0 - 2.0 * (qi * qi + qj * qj) <= 0.0:
+        if not finite or 1.0 - 2.0 * (s[Q] * s[Q] + s[Q + 1] * s[Q + 1]) <= 0.0:
             return k
         for i in range(3):
             if s[i] < box[i, 0] or s[i] > box[i, 1]:
@@ -169,21 +168,10 @@ def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to
             x_rec[k, i] = s[i]
         for j in range(n_rotors):
             rotor_rec[k, j] = s[ROTORS + j]
-        nq = math.sqrt(qi * qi + qj * qj + qk * qk + qw * qw)
-        qi, qj, qk, qw = qi / nq, qj / nq, qk / nq, qw / nq
-        R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (qj * qj + qk * qk), 2 * (qi * qj - qk * qw), 2 * (qi * qk + qj * qw)
-        R[1, 0], R[1, 1], R[1, 2] = 2 * (qi * qj + qk * qw), 1 - 2 * (qi * qi + qk * qk), 2 * (qj * qk - qi * qw)
-        R[2, 0], R[2, 1], R[2, 2] = 2 * (qi * qk - qj * qw), 2 * (qj * qk + qi * qw), 1 - 2 * (qi * qi + qj * qj)
-        # the wrench the rotors apply now, from their measured speeds
-        for j in range(n_rotors):
-            applied[j] = c_k_eta * s[ROTORS + j] ** 2
-        for r in range(4):
-            tm[r] = 0.0
-            for j in range(n_rotors):
-                tm[r] += f_to_tm[r, j] * applied[j]
+        rotation(s[Q : Q + 4], R)
+        thrust = applied_wrench(s[ROTORS:], f_to_tm, c_k_eta, moments)  # what the rotors apply now
         for i in range(3):
-            force[i] = tm[0] * R[i, 2]
-            moments[i] = tm[1 + i]
+            force[i] = thrust * R[i, 2]
         for i in range(3):  # the position laws: x_i'' = f_i + F_i/m
             if k == 0:
                 memory[i, 0] = force[i]
@@ -192,26 +180,8 @@ def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to
             meas[0], meas[1], meas[2] = s[i], s[V + i], 0.0 if k == 0 else (s[V + i] - last_v[i]) / ts
             ref[0], ref[1], ref[2] = ref_x[k, i], ref_v[k, i], ref_a[k, i]
             F[i] = model_free_step(p[i], memory[i], meas, ref, t, ts)
-        # the force within the tilt limit, at least a tenth of the weight upwards
-        up = max(F[2], 0.1 * c_mass * GRAVITY)
-        side = math.hypot(F[0], F[1])
-        most = up * tan_tilt
-        scale = 1.0 if side <= most else most / side
-        F[0], F[1], F[2] = F[0] * scale, F[1] * scale, up
-        norm = math.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2)
-        b3x, b3y, b3z = F[0] / norm, F[1] / norm, F[2] / norm
-        cx, cy = math.cos(ref_yaw[k]), math.sin(ref_yaw[k])
-        b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx  # b3 × (cos ψ, sin ψ, 0)
-        nb = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
-        b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
-        R_des[0, 0], R_des[1, 0], R_des[2, 0] = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-        R_des[0, 1], R_des[1, 1], R_des[2, 1] = b2x, b2y, b2z
-        R_des[0, 2], R_des[1, 2], R_des[2, 2] = b3x, b3y, b3z
-        # e_R = ½·vee(R_dᵀR − RᵀR_d)
-        e_r[0] = -0.5 * (_dot_cols(R_des, R, 1, 2) - _dot_cols(R, R_des, 1, 2))
-        e_r[1] = 0.5 * (_dot_cols(R_des, R, 0, 2) - _dot_cols(R, R_des, 0, 2))
-        e_r[2] = -0.5 * (_dot_cols(R_des, R, 0, 1) - _dot_cols(R, R_des, 0, 1))
-        thrust = F[0] * R[0, 2] + F[1] * R[1, 2] + F[2] * R[2, 2]
+        tilt_limit(F, c_mass, tan_tilt)
+        thrust = attitude_error(F, ref_yaw[k], R, R_des, e_r)
         for i in range(3):  # the attitude laws: ω_i' = f_i + M_i/I_i
             a = 3 + i
             if k == 0:
@@ -224,15 +194,6 @@ def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to
         for i in range(3):
             last_v[i], last_w[i] = s[V + i], s[W + i]
             last_force[i], last_moments[i] = force[i], moments[i]
-        # the mixer, then the command that reaches each rotor's target in one sample through the lag
-        for j in range(n_rotors):
-            f = tm_to_f[j, 0] * thrust + tm_to_f[j, 1] * M[0] + tm_to_f[j, 2] * M[1] + tm_to_f[j, 3] * M[2]
-            target = math.sqrt(max(f, 0.0) / c_k_eta)
-            command[j] = min(max((target - s[ROTORS + j] * decay) / (1.0 - decay), lo), hi)
+        rotor_commands(thrust, M, tm_to_f, c_k_eta, s[ROTORS:], decay, lo, hi, command)
         advance(s, command, winds[k], ts, substeps, v, inertia, inv_inertia, rotors, scratch)
     return ref_x.shape[0]
-
-
-@numba.njit(cache=True, inline="always", error_model="numpy")
-def _dot_cols(A, B, i, j):  # (AᵀB)[i, j]
-    return A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]

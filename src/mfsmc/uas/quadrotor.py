@@ -31,8 +31,8 @@ import numba
 import numpy as np
 
 from mfsmc.controllers.registry import Layout
+from mfsmc.uas.geometry import GRAVITY
 
-GRAVITY = 9.81  # m/s², RotorPy's
 VEHICLE = Layout(("mass", "k_eta", "k_m", "tau_m", "speed_min", "speed_max", "c_dx", "c_dy", "c_dz", "k_d", "k_z",
                   "k_h", "k_flap", "aero"))  # fmt: skip
 V_MASS, V_KETA, V_KM, V_TAU, V_WMIN, V_WMAX, V_CDX, V_CDY, V_CDZ, V_KD, V_KZ, V_KH, V_KFLAP, V_AERO = range(VEHICLE.size)
