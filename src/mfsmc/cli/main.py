@@ -539,6 +539,7 @@ def tune(scenario: str, law: str | None, budget: int, seed: int, out: Path, as_j
     from mfsmc._output import output_directory, preflight
     from mfsmc.scenarios import load_scenario_or_case
     from mfsmc.tuning.scenario import tune_scenario
+    from mfsmc.tuning.search import per_channel
 
     case = load_scenario_or_case(scenario)
     preflight(out, force)
@@ -550,11 +551,8 @@ def tune(scenario: str, law: str | None, budget: int, seed: int, out: Path, as_j
         return
     before, after = result.before.metrics, result.after.metrics
 
-    def worst(m: dict[str, Any]) -> str:
-        if m["diverged"]:
-            return "diverged"
-        e = m["max_abs_error"][0]
-        return f"{max(c[0] for c in m['max_abs_error']) if isinstance(e, list) else e:.3g}"
+    def worst(m: dict[str, Any]) -> str:  # the worst channel's
+        return "diverged" if m["diverged"] else f"{max(per_channel(m['max_abs_error'], 0) or [math.nan]):.3g}"
 
     gain = "no better than the scenario's own law" if result.improvement <= 1 else f"{result.improvement:.3g}x lower"
     click.echo(f"{result.law} on {case.id}: cost {result.before.cost:.4g} -> {result.after.cost:.4g} ({gain}); "

@@ -126,11 +126,17 @@ class TuneResult:
     def run(self, table: dict[str, Any] | None, record: bool = False) -> Any:
         """The scenario with this ``[controller]`` (``None``: its own law), recorded (thinned to about 20,000
         samples) or streamed."""
-        law = self.scenario.controller if table is None else build(table, self.scenario)
-        every = max(1, round(self.scenario.t_final / self.scenario.ts / 20_000)) if record else 0
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", TDEStabilityWarning)
-            return replace(self.scenario, controller=law).run(record_every=every)
+        return run_with(self.scenario, self.scenario.controller if table is None else build(table, self.scenario),
+                        record)  # fmt: skip
+
+
+def run_with(scenario: Scenario, law: SampledLaw, record: bool = False) -> Any:
+    """The scenario with another law, recorded (thinned to about 20,000 samples) or streamed (metrics only); the
+    TDE warning silenced (a search crosses the limit on purpose)."""
+    every = max(1, round(scenario.t_final / scenario.ts / 20_000)) if record else 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TDEStabilityWarning)
+        return replace(scenario, controller=law).run(record_every=every)
 
 
 def ranges_for(law: str, table: dict[str, Any]) -> dict[str, tuple[float, float]]:
@@ -243,21 +249,16 @@ def tune_scenario(scenario: Scenario, law: str | None = None, budget: int = 64, 
             except (ValueError, TypeError):
                 out.append(REFUSED_COST)  # a point the law refuses (K < η, say)
                 continue
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", TDEStabilityWarning)  # a search crosses the TDE limit on purpose
-                metrics = replace(scenario, controller=law_obj).run(record_every=0).metrics
-            out.append(score(metrics, horizon, weight))
+            out.append(score(run_with(scenario, law_obj).metrics, horizon, weight))
         return out
 
     found = search(lambda points: costs([{**base, **p} for p in points]), ranges, budget, seed,
                    start=starting_gains(scenario, name, ranges, base))  # fmt: skip
     tuned = {**base, **found.gains}
-    result = TuneResult(scenario, name, ranges, Outcome(own, math.nan, {}), Outcome(tuned, found.cost, {}),
-                        found.evaluations, weight, seed, source_data)  # fmt: skip
-    metrics = result.run(None).metrics
+    metrics = run_with(scenario, scenario.controller).metrics
     before = Outcome(own, score(metrics, horizon, weight), metrics)
-    metrics = result.run(tuned).metrics
+    metrics = run_with(scenario, build(tuned, scenario)).metrics
     after = Outcome(tuned, score(metrics, horizon, weight), metrics)
     if after.cost >= before.cost and name == own["law"]:  # nothing better found: the scenario's own law stands
         after = before
-    return replace(result, before=before, after=after)
+    return TuneResult(scenario, name, ranges, before, after, found.evaluations, weight, seed, source_data)

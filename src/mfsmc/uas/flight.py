@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numba
@@ -67,15 +68,19 @@ class CompiledFlight:
     rotor_speeds: np.ndarray
     crashed: bool
 
+    @cached_property
+    def _errors(self) -> tuple[float | None, float | None]:
+        return position_errors(self.t, self.x, self.x_ref, self.crashed)
+
     @property
     def rms_position_error(self) -> float | None:
         """RMS distance to the reference over t ≥ 2 s (m); ``None`` when it crashed."""
-        return position_errors(self.t, self.x, self.x_ref, self.crashed)[0]
+        return self._errors[0]
 
     @property
     def max_position_error(self) -> float | None:
         """The largest distance to the reference over t ≥ 2 s (m); ``None`` when it crashed."""
-        return position_errors(self.t, self.x, self.x_ref, self.crashed)[1]
+        return self._errors[1]
 
 
 def fly_compiled(vehicle: Quadrotor, controller: CascadeController, reference: Reference,

@@ -209,8 +209,8 @@ def derivative(s: np.ndarray, cmd: np.ndarray, wind: np.ndarray, v: np.ndarray, 
     """ṡ at s under the rotor-speed command and wind held, into ``out`` (the model of the module docstring)."""
     qi, qj, qk, qw = s[Q], s[Q + 1], s[Q + 2], s[Q + 3]
     # R from the unit quaternion (SciPy's from_quat(...).as_matrix(), normalised there)
-    nq = qi * qi + qj * qj + qk * qk + qw * qw
-    qi, qj, qk, qw = qi / math.sqrt(nq), qj / math.sqrt(nq), qk / math.sqrt(nq), qw / math.sqrt(nq)
+    nq = math.sqrt(qi * qi + qj * qj + qk * qk + qw * qw)
+    qi, qj, qk, qw = qi / nq, qj / nq, qk / nq, qw / nq
     r00, r01, r02 = 1 - 2 * (qj * qj + qk * qk), 2 * (qi * qj - qk * qw), 2 * (qi * qk + qj * qw)
     r10, r11, r12 = 2 * (qi * qj + qk * qw), 1 - 2 * (qi * qi + qk * qk), 2 * (qj * qk - qi * qw)
     r20, r21, r22 = 2 * (qi * qk - qj * qw), 2 * (qj * qk + qi * qw), 1 - 2 * (qi * qi + qj * qj)
