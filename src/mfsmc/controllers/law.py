@@ -194,11 +194,13 @@ def surface(coef: np.ndarray, at: int, meas: np.ndarray, ref: np.ndarray, n: int
     ``s = Σ_{i=0}^{n-1} C(n-1,i) λ^i x̃^(n-1-i)`` and
     ``ṡ = Σ_{i=0}^{n-1} C(n-1,i) λ^i x̃^(n-i)``, with ``x̃^(j) = meas[j] − ref[j]``
     and the coefficients C(n-1,i) λ^i read from ``coef[at + i]`` (a law's parameter
-    array at ``P_COEF``, or :func:`surface_coefficients` itself at 0).
+    array at ``P_COEF``, or :func:`surface_coefficients` itself at 0). The first,
+    C(n-1, 0)·λ⁰, is 1 and not read: the highest derivatives enter the sums
+    unscaled, a multiplication fewer between the measured x^(n) and the input.
     """
-    s = 0.0
-    sdot = 0.0
-    for i in range(n):
+    s = meas[n - 1] - ref[n - 1]
+    sdot = meas[n] - ref[n]
+    for i in range(1, n):
         c = coef[at + i]
         s += c * (meas[n - 1 - i] - ref[n - 1 - i])
         sdot += c * (meas[n - i] - ref[n - i])

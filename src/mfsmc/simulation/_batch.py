@@ -185,7 +185,7 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                 f0 = drift(t, xs, pp)
                 for i in range(ORDER):
                     meas[i] = xs[i]
-                meas[ORDER] = f0 + b * u_prev + d0
+                meas[ORDER] = f0 + (b * u_prev + d0)
                 st[0] = u_prev  # u_{k-1}: the input that produced the measurement
                 if ACTUATED:
                     st[0] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
@@ -204,7 +204,7 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                     TARGET[j] = c
                     eh, ef, u_last = EH[j], EF[j], U0P[j]
                     U0P[j] = u
-                hd = f0 + b * u + d0  # x^(n) at t_k⁺
+                hd = f0 + (b * u + d0)  # x^(n) at t_k⁺
                 ok = (abs(hd) <= bound) & (abs(u) <= bound) & (abs(u_cmd) <= bound)
                 for i in range(ORDER):
                     ok = ok & (abs(xs[i]) <= bound)

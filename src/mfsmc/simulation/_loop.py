@@ -96,7 +96,7 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
         d0 = dist[2 * substeps * k] if has_dist else 0.0
         for i in range(n):
             true_meas[i] = x[i]
-        true_meas[n] = f0 + b * u_out + d0  # x^(n) as a sensor reads it, under the input acting
+        true_meas[n] = f0 + (b * u_out + d0)  # x^(n) as a sensor reads it, under the input acting
         u_fb = sense(ps, ss, kg, true_meas, u_out, noise[k], meas)
         u_fb = estimate(pe, se, kg, meas, u_fb, ts)
         if feedback_applied:
@@ -105,7 +105,7 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
             ref_k[i] = ref[k, i]
         u_cmd = control(p_ctrl, state, meas, ref_k, t, ts)
         u0, c = actuate(pa, sa, kg, u_cmd, u_out, ts)
-        hd = f0 + b * u0 + d0  # x^(n) at t_k⁺
+        hd = f0 + (b * u0 + d0)  # x^(n) at t_k⁺
         ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
         for i in range(n):
             ok = ok and abs(x[i]) <= bound

@@ -37,22 +37,23 @@ def rk4_step(drift, x, p_plant, t, h, n, b, u0, c, e_half, e_full, da, dh, de, f
     ue = c + (u0 - c) * e_full
     for i in range(n - 1):
         k1[i] = x[i + 1]
-    k1[n - 1] = fa + b * u0 + da
+    k1[n - 1] = fa + (b * u0 + da)  # the input's share first: off the state's chain of dependent operations
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k1[i]
     for i in range(n - 1):
         k2[i] = xt[i + 1]
-    k2[n - 1] = drift(t + 0.5 * h, xt, p_plant) + b * uh + dh
+    gh = b * uh + dh
+    k2[n - 1] = drift(t + 0.5 * h, xt, p_plant) + gh
     for i in range(n):
         xt[i] = x[i] + 0.5 * h * k2[i]
     for i in range(n - 1):
         k3[i] = xt[i + 1]
-    k3[n - 1] = drift(t + 0.5 * h, xt, p_plant) + b * uh + dh
+    k3[n - 1] = drift(t + 0.5 * h, xt, p_plant) + gh
     for i in range(n):
         xt[i] = x[i] + h * k3[i]
     for i in range(n - 1):
         k4[i] = xt[i + 1]
-    k4[n - 1] = drift(t + h, xt, p_plant) + b * ue + de
+    k4[n - 1] = drift(t + h, xt, p_plant) + (b * ue + de)
     for i in range(n):
         x[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return ue
