@@ -130,6 +130,31 @@ def test_user_supplied_slotine_model_for_a_first_order_plant() -> None:
     assert not r.diverged and r.metrics["max_abs_error"][0] < 5 * 1.2 * ts
 
 
+def test_a_copied_or_pickled_law_steps_a_memory_of_its_own() -> None:
+    import copy
+    import pickle
+
+    from mfsmc.controllers.base import ARM_AFTER
+
+    rng = np.random.default_rng(7)
+    samples = [(tuple(rng.normal(size=3)), tuple(rng.normal(size=3))) for _ in range(3 * ARM_AFTER)]
+    for make in (copy.copy, copy.deepcopy, lambda law: pickle.loads(pickle.dumps(law))):
+        law = mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer")
+        for meas, ref in samples[:ARM_AFTER + 1]:
+            law.step(meas, ref, dt=1e-3)
+        assert law._fast is not None  # armed: its machine code is bound to the law's own buffers
+        twin = make(law)
+        before = law._state.copy()
+        for meas, ref in samples[ARM_AFTER + 1 :]:  # the copy arms again on the way, on its own buffers
+            twin.step(meas, ref, dt=1e-3)
+        assert twin._fast is not None
+        np.testing.assert_array_equal(law._state, before)  # stepping the copy left the original alone
+        for meas, ref in samples[ARM_AFTER + 1 :]:
+            law.step(meas, ref, dt=1e-3)
+        assert dict(twin.terms) == dict(law.terms)  # and the terms read the memory the fast path wrote
+        assert twin.terms["s"] != before[mfsmc.controllers.law.S_S]
+
+
 def test_the_fast_real_time_step_checks_as_the_slow_one_and_a_refused_sample_changes_nothing() -> None:
     import mfsmc
     from mfsmc.controllers.base import ARM_AFTER

@@ -27,33 +27,41 @@ from mfsmc.controllers.registry import LawKind
 
 
 ARM_AFTER = 64  # slow-path steps before the fast path is compiled
+_VIEWS = ("_p", "_state", "_meas", "_ref")  # a single-channel law's buffers, views of its _work
+_TRANSIENT = ("_fast", "_entry", "_calls")  # found again after a copy or a pickle
 
 
 @functools.cache
 def checked_step(step: Callable[..., float]) -> Any:
     """``step`` behind a check of one sample given as tuples: every value finite, loaded into the law's buffers.
 
-    ``checked(p, memory, meas, ref, meas_tuple, ref_tuple, t, dt, status)``
-    returns the law's u_k, or leaves the memory alone and sets ``status[0]``
-    when a value is not finite (the caller's checks then say which).
+    ``checked(work, n_p, n_memory, meas_tuple, ref_tuple, t, dt)`` reads the
+    law's parameters, memory, measurement and reference buffers off one array
+    ``work``, laid out in that order (a :class:`SampledLaw`'s ``_work``): one
+    array to unbox per call instead of four. It returns the law's u_k, or
+    leaves the memory alone and raises ValueError when a value is not finite
+    (the caller's checks then say which).
     """
     import numba
 
     inner = step
 
     @numba.njit(error_model="numpy")
-    def checked(p, memory, meas, ref, meas_values, ref_values, t, dt, status):  # type: ignore[no-untyped-def]
+    def checked(work, n_p, n_memory, meas_values, ref_values, t, dt):  # type: ignore[no-untyped-def]
+        width = len(meas_values)
+        at = n_p + n_memory
+        meas = work[at : at + width]
+        ref = work[at + width : at + 2 * width]
         ok = True
-        for i in range(len(meas_values)):
+        for i in range(width):
             a = meas_values[i]
             b = ref_values[i]
             ok = ok and math.isfinite(a) and math.isfinite(b)
             meas[i] = a
             ref[i] = b
-        status[0] = 0.0 if ok else 1.0
         if not ok:
-            return 0.0
-        return inner(p, memory, meas, ref, t, dt)
+            raise ValueError("a value of the sample is not finite")
+        return inner(work[:n_p], work[n_p:at], meas, ref, t, dt)
 
     return checked
 
@@ -126,12 +134,35 @@ class SampledLaw(ABC):
         cls.__init__ = recording_init  # type: ignore[method-assign]
 
     def __init__(self) -> None:
-        self._buffers(self.order + 1)
-        self._p = self._parameters()
-        self._state = self.initial_state()
+        p, memory, width = self._parameters(), self.initial_state(), self.order + 1
+        # The parameters, the memory and one sample's measurement and reference, views of one array:
+        # the fast path of step() then passes one array to the compiled code, not four.
+        self._work = np.zeros(p.size + memory.size + 2 * width)
+        self._sizes = (p.size, memory.size, width, width)
+        self._split()
+        self._p[:] = p
+        self._state[:] = memory
         self._needs = self._needs_dt()
-        self._status = np.zeros(1)
         self._frozen = True
+
+    def _split(self) -> None:
+        """The parameter, memory, measurement, reference and status buffers as views of ``_work``."""
+        views = np.split(self.__dict__["_work"], np.cumsum(self.__dict__["_sizes"][:-1]))
+        self.__dict__.update(zip(_VIEWS, views, strict=True))
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What a copy or a pickle keeps: not the machine code's entry points (the copy compiles or finds its own)."""
+        state = {k: v for k, v in self.__dict__.items() if k not in _TRANSIENT}
+        if "_work" in state:
+            for name in _VIEWS:
+                del state[name]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A copy has buffers of its own (even a shallow one: two laws stepping one memory would corrupt both)."""
+        self.__dict__.update({k: v.copy() if isinstance(v, np.ndarray) else v for k, v in state.items()})
+        if "_work" in state:
+            self._split()
 
     def _buffers(self, width: int) -> None:
         """The buffers one sample's measurement and reference are loaded into."""
@@ -294,22 +325,19 @@ class SampledLaw(ABC):
         """
         fast = self._fast
         if fast is not None:  # one compiled call checks, loads and steps; anything unusual takes the path below
-            if type(meas) is not tuple:
-                meas = tuple(meas) if type(meas) is list else meas
-            if type(ref) is not tuple:
-                ref = tuple(ref) if type(ref) is list else ref
-            if dt is None and not self._needs:
-                step_dt = 0.0
+            if type(meas) is list:
+                meas = tuple(meas)
+            if type(ref) is list:
+                ref = tuple(ref)
+            if dt is None:
+                step_dt = -1.0 if self._needs else 0.0
             else:
                 step_dt = dt if type(dt) is float and 0.0 < dt < math.inf else -1.0
             if step_dt >= 0.0 and type(meas) is tuple and type(ref) is tuple:
                 try:
-                    u = fast(self._p, self._state, self._meas, self._ref, meas, ref,
-                             t if type(t) is float else float(t), step_dt, self._status)  # fmt: skip
+                    return fast(meas, ref, t if type(t) is float else float(t), step_dt)  # type: ignore[no-any-return]
                 except (TypeError, ValueError):
-                    u = None  # a value that is not a number, or the wrong number of them: named below
-                if u is not None and self._status[0] == 0.0:
-                    return u  # type: ignore[no-any-return]
+                    pass  # a value that is not a finite number, or the wrong number of them: named below
         dt = self._take(meas, ref, dt)
         u = self._call(self._p, self._state, self._meas, self._ref, float(t), dt)
         self._arm_fast()
@@ -328,10 +356,12 @@ class SampledLaw(ABC):
         checked = checked_step(self.compiled_step)
         size = self._meas.shape[0]
         sample = (0.0,) * size
-        checked(self._p, self._state.copy(), self._meas.copy(), self._ref.copy(), sample, sample, 0.0, 0.0, self._status)
+        n_p, n_memory = self._p.size, self._state.size
+        checked(self._work.copy(), n_p, n_memory, sample, sample, 0.0, 0.0)  # compiles; the law is untouched
         entry = next((c.entry_point for sig, c in checked.overloads.items()
-                      if getattr(sig[4], "count", None) == size and hasattr(c, "entry_point")), None)  # fmt: skip
-        object.__setattr__(self, "_fast", entry)
+                      if getattr(sig[3], "count", None) == size and hasattr(c, "entry_point")), None)  # fmt: skip
+        fast = None if entry is None else functools.partial(entry, self._work, n_p, n_memory)  # step() passes the sample
+        object.__setattr__(self, "_fast", fast)
 
     @property
     def _call(self) -> Callable[..., Any]:
