@@ -56,6 +56,7 @@ def _sine_table(A: float, w: float, phase: float, offset: float, ts: float, k0: 
     # with exact sin/cos at the start θ_a of each block of _BLOCK samples and a
     # table of sin/cos(i·δ): a few ulps from libm, at a fraction of its cost. Row k is
     # sample k0 + k; with k0 a multiple of _BLOCK the rows are those of a table from 0.
+    # Rows are written whole, the first four columns (orders up to 3) unrolled.
     samples = out.shape[0]
     order = out.shape[1] - 1
     delta = w * ts
@@ -64,25 +65,29 @@ def _sine_table(A: float, w: float, phase: float, offset: float, ts: float, k0: 
     for i in range(_BLOCK):
         cos_i[i] = math.cos(i * delta)
         sin_i[i] = math.sin(i * delta)
-    sn = np.empty(_BLOCK)
-    cs = np.empty(_BLOCK)
+    c = np.zeros(max(order + 1, 4))  # ±A·ω^j
+    scale = A
+    for j in range(order + 1):
+        c[j] = scale if j % 4 < 2 else -scale
+        scale *= w
+    c0, c1, c2, c3 = c[0], c[1], c[2], c[3]
     for start in range(0, samples, _BLOCK):
         th = w * ((k0 + start) * ts) + phase
         sa = math.sin(th)
         ca = math.cos(th)
-        m = min(_BLOCK, samples - start)
-        for i in range(m):  # one block's sin and cos, then column by column: loops the compiler vectorises
-            sn[i] = sa * cos_i[i] + ca * sin_i[i]
-            cs[i] = ca * cos_i[i] - sa * sin_i[i]
-        scale = A
-        for j in range(order + 1):
-            wave = sn if j % 2 == 0 else cs
-            c = scale if j % 4 < 2 else -scale
-            for i in range(m):
-                out[start + i, j] = c * wave[i]
-            scale *= w
-        for i in range(m):
-            out[start + i, 0] += offset
+        for r in range(start, min(start + _BLOCK, samples)):
+            i = r - start
+            sn = sa * cos_i[i] + ca * sin_i[i]
+            cs = ca * cos_i[i] - sa * sin_i[i]
+            out[r, 0] = c0 * sn + offset
+            if order >= 1:
+                out[r, 1] = c1 * cs
+            if order >= 2:
+                out[r, 2] = c2 * sn
+            if order >= 3:
+                out[r, 3] = c3 * cs
+            for j in range(4, order + 1):
+                out[r, j] = c[j] * (sn if j % 2 == 0 else cs)
 
 
 class Sine(Reference):

@@ -51,7 +51,7 @@ from mfsmc.simulation._rk4 import rk4_interval
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
-control = None  # control(p, memory, meas, ref, t, dt) -> u
+control = None  # control(p, memory, meas, ref, t, dt, n, variant) -> u: the law's step, the order compiled in
 sense = None  # sense(ps, ss, k, true_meas, u_fb, noise_row, out) -> u_fb
 estimate = None  # estimate(pe, se, k, meas, u_fb, ts) -> u_fb
 actuate = None  # actuate(pa, sa, k, u_cmd, u_out, ts) -> (u0, c)
@@ -62,7 +62,7 @@ SLIDING = False  # whether the law has a sliding variable: then s and ṡ are re
 
 
 @numba.njit(cache=True, error_model="numpy")
-def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
+def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
                 ps, ss, noise, pe, se, pa, sa, dist, k0, last, carry,
                 T, X, U, UC, S, SD, TERMS):  # fmt: skip
     n = ORDER
@@ -103,7 +103,7 @@ def closed_loop(p_plant, b, p_ctrl, memory, coef, ref, x0, ts, substeps, bound, 
             state[0] = u_fb  # u_{k-1}: the input that produced the measurement
         for i in range(n + 1):
             ref_k[i] = ref[k, i]
-        u_cmd = control(p_ctrl, state, meas, ref_k, t, ts)
+        u_cmd = control(p_ctrl, state, meas, ref_k, t, ts, ORDER, variant)  # the surface unrolled, meas in registers
         u0, c = actuate(pa, sa, kg, u_cmd, u_out, ts)
         hd = f0 + (b * u0 + d0)  # x^(n) at t_k⁺
         ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound

@@ -254,8 +254,29 @@ def _load_copy(key: str, template: Path = _TEMPLATE, prefix: str = "mfsmc_loop")
 
 def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, reason: str | None = None) -> Kernel:
     """The pure-Python twin of the loop: the same source, no compiled code."""
-    bindings = {"drift": _python_drift3(plant), "control": pure_python(controller.compiled_step), "ORDER": plant.order}
+    bindings = {"drift": _python_drift3(plant), "control": loop_step(controller, python=True), "ORDER": plant.order}
     return _python_twin(_TEMPLATE, {**bindings, **law_constants(controller)}, pieces, reason)
+
+
+def loop_step(controller: SampledLaw, python: bool = False) -> Callable[..., float]:
+    """The law's step as the loops call it, ``step(p, memory, meas, ref, t, dt, n, variant)``.
+
+    The kind's ``batch_step`` where it has one (the model-free law's, whose
+    surface the loop unrolls with the order compiled in; the single loop
+    passes the variant as a value, the batched loop as a constant), else the
+    ordinary step, which ignores the two. ``python``: its pure-Python twin.
+    """
+    step = controller.kind.batch_step
+    if step is not None:
+        return pure_python(step) if python else step
+    if not python:
+        return _batch_step(controller.compiled_step)
+    plain = pure_python(controller.compiled_step)
+
+    def batch_step(p, memory, meas, ref, t, dt, n, variant):  # type: ignore[no-untyped-def]
+        return plain(p, memory, meas, ref, t, dt)
+
+    return batch_step
 
 
 def _python_twin(template: Path, bindings: dict[str, Any], pieces: Pieces, reason: str | None) -> Kernel:
@@ -300,7 +321,7 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     module = _load_copy(key)
     if module.drift is None:
         module.drift = _drift3(plant)
-        module.control = inline_step(controller.compiled_step)
+        module.control = loop_step(controller)
         module.sense = pieces.sense
         module.estimate = pieces.estimate
         module.actuate = pieces.actuate
@@ -421,7 +442,7 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
         for name, value in sizes.items():
             setattr(module, name, value)
         module.load_carried, module.store_carried = carried_movers(carried, BLOCK)
-        module.law_step = kind.batch_step or _batch_step(controller.compiled_step)
+        module.law_step = loop_step(controller)
         module.drift = _drift3(plant)
     return module.batch_loop  # type: ignore[no-any-return]
 

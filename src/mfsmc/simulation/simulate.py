@@ -232,7 +232,7 @@ def simulate(
             dist = whole_dist[2 * substeps * k0 : 2 * substeps * (k0 + m) + 1]
         else:
             dist = np.zeros(0) if disturbance is None else disturbance.table(ts, m + more, substeps, k0)
-        args = (plant.param_array, plant.gain, p_ctrl, state, controller.coefficients, ref, x, ts, substeps, bound,
+        args = (plant.param_array, plant.gain, p_ctrl, controller.variant, state, controller.coefficients, ref, x, ts, substeps, bound,
                 sens.ps, sens.ss, noise, sens.pe, sens.se, pa, sa, dist, k0, samples - 1, carry,
                 T[:m], X[:m], U[:m], UC[:m], S[:m], SD[:m], TERMS[:m])  # fmt: skip
         count, kernel = run_kernel(kernel, plant, controller, args, pieces)
