@@ -168,3 +168,41 @@ def test_the_warning_names_the_real_cause() -> None:
         simulate(Plant(1, uncompilable_drift), ModelFreeSMC(1, 20.0, 0.1), Sine(), 0.01, 1e-4, settle=0.0)
     message = str(caught[0].message)
     assert "GAINS" in message and "NameError" not in message  # Numba's own words, from compiling it alone
+
+
+def test_mfsmcs_own_functions_hash_by_their_module_source_and_what_they_close_over(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mfsmc._jit import _own_source
+    from mfsmc.controllers import law
+    from mfsmc.simulation import kernels
+
+    assert _own_source("mfsmc.controllers.law") is not None and _own_source(__name__) is None
+    assert fingerprint(law.model_free_step) == fingerprint(law.model_free_step)
+    assert fingerprint(law.model_free_step) != fingerprint(law.constant_step)  # one module, another function
+    # a factory's closures: the values they close over, a user's function among them, still count
+    assert fingerprint(kernels.term_recorder((1, 2))) != fingerprint(kernels.term_recorder((1, 3)))
+
+    def user_step(p, memory, meas, ref, t, dt):  # type: ignore[no-untyped-def]
+        return -GLOBAL_GAIN * meas[0]
+
+    wrapped = kernels.loop_step(mfsmc.PID(1.0))  # a law without a batch step: its own step, wrapped
+    assert fingerprint(wrapped) != fingerprint(kernels._batch_step(user_step))
+    before = kernels._batch_step(user_step)
+    monkeypatch.setattr(sys.modules[__name__], "GLOBAL_GAIN", 5.0)  # a global the user's step reads
+    after = kernels._batch_step(user_step)  # a new copy, as its loop gets a new key: not the stale one
+    assert after is not before and fingerprint(after) != fingerprint(before)
+
+
+def test_a_law_without_terms_compiles_on_many_channels() -> None:
+    import warnings
+
+    from mfsmc.controllers.channels import PerChannel
+
+    arm = mfsmc.two_link_arm()
+    law = PerChannel([mfsmc.ConstantInput(2, 0.0), mfsmc.ConstantInput(2, 0.5)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", mfsmc.PerformanceWarning)
+        fast = simulate(arm, law, [Sine(), Sine()], 0.2, 1e-3)
+    assert fast.info["compiled"] and dict(fast.terms) == {}
+    slow = simulate(arm, law, [Sine(), Sine()], 0.2, 1e-3, compiled=False)
+    np.testing.assert_array_equal(fast.x, slow.x)
+    np.testing.assert_array_equal(fast.u[-1], [0.0, 0.5])

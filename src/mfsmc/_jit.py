@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+import sys
 import types
 from collections.abc import Callable
 from pathlib import Path
@@ -181,13 +182,20 @@ def _feed(digest: Any, obj: object, seen: set[int]) -> None:
             return
         seen.add(id(obj))
         digest.update(obj.__qualname__.encode())
-        _feed_code(digest, obj.__code__)
+        own = _own_source(obj.__module__)
+        if own is not None:  # mfsmc's own: its module's source stands for its code and the module's constants
+            digest.update(own)
+        else:
+            _feed_code(digest, obj.__code__)
         for cell in obj.__closure__ or ():
             _feed(digest, cell.cell_contents, seen)
         for name in sorted(_referenced_names(obj.__code__)):
             if name in obj.__globals__:
+                value = obj.__globals__[name]
+                if own is not None and not _foreign_function(value, obj.__module__):
+                    continue
                 digest.update(name.encode())
-                _feed(digest, obj.__globals__[name], seen)
+                _feed(digest, value, seen)
     elif isinstance(obj, types.ModuleType):
         digest.update(b"module:" + obj.__name__.encode())
     elif isinstance(obj, np.ndarray):
@@ -212,6 +220,31 @@ def _feed(digest: Any, obj: object, seen: set[int]) -> None:
     else:
         # Unknown objects hash by identity: correct, but not reused across processes.
         digest.update(f"{type(obj).__qualname__}@{id(obj)}".encode())
+
+
+@functools.cache
+def _own_source(module: str) -> bytes | None:
+    """The hash of the source file of one of mfsmc's modules (None for any other module).
+
+    A function of mfsmc's is fingerprinted by its module's source rather than
+    by walking its code and globals: the same answer as long as the file is
+    unchanged (module constants are in it), computed once per process
+    instead of at every run.
+    """
+    if module != "mfsmc" and not module.startswith("mfsmc."):
+        return None
+    path = getattr(sys.modules.get(module), "__file__", None)
+    return None if path is None else hashlib.sha256(Path(path).read_bytes()).digest()
+
+
+def _foreign_function(value: object, module: str) -> bool:
+    """Whether a global that a function of ``module`` reads is a function of another module.
+
+    The other globals of mfsmc's own functions (layouts, codes, constants) are
+    fixed by their module's source.
+    """
+    value = python_function(value) if isinstance(value, CPUDispatcher) else value
+    return isinstance(value, types.FunctionType) and value.__module__ != module
 
 
 def _feed_code(digest: Any, code: types.CodeType) -> None:

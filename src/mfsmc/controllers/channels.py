@@ -302,13 +302,16 @@ class PerChannel(MultiChannelLaw):
         return f"PerChannel([{', '.join(map(repr, self.channel_laws))}])"
 
 
-@functools.cache
 def _channelwise(step: Callable[..., float], m: int, stride: int, size: int, orders: tuple[int, ...]) -> Callable[..., None]:
     """A many-channel step that runs the single-channel ``step`` on each channel's block."""
     from mfsmc.simulation.kernels import inline_step
 
-    inner = inline_step(step)
+    return _channelwise_of(inline_step(step), m, stride, size, orders)
 
+
+@functools.cache
+def _channelwise_of(inner: Callable[..., float], m: int, stride: int, size: int,
+                    orders: tuple[int, ...]) -> Callable[..., None]:  # fmt: skip
     @numba.njit(error_model="numpy", inline="always")
     def per_channel_step(p, memory, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
         o = 0

@@ -368,7 +368,8 @@ def channels_constants(plant: MultiChannelPlant, controller: Any) -> dict[str, A
     kind = controller.kind
     return {"NX": plant.state_size, "M": plant.channels, "MEMORY": kind.memory.size,
             "LAW_MEMORY": plant.channels * kind.memory.size, "SLIDING": kind.sliding, "ORDERS": plant.order,
-            "OFFSETS": plant.offsets, "TERM_SLOTS": kind.term_slots, "NTERMS": len(kind.term_slots)}
+            "OFFSETS": plant.offsets, "NTERMS": len(kind.term_slots),
+            "TERM_SLOTS": kind.term_slots or (0,)}  # never read without terms, but Numba cannot type an empty tuple's item
 
 
 def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> str:
@@ -447,22 +448,30 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
     return module.batch_loop  # type: ignore[no-any-return]
 
 
-@functools.cache
 def inline_step(step: Callable[..., float]) -> Callable[..., float]:
     """The law's step compiled to be inlined into a loop, as the drift is.
 
     A loop that calls a step of a module Python cannot import again (a
     notebook, code run with exec) would otherwise keep a reference to that
     module in its cached machine code, and a later process could not load it.
+    The copy is made once per fingerprint of the step: a step whose code or
+    globals changed gets a copy of its own, as its loop gets a key of its own.
     """
-    return jit_copy(python_function(step), error_model="numpy", inline="always")  # type: ignore[no-any-return]
+    return _inline_copy(step, fingerprint(step))
 
 
 @functools.cache
+def _inline_copy(step: Callable[..., float], key: str) -> Callable[..., float]:
+    return jit_copy(python_function(step), error_model="numpy", inline="always")  # type: ignore[no-any-return]
+
+
 def _batch_step(step: Callable[..., float]) -> Callable[..., float]:
     """A law's step in the batched loop's signature, for a law that has no ``batch_step`` of its own."""
-    step = inline_step(step)
+    return _batch_wrapper(inline_step(step))
 
+
+@functools.cache
+def _batch_wrapper(step: Callable[..., float]) -> Callable[..., float]:
     @numba.njit(error_model="numpy", inline="always")
     def batch_step(p, memory, meas, ref, t, dt, n, variant):  # type: ignore[no-untyped-def]
         return step(p, memory, meas, ref, t, dt)
