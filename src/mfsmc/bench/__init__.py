@@ -27,7 +27,9 @@ import numpy as np
 
 from mfsmc._processes import last_error_line, run_child
 from mfsmc.actuators.actuator import Actuator
+from mfsmc.controllers.channels import PerChannel
 from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.open_loop import ConstantInput
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Sine
 from mfsmc.sensors.sensor import Sensor
@@ -62,6 +64,7 @@ class BenchReport:
     actuator_ns_per_step: float
     both_ns_per_step: float
     arm_ns_per_step: float
+    arm_plant_ns_per_step: float
     step_us: dict[str, float | None]
     new_drift_compile_s: float
     first_run: dict[str, float] | None
@@ -92,7 +95,11 @@ def _case(t_final: float) -> tuple[Plant, ModelFreeSMC, Sine, float]:
 
 
 def _arm() -> tuple[Any, Any, list[Sine]]:
-    """The two-link arm of the shipped example: two joints, B̄ the inverse inertia at q = (0, π/2)."""
+    """The two-link arm of the shipped example: two joints, B̄ the inverse inertia at q = (0, π/2).
+
+    ``arm_plant`` runs the same plant with no law (a constant zero torque on
+    each joint): the cost of integrating and recording the arm alone.
+    """
     from mfsmc.plants.builtin import two_link_arm
 
     arm = two_link_arm()
@@ -290,6 +297,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         "actuator": lambda: simulate(plant, ctrl, ref, t_final, TS, actuator=BENCH_ACTUATOR),
         "both": lambda: simulate(plant, ctrl, ref, t_final, TS, sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
         "arm": lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS),
+        "arm_plant": lambda: simulate(arm, PerChannel([ConstantInput(2, 0.0)] * 2), arm_refs, t_final, TS),
     }
     for fn in runs.values():
         fn()  # compile, or load from the cache
@@ -324,6 +332,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         actuator_ns_per_step=ns["actuator"],
         both_ns_per_step=ns["both"],
         arm_ns_per_step=ns["arm"],
+        arm_plant_ns_per_step=ns["arm_plant"],
         step_us=step_us,
         new_drift_compile_s=compile_s,
         first_run=first_run() if reproduce else None,
@@ -367,6 +376,8 @@ def format_report(r: BenchReport) -> str:
         + ("not run" if r.exported_c_step_ns is None else f"{r.exported_c_step_ns / 1e3:6.3f} µs"),
         "  many channels (same horizon, compiled):",
         row("  two-link arm, 2 joints (two-link-arm example)", r.arm_ns_per_step, f"  ({r.arm_ns_per_step / base:.2f}x)"),
+        row("  the same arm, no law (its plant alone)", r.arm_plant_ns_per_step,
+            f"  ({r.arm_plant_ns_per_step / base:.2f}x)"),
         "  compiling:",
         f"    {'a new drift: first simulate, before sample 0':<42} {r.new_drift_compile_s:6.2f} s",
     ]
