@@ -146,7 +146,7 @@ class SampledLaw(ABC):
         self._frozen = True
 
     def _split(self) -> None:
-        """The parameter, memory, measurement, reference and status buffers as views of ``_work``."""
+        """The parameter, memory, measurement and reference buffers as views of ``_work``."""
         views = np.split(self.__dict__["_work"], np.cumsum(self.__dict__["_sizes"][:-1]))
         self.__dict__.update(zip(_VIEWS, views, strict=True))
 

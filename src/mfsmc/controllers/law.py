@@ -334,7 +334,7 @@ def sliding_correction(
 def model_free_batch_step(
     p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float, n: int, mode: int
 ) -> float:
-    """:func:`model_free_law` in the batched loop's signature (the order and switching code compiled in)."""
+    """:func:`model_free_law` in the loops' signature: the order compiled in, and the switching code in the batched loop."""
     return model_free_law(p, state, meas, ref, dt, n, mode)
 
 

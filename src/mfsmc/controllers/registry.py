@@ -25,9 +25,10 @@ else is edited to add one:
   one per channel, and makes a law over many channels
   (:class:`~mfsmc.controllers.channels.MultiChannelLaw`).
 - ``batch_step`` (optional): ``step(p, memory, meas, ref, t, dt, n, variant)``,
-  the step with the order and the law's :attr:`variant` as compile-time
-  constants, for the batched loop to unroll and vectorise; without it the
-  batched loop calls the ordinary step.
+  the step with the order and the law's :attr:`variant` as arguments: the
+  batched loop passes both as compile-time constants (to unroll and
+  vectorise), the single loop the order (its variant as a value, so that one
+  loop serves every variant); without it the loops call the ordinary step.
 - ``parameters`` and ``c_source`` (optional): the names of the parameter
   array's slots, and the step written in C99 for :func:`mfsmc.export_c`: a
   ``static inline mfsmc_real_t mfsmc_law_step(p, memory, meas, ref, t, dt)``
