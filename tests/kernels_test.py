@@ -176,6 +176,10 @@ def test_mfsmcs_own_functions_hash_by_their_module_source_and_what_they_close_ov
     from mfsmc.simulation import kernels
 
     assert _own_source("mfsmc.controllers.law") is not None and _own_source(__name__) is None
+    namespace: dict = {}  # code run by exec without a __name__: its functions have no module
+    exec("def drift(t, x):\n    return -x[0]\n", namespace)  # noqa: S102
+    assert namespace["drift"].__module__ is None and _own_source(None) is None
+    assert fingerprint(namespace["drift"]) == fingerprint(namespace["drift"])
     assert fingerprint(law.model_free_step) == fingerprint(law.model_free_step)
     assert fingerprint(law.model_free_step) != fingerprint(law.constant_step)  # one module, another function
     # a factory's closures: the values they close over, a user's function among them, still count

@@ -223,7 +223,7 @@ def _feed(digest: Any, obj: object, seen: set[int]) -> None:
 
 
 @functools.cache
-def _own_source(module: str) -> bytes | None:
+def _own_source(module: str | None) -> bytes | None:
     """The hash of the source file of one of mfsmc's modules (None for any other module).
 
     A function of mfsmc's is fingerprinted by its module's source rather than
@@ -231,7 +231,7 @@ def _own_source(module: str) -> bytes | None:
     unchanged (module constants are in it), computed once per process
     instead of at every run.
     """
-    if module != "mfsmc" and not module.startswith("mfsmc."):
+    if module is None or (module != "mfsmc" and not module.startswith("mfsmc.")):  # None: code run by exec
         return None
     path = getattr(sys.modules.get(module), "__file__", None)
     return None if path is None else hashlib.sha256(Path(path).read_bytes()).digest()
