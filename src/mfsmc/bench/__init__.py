@@ -95,11 +95,7 @@ def _case(t_final: float) -> tuple[Plant, ModelFreeSMC, Sine, float]:
 
 
 def _arm() -> tuple[Any, Any, list[Sine]]:
-    """The two-link arm of the shipped example: two joints, B̄ the inverse inertia at q = (0, π/2).
-
-    ``arm_plant`` runs the same plant with no law (a constant zero torque on
-    each joint): the cost of integrating and recording the arm alone.
-    """
+    """The two-link arm of the shipped example: two joints, B̄ the inverse inertia at q = (0, π/2)."""
     from mfsmc.plants.builtin import two_link_arm
 
     arm = two_link_arm()
@@ -297,6 +293,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         "actuator": lambda: simulate(plant, ctrl, ref, t_final, TS, actuator=BENCH_ACTUATOR),
         "both": lambda: simulate(plant, ctrl, ref, t_final, TS, sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
         "arm": lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS),
+        # the same arm with no law (a zero torque per joint): what integrating and recording the plant costs alone
         "arm_plant": lambda: simulate(arm, PerChannel([ConstantInput(2, 0.0)] * 2), arm_refs, t_final, TS),
     }
     for fn in runs.values():

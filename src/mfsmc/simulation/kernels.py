@@ -266,17 +266,8 @@ def loop_step(controller: SampledLaw, python: bool = False) -> Callable[..., flo
     passes the variant as a value, the batched loop as a constant), else the
     ordinary step, which ignores the two. ``python``: its pure-Python twin.
     """
-    step = controller.kind.batch_step
-    if step is not None:
-        return pure_python(step) if python else step
-    if not python:
-        return _batch_step(controller.compiled_step)
-    plain = pure_python(controller.compiled_step)
-
-    def batch_step(p, memory, meas, ref, t, dt, n, variant):  # type: ignore[no-untyped-def]
-        return plain(p, memory, meas, ref, t, dt)
-
-    return batch_step
+    step = controller.kind.batch_step or _batch_step(controller.compiled_step)
+    return pure_python(step) if python else step
 
 
 def _python_twin(template: Path, bindings: dict[str, Any], pieces: Pieces, reason: str | None) -> Kernel:
