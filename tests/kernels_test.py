@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -28,23 +29,29 @@ PROBE = textwrap.dedent(
     plant = mfsmc.Plant(2, drift, gain=0.5)
     ctrl = mfsmc.ModelFreeSMC(2, 20.0, 0.1)
     r = mfsmc.simulate(plant, ctrl, mfsmc.Sine(), 0.05, 1e-4, settle=0.0)
-    loop = kernels._MODULES[kernels.kernel_key(plant, ctrl)].closed_loop
-    print(json.dumps({"hits": sum(loop.stats.cache_hits.values()),
+    key = (kernels.kernel_key if r.info["specialised"] else kernels.first_tier_key)(plant, ctrl)
+    loop = kernels._MODULES[key].closed_loop
+    print(json.dumps({"specialised": r.info["specialised"], "hits": sum(loop.stats.cache_hits.values()),
                       "misses": sum(loop.stats.cache_misses.values()),
                       "x": r.x[-1, 0]}))
     """
 )
 
 
-def test_a_second_process_loads_the_compiled_loop_from_disk(tmp_path: Path) -> None:
+@pytest.mark.parametrize("specialise_after", [None, "0"], ids=["first-tier", "specialised"])
+def test_a_second_process_loads_the_compiled_loop_from_disk(tmp_path: Path, specialise_after: str | None) -> None:
     (tmp_path / "user_plant.py").write_text("def drift(t, x):\n    return -(0.8 * x[1] + 2.0 * x[0]) / 2.0\n")
     env = {**os.environ, "MFSMC_CACHE_DIR": str(tmp_path / "cache")}
+    env.pop("MFSMC_SPECIALISE_AFTER", None)
+    if specialise_after is not None:
+        env["MFSMC_SPECIALISE_AFTER"] = specialise_after
 
     def probe() -> dict:
         out = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path)], env=env, capture_output=True, text=True, check=True)
         return json.loads(out.stdout.strip().splitlines()[-1])
 
     first, second = probe(), probe()
+    assert first["specialised"] == second["specialised"] == (specialise_after == "0")
     assert first["misses"] == 1 and first["hits"] == 0  # compiled, then saved
     assert second["hits"] == 1 and second["misses"] == 0  # loaded: nothing compiled
     assert first["x"] == second["x"]
@@ -210,3 +217,142 @@ def test_a_law_without_terms_compiles_on_many_channels() -> None:
     slow = simulate(arm, law, [Sine(), Sine()], 0.2, 1e-3, compiled=False)
     np.testing.assert_array_equal(fast.x, slow.x)
     np.testing.assert_array_equal(fast.u[-1], [0.0, 0.5])
+
+
+def _first_tier_then_specialised(run):  # type: ignore[no-untyped-def]
+    """run() on the loop that calls the drift by its address, then on the loop specialised to the drift."""
+    from mfsmc.simulation import kernels
+
+    with kernels.tier("first"):
+        first = run()
+    with kernels.tier("specialised"):
+        own = run()
+    assert first.info["compiled"] and not first.info["specialised"] and own.info["specialised"]
+    return first, own
+
+
+def _assert_same_to_the_bit(a: mfsmc.SimulationResult, b: mfsmc.SimulationResult) -> None:
+    for name in ("t", "x", "x_d", "u", "u_commanded"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.terms.keys() == b.terms.keys()
+    for name in a.terms:
+        np.testing.assert_array_equal(a.terms[name], b.terms[name], err_msg=name)
+    assert json.dumps(a.metrics, sort_keys=True) == json.dumps(b.metrics, sort_keys=True)
+    assert a.diverged == b.diverged
+
+
+def _third_order_everything() -> mfsmc.SimulationResult:
+    return simulate(mfsmc.builtin_plant("third-order"), mfsmc.TDC(3, 12.0, reaching_gain=5.0), Sine(), 0.3, 1e-3,
+                    sensor=mfsmc.Sensor(noise_std=[1e-6, 1e-5, 1e-4, 0.0], seed=5, delay_samples=1, measured_up_to=1,
+                                        estimator="filtered", cutoff=150.0),
+                    actuator=mfsmc.Actuator(limits=(-40.0, 40.0), rate_limit=5e4, lag=2e-3),
+                    disturbance=mfsmc.SineDisturbance(0.4, 2.0), computation_delay=1, settle=0.0)  # fmt: skip
+
+
+def _pendulum_boundary_layer() -> mfsmc.SimulationResult:
+    def drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
+        return -p[0] * math.sin(x[0]) - p[1] * x[1] + 0.1 * math.cos(3.0 * t)
+
+    plant = Plant(2, drift, gain=1.5, params={"g_l": 9.81, "c": 0.3})
+    law = ModelFreeSMC(2, lam=15.0, eta=0.5, switching="boundary_layer")
+    return simulate(plant, law, Sine(), 0.5, 1e-3, substeps=3, disturbance=mfsmc.StepDisturbance(2.0, time=0.2),
+                    settle=0.0)  # fmt: skip
+
+
+def _first_order_ipid_streamed() -> mfsmc.SimulationResult:
+    law = mfsmc.IntelligentPID(1, 10.0, 40.0, ki=5.0)
+    return simulate(mfsmc.first_order_nonlinear(), law, Sine(), 2.0, 1e-3, record_every=7, settle=0.0)
+
+
+@pytest.mark.parametrize(
+    "run",
+    [
+        lambda: simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.5, 1e-4, settle=0.0),
+        _pendulum_boundary_layer,
+        _third_order_everything,
+        _first_order_ipid_streamed,
+        lambda: simulate(mfsmc.mck_nonlinear(), mfsmc.PID(400.0, 50.0, 30.0), Sine(), 0.05, 1e-3, settle=0.0),
+    ],
+    ids=[
+        "mck-sign",
+        "pendulum-params-boundary-layer-disturbance",
+        "third-order-tdc-sensor-actuator",
+        "first-order-ipid-streamed",
+        "mck-nonlinear-pid",
+    ],
+)
+def test_the_first_tier_loop_computes_what_the_specialised_loop_computes_to_the_bit(run) -> None:  # type: ignore[no-untyped-def]
+    first, own = _first_tier_then_specialised(run)
+    _assert_same_to_the_bit(first, own)
+
+
+def test_a_run_that_diverges_stops_at_the_same_sample_on_both_loops() -> None:
+    def drift(t: float, x: np.ndarray) -> float:
+        return 40.0 * x[0] * x[0]  # finite-time blow-up
+
+    first, own = _first_tier_then_specialised(
+        lambda: simulate(Plant(1, drift), mfsmc.ConstantInput(1, u=0.0), Sine(), 1.0, 1e-3, x0=(1.0,), settle=0.0)
+    )
+    assert first.diverged and 0.0 < first.t_diverged < 0.03
+    _assert_same_to_the_bit(first, own)
+
+
+def test_a_new_drift_runs_on_the_first_tier_and_on_its_own_loop_once_it_has_run_enough(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mfsmc.simulation import kernels
+
+    def drift(t: float, x: np.ndarray) -> float:
+        return -(0.8123 * x[1] + 2.0 * x[0]) / 2.0
+
+    plant, ctrl = Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1)
+    monkeypatch.setattr(kernels, "_specialised_on_disk", lambda key: False)
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "1500")
+    monkeypatch.setitem(kernels._SAMPLES, kernels.kernel_key(plant, ctrl), 0)
+    runs = [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0) for _ in range(3)]  # 1001 samples each
+    assert [r.info["specialised"] for r in runs] == [False, False, True]  # 1001, 2002 ≥ 1500: its own loop
+    _assert_same_to_the_bit(runs[0], runs[2])
+
+
+def test_a_drift_whose_own_loop_is_on_disk_runs_there_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mfsmc.simulation import kernels
+
+    def drift(t: float, x: np.ndarray) -> float:
+        return -(0.8127 * x[1] + 2.0 * x[0]) / 2.0
+
+    plant, ctrl = Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1)
+    key = kernels.kernel_key(plant, ctrl)
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "0")
+    assert simulate(plant, ctrl, Sine(), 0.01, 1e-4).info["specialised"]  # compiled and saved
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", str(10**15))
+    assert simulate(plant, ctrl, Sine(), 0.01, 1e-4).info["specialised"]  # loaded in this process
+    monkeypatch.delitem(kernels._MODULES, key)
+    assert kernels._specialised_on_disk(key)  # as a new process sees it: Numba's index of the copy holds its code
+
+
+def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_caller() -> None:
+    def drift(t: float, x: np.ndarray) -> float:
+        if x[0] > 2.0:
+            raise ValueError("the model is only valid below x = 2")
+        return 0.0
+
+    from mfsmc.simulation import kernels
+
+    ctrl = mfsmc.ConstantInput(1, u=100.0)
+    with kernels.tier("first"), pytest.raises(ValueError, match="only valid below x = 2"):
+        simulate(Plant(1, drift), ctrl, Sine(), 0.1, 1e-3, x0=(0.0,), settle=0.0)
+    with kernels.tier("first"):
+        r = simulate(Plant(1, drift), ctrl, Sine(), 0.01, 1e-3, x0=(0.0,), settle=0.0)  # never above 2: runs
+    assert r.info["specialised"] and r.x[-1, 0] == pytest.approx(100.0 * 0.01, rel=1e-12)
+
+
+@pytest.mark.parametrize("value", ["-1", "many", "1.5"])
+def test_a_bad_specialise_after_is_refused_by_name(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", value)
+    with pytest.raises(ValueError, match=rf"MFSMC_SPECIALISE_AFTER='{re.escape(value)}': give a whole number"):
+        simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.01, 1e-3)
+
+
+def test_a_tier_other_than_first_or_specialised_is_refused() -> None:
+    from mfsmc.simulation import kernels
+
+    with pytest.raises(ValueError, match=r"tier must be 'first' or 'specialised', got 'fast'"), kernels.tier("fast"):
+        pass

@@ -288,6 +288,57 @@ def stack_empty(typingctx: Any, size: Any, extra: Any) -> Any:
     return array_type(size, extra), codegen
 
 
+# A drift compiled alone, called through its address: f(t, x, p) on the data of x and p.
+BY_ADDRESS = nbtypes.float64(nbtypes.float64, nbtypes.CPointer(nbtypes.float64), nbtypes.CPointer(nbtypes.float64))
+
+
+@intrinsic
+def call_by_address(typingctx: Any, t: Any, x: Any, p: Any) -> Any:
+    """f(t, x, p) for the compiled function f whose address is the bits of p's last item.
+
+    f has the signature :data:`BY_ADDRESS` and Numba's calling convention, and
+    must be unable to raise (:func:`may_raise`): its status is not read, so
+    that the call leaves the caller's loop without an exit. It is given the
+    data of ``x`` and ``p``, the address slot included (f's view of p ends
+    before it). One loop compiled with this call serves every such f.
+    """
+    if not isinstance(x, nbtypes.Array) or not isinstance(p, nbtypes.Array):
+        return None
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        t_value, x_value, p_value = args
+        x_array = context.make_array(signature.args[1])(context, builder, x_value)
+        p_array = context.make_array(signature.args[2])(context, builder, p_value)
+        last = builder.sub(builder.extract_value(p_array.shape, 0), context.get_constant(nbtypes.intp, 1))
+        slot = builder.bitcast(builder.gep(p_array.data, [last]), context.get_value_type(nbtypes.int64).as_pointer())
+        function_type = context.call_conv.get_function_type(BY_ADDRESS.return_type, BY_ADDRESS.args)
+        function = builder.inttoptr(builder.load(slot), function_type.as_pointer())
+        _, value = context.call_conv.call_function(
+            builder, function, BY_ADDRESS.return_type, BY_ADDRESS.args, [t_value, x_array.data, p_array.data]
+        )
+        return value
+
+    return nbtypes.float64(t, x, p), codegen
+
+
+def address_of(dispatcher: Any, signature: Any = BY_ADDRESS) -> int:
+    """The address of ``dispatcher``'s machine code for ``signature`` (Numba's calling convention)."""
+    overload = dispatcher.overloads[signature.args]
+    return int(overload.library.get_pointer_to_function(overload.fndesc.llvm_func_name))
+
+
+def may_raise(dispatcher: Any, signature: Any = BY_ADDRESS) -> bool:
+    """Whether ``dispatcher``'s machine code for ``signature`` can return an exception.
+
+    Numba's calling convention hands a function a slot for the exception it
+    raises; a function whose code never touches the slot cannot raise. Any use
+    of it, or a code listing this cannot read, counts as "can raise".
+    """
+    overload = dispatcher.overloads[signature.args]
+    code = str(overload.library.get_function(overload.fndesc.llvm_func_name))
+    return code.count("%excinfo") != 1
+
+
 def _stack_empty_python(size: int, extra: int) -> np.ndarray:
     return np.empty(size + extra)
 

@@ -31,7 +31,7 @@ from mfsmc.reporting.compare import SIGNALS, compare
 from mfsmc.reporting.figures import figure_set, write_figures
 from mfsmc.reporting.style import FORMATS
 from mfsmc.scenarios.loader import THESIS_CASES, thesis_case
-from mfsmc.simulation.kernels import kernel_key
+from mfsmc.simulation.kernels import first_tier_key
 
 # Where this implementation departs from the printed thesis, and why (docs/method.md §3).
 DEPARTURES = (
@@ -190,7 +190,8 @@ def render(summary: dict[str, Any], root: Path) -> tuple[str, str]:
 def compile_order(ids: Sequence[str]) -> list[str]:
     """The cases in the order workers should take them: each compiled loop's first case before any second.
 
-    Cases that share a plant and a law share a loop. Taken in this order, no
+    Cases that share a law and a plant order share a loop (the first tier's,
+    which calls each drift by its address). Taken in this order, no
     two workers compile one loop at the same time: by the time a case's loop
     is needed again, the first worker has compiled it and left it in the
     disk cache.
@@ -204,7 +205,7 @@ def compile_order(ids: Sequence[str]) -> list[str]:
     ranked = []
     for i, case_id in enumerate(ids):
         case = thesis_case(case_id)
-        key = kernel_key(case.plant, case.controller)
+        key = first_tier_key(case.plant, case.controller)
         ranked.append((seen[key], i, case_id))
         seen[key] += 1
     return [case_id for _, _, case_id in sorted(ranked)]

@@ -1,14 +1,16 @@
 """Template of the compiled closed loop (docs/method.md §2).
 
 This file is the one implementation of the sampled closed loop. It is never
-compiled as it stands: for each plant drift, control law and choice of
-sensor, estimator and actuator steps, :mod:`mfsmc.simulation.kernels` writes
-a copy of it into the kernel cache and binds ``drift``, ``control``,
+compiled as it stands: for each control law, choice of sensor, estimator and
+actuator steps, and plant order, :mod:`mfsmc.simulation.kernels` writes a
+copy of it into the kernel cache and binds ``drift``, ``control``,
 ``sense``, ``estimate``, ``actuate`` and ``ORDER`` there before the first
 call, so that Numba inlines them all into one loop and caches the machine
-code on disk, keyed by the copy's file. The ideal sensor and actuator are
-identities and cost nothing. The pure-Python twin of the loop runs this same
-source with Python functions bound.
+code on disk, keyed by the copy's file. The drift bound is either one that
+calls the plant's compiled drift by its address (one copy for every drift),
+or, for a drift used long enough, the drift itself (a copy per drift). The
+ideal sensor and actuator are identities and cost nothing. The pure-Python
+twin of the loop runs this same source with Python functions bound.
 
 Per sample k (t_k = k·Ts):
 

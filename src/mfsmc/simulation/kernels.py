@@ -1,14 +1,22 @@
-"""Compiled closed loops, one per plant drift and control law, cached on disk.
+"""Compiled closed loops, cached on disk: one per law, and one per plant drift and law.
 
 Numba inlines a function only when it is a compile-time constant of the
 caller, and caches machine code only for functions that live in a source
-file. So the loop template :mod:`mfsmc.simulation._loop` is copied once per
-(drift, law, order) into the kernel cache directory, under a name made from a
-fingerprint of the drift's code and constants, and the copy's ``drift``,
-``control`` and ``ORDER`` are bound before its first call. A second process
-with the same plant finds the copy and Numba's cached machine code next to
-it, and compiles nothing. Editing the drift changes its fingerprint, hence
-the copy used.
+file. So the loop template :mod:`mfsmc.simulation._loop` is copied into the
+kernel cache directory under a name made from a fingerprint of what it
+compiles in, and the copy's ``drift``, ``control`` and ``ORDER`` are bound
+before its first call. A second process finds the copy and Numba's cached
+machine code next to it, and compiles nothing.
+
+Two copies serve a single-channel drift (:func:`compiled_kernel`). The
+first-tier loop calls the drift by its address (:func:`drift_by_address`):
+one copy per law, pieces and plant order serves every drift, so a new or
+edited drift compiles alone, in a fraction of a second, and runs at once.
+Once a drift has run :func:`specialise_after` samples in a process, or when
+its own copy is on disk from an earlier run, it runs on the loop specialised
+to it, the drift inlined: seconds to compile, a quarter less time a sample
+for a light drift. Both compute the same numbers to the bit. Editing the
+drift changes its fingerprint, hence the copy and the compiled drift used.
 
 The cache lives in ``$MFSMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mfsmc`` or
 ``~/.cache/mfsmc``; where none is writable, in the temporary directory.
@@ -16,15 +24,18 @@ The cache lives in ``$MFSMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mfsmc`` or
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import functools
 import importlib.util
 import inspect
 import os
+import pickle
 import sys
 import tempfile
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
@@ -36,7 +47,19 @@ from numba.core.errors import NumbaError
 from numba.core.registry import CPUDispatcher
 
 from mfsmc import __version__
-from mfsmc._jit import PYTHON_TWINS, PerformanceWarning, fingerprint, jit_copy, pure_python, python_function, stack_empty
+from mfsmc._jit import (
+    BY_ADDRESS,
+    PYTHON_TWINS,
+    PerformanceWarning,
+    address_of,
+    call_by_address,
+    fingerprint,
+    jit_copy,
+    may_raise,
+    pure_python,
+    python_function,
+    stack_empty,
+)
 from mfsmc.actuators.steps import ideal_actuate
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.switching import BAND_CONDITION
@@ -67,12 +90,15 @@ class Kernel:
         The fingerprint naming the kernel.
     reason : str or None
         Why the kernel is pure Python, when it had to be.
+    specialised : bool
+        False for the first-tier loop, which calls the drift by its address.
     """
 
     run: LoopFunction
     compiled: bool
     key: str
     reason: str | None = None
+    specialised: bool = True
 
 
 def cache_dir() -> Path:
@@ -214,14 +240,21 @@ def _record_one_more(previous: Callable[..., None], j: int, slot: int) -> Callab
 
 
 def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
-    """The fingerprint of the loop for this plant, law and sensor/estimator/actuator steps."""
+    """The fingerprint of the loop specialised to this plant's drift, law and sensor/estimator/actuator steps."""
+    return _loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift))
+
+
+def first_tier_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
+    """The fingerprint of the loop that calls a drift of this order by its address: one for every drift."""
+    return _loop_key(controller, pieces, plant.order, "drift by address")
+
+
+def _loop_key(controller: SampledLaw, pieces: Pieces, *drift: object) -> str:
     return fingerprint(
         _numerics_source_hash(),
         __version__,
         numba.__version__,
-        plant.order,
-        plant.takes_params,
-        python_function(plant.drift),
+        *drift,
         controller.kernel_key(),
         controller.kind.memory.size,
         controller.kind.term_slots,
@@ -230,12 +263,16 @@ def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> 
     )
 
 
+def _copy_path(key: str, prefix: str = "mfsmc_loop") -> Path:
+    return cache_dir() / f"{prefix}_{key}.py"
+
+
 def _load_copy(key: str, template: Path = _TEMPLATE, prefix: str = "mfsmc_loop") -> ModuleType:
     with _LOCK:
         if key in _MODULES:
             return _MODULES[key]
         name = f"{prefix}_{key}"
-        path = cache_dir() / f"{name}.py"
+        path = _copy_path(key, prefix)
         if not path.exists():
             # Written once, atomically: Numba's cache trusts the file's time stamp.
             source = template.read_text(encoding="utf-8") + f"\n# kernel {key}\n"
@@ -302,6 +339,16 @@ def _python_twin(template: Path, bindings: dict[str, Any], pieces: Pieces, reaso
 def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> Kernel:
     """The compiled loop for this plant and law, falling back to Python with a warning.
 
+    A drift starts on the first-tier loop, which calls it by its address: one
+    loop for every drift of the plant's order, compiled once per law and
+    kept on disk, so that a new drift compiles alone (a fraction of a
+    second). Once the drift has run :func:`specialise_after` samples in this
+    process, or when its own loop is on disk from an earlier run, it runs on
+    the loop specialised to it, the drift inlined (seconds to compile,
+    faster a sample). A drift that can raise an exception goes to its own
+    loop at once, where the exception reaches the caller. Both loops compute
+    the same numbers to the bit.
+
     A drift (or a law's model) that Numba cannot compile still runs, in pure
     Python, with a :class:`~mfsmc.PerformanceWarning` that says why.
     """
@@ -309,22 +356,151 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     if key in _PYTHON_FALLBACK:
         _warn_slow(_PYTHON_FALLBACK[key])
         return python_kernel(plant, controller, pieces, _PYTHON_FALLBACK[key])
-    module = _load_copy(key)
-    if module.drift is None:
-        module.drift = _drift3(plant)
-        module.control = loop_step(controller)
-        module.sense = pieces.sense
-        module.estimate = pieces.estimate
-        module.actuate = pieces.actuate
-        module.ORDER = plant.order
-        for name, value in law_constants(controller).items():
-            setattr(module, name, value)
-    loop = module.closed_loop
+    first = _TIER[0] == "first" or (_TIER[0] is None and _SAMPLES[key] < specialise_after() and not _specialised_on_disk(key))
+    if first:
+        address = _drift_address(plant)
+        if address is not None:
+            return _first_tier_kernel(key, address, plant, controller, pieces)
+    loop = _bound_copy(key, lambda: _drift3(plant), plant.order, controller, pieces).closed_loop
 
     def run(*args: Any) -> int:
         return loop(*args)
 
     return Kernel(run, compiled=True, key=key)
+
+
+SPECIALISE_AFTER = 100_000_000  # samples: about 2 s of the first tier's extra cost, as much as a specialised compile
+
+
+def specialise_after() -> int:
+    """Samples a drift runs on the first-tier loop in a process before its own loop is compiled.
+
+    ``$MFSMC_SPECIALISE_AFTER`` when set (0: every drift's own loop at once),
+    else :data:`SPECIALISE_AFTER`. The default is where the first tier's extra
+    time has cost about what the specialised loop's compile costs: a drift
+    used for a few runs never waits for that compile, and a long study pays at
+    most twice the best of the two.
+
+    Raises
+    ------
+    ValueError
+        When ``$MFSMC_SPECIALISE_AFTER`` is not a whole number ≥ 0.
+    """
+    text = os.environ.get("MFSMC_SPECIALISE_AFTER")
+    if text is None:
+        return SPECIALISE_AFTER
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise ValueError(
+            f"MFSMC_SPECIALISE_AFTER={text!r}: give a whole number of samples, 0 or more "
+            "(0 compiles every drift's own loop at once)"
+        )
+    return value
+
+
+@contextlib.contextmanager
+def tier(name: str) -> Iterator[None]:
+    """Run every single-channel drift on the ``"first"``-tier loop, or on its ``"specialised"`` one, in the block.
+
+    For measuring and testing the two loops side by side; outside it the
+    choice is :func:`compiled_kernel`'s. A drift that can raise runs on its
+    own loop even in a ``"first"`` block.
+
+    Raises
+    ------
+    ValueError
+        When ``name`` is neither.
+    """
+    if name not in ("first", "specialised"):
+        raise ValueError(f"tier must be 'first' or 'specialised', got {name!r}")
+    saved = _TIER[0]
+    _TIER[0] = name
+    try:
+        yield
+    finally:
+        _TIER[0] = saved
+
+
+_TIER: list[str | None] = [None]  # the tier a `tier` block asks for
+_SAMPLES: collections.Counter[str] = collections.Counter()  # key -> samples its drift ran on the first tier
+_DRIFTS: dict[str, tuple[Any, int | None]] = {}  # drift key -> (its compiled function, its address or None)
+
+
+def _first_tier_kernel(key: str, address: int, plant: Plant, controller: SampledLaw, pieces: Pieces) -> Kernel:
+    loop = _bound_copy(first_tier_key(plant, controller, pieces), lambda: drift_by_address, plant.order, controller,
+                       pieces).closed_loop  # fmt: skip
+
+    def run(p_plant: np.ndarray, *rest: Any) -> int:
+        p = np.empty(p_plant.shape[0] + 1)  # the drift's parameters, then its address
+        p[:-1] = p_plant
+        p.view(np.int64)[-1] = address
+        count = loop(p, *rest)
+        _SAMPLES[key] += count
+        return count  # type: ignore[no-any-return]
+
+    return Kernel(run, compiled=True, key=key, specialised=False)
+
+
+@numba.njit(error_model="numpy", inline="always")
+def drift_by_address(t, x, p):  # type: ignore[no-untyped-def]
+    """The first-tier loop's drift: the compiled drift whose address ends p (:func:`_drift_address`)."""
+    return call_by_address(t, x, p)
+
+
+def _drift_address(plant: Plant) -> int | None:
+    """The address of the plant's drift compiled alone for the first-tier loop; None when it can raise.
+
+    Compiled once per fingerprint of the drift in a process. A drift Numba
+    cannot compile gets None: its own loop then fails to compile too, and
+    falls back to Python with the reason.
+    """
+    n, n_p = plant.order, plant.param_array.shape[0]
+    key = fingerprint(_numerics_source_hash(), n, n_p, plant.takes_params, python_function(plant.drift))
+    with _LOCK:
+        if key not in _DRIFTS:
+            drift = _drift3(plant)
+
+            def by_address(t, x, p):  # type: ignore[no-untyped-def]
+                return drift(t, numba.carray(x, n), numba.carray(p, n_p))
+
+            try:
+                native = numba.njit(BY_ADDRESS, error_model="numpy")(by_address)
+            except NumbaError:
+                _DRIFTS[key] = (None, None)
+            else:
+                _DRIFTS[key] = (native, None if may_raise(native) else address_of(native))
+        return _DRIFTS[key][1]
+
+
+def _specialised_on_disk(key: str) -> bool:
+    """Whether the loop specialised to this key is loaded, or its machine code is in Numba's cache."""
+    if key in _MODULES:
+        return True
+    if not _copy_path(key).exists():
+        return False
+    try:
+        return bool(_load_copy(key).closed_loop._cache._cache_file._load_index())
+    except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
+        return False
+
+
+def _bound_copy(key: str, drift: Callable[[], Callable[..., float]], order: int, controller: SampledLaw,
+                pieces: Pieces) -> ModuleType:  # fmt: skip
+    """The copy of ``_loop.py`` under ``key``, its drift (made by ``drift()``), law, pieces and sizes bound."""
+    module = _load_copy(key)
+    if module.drift is None:
+        module.drift = drift()
+        module.control = loop_step(controller)
+        module.sense = pieces.sense
+        module.estimate = pieces.estimate
+        module.actuate = pieces.actuate
+        module.ORDER = order
+        for name, value in law_constants(controller).items():
+            setattr(module, name, value)
+    return module
 
 
 _CHANNELS_TEMPLATE = Path(__file__).with_name("_channels_loop.py")

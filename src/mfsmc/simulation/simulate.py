@@ -276,6 +276,7 @@ def simulate(
             "law": kind.name,
             "substeps": substeps,
             "compiled": kernel.compiled,
+            "specialised": kernel.compiled and kernel.specialised,
             "sensor": repr(sensor),
             "actuator": repr(actuator),
             "disturbance": repr(disturbance),
