@@ -29,13 +29,19 @@ def test_the_c_sweep_yardstick_computes_what_the_batched_loop_does() -> None:
     assert c_variation == pytest.approx(ours["u_total_variation"], rel=1e-9)
 
 
-def test_a_new_drift_is_compiled_in_a_cache_of_its_own(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from mfsmc.bench import new_drift_compile
+@pytest.mark.parametrize("specialised", [False, True], ids=["first-tier", "specialised"])
+def test_a_new_drift_leaves_nothing_in_the_users_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                       specialised: bool) -> None:  # fmt: skip
+    from mfsmc.bench import _case, new_drift_compile
+    from mfsmc.simulation.kernels import tier
 
     monkeypatch.setenv("MFSMC_CACHE_DIR", str(tmp_path))
+    plant, ctrl, ref, _ = _case(0.01)
+    with tier("first"):
+        assert not mfsmc.simulate(plant, ctrl, ref, 0.01, 1e-4).info["specialised"]  # the law's loop, as a user has it
     before = sorted(tmp_path.rglob("*"))
-    assert new_drift_compile() > 0.0
-    assert sorted(tmp_path.rglob("*")) == before  # the user's cache gains nothing
+    assert new_drift_compile(specialised) > 0.0
+    assert sorted(tmp_path.rglob("*")) == before  # the new drift compiled in memory, or in a cache of its own
     assert os.environ["MFSMC_CACHE_DIR"] == str(tmp_path)
 
 

@@ -33,6 +33,7 @@ from mfsmc.controllers.open_loop import ConstantInput
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Sine
 from mfsmc.sensors.sensor import Sensor
+from mfsmc.simulation.kernels import tier
 from mfsmc.simulation.simulate import simulate
 
 STEPS = 300_000
@@ -67,6 +68,8 @@ class BenchReport:
     arm_plant_ns_per_step: float
     step_us: dict[str, float | None]
     new_drift_compile_s: float
+    first_tier_ns_per_step: float
+    new_drift_specialised_compile_s: float
     first_run: dict[str, float] | None
     exported_c_step_ns: float | None = None
 
@@ -81,6 +84,7 @@ class BenchReport:
         for name in ("fresh", "reuse"):
             c = getattr(self, f"c_{name}_ns_per_step")
             d[f"ratio_to_c_{name}"] = None if c is None else self.compiled_ns_per_step / c
+            d[f"first_tier_ratio_to_c_{name}"] = None if c is None else self.first_tier_ns_per_step / c
         return d
 
 
@@ -138,14 +142,16 @@ def step_costs(repeats: int, calls: int = 50_000) -> dict[str, float | None]:
 _FRESH = itertools.count()
 
 
-def new_drift_compile() -> float:
+def new_drift_compile(specialised: bool = False) -> float:
     """Seconds the first ``simulate`` of a drift never seen before spends before its first sample.
 
     The drift is the benchmark's mass-spring-damper with a damping no earlier
-    call used, so its loop is built from nothing (in a temporary cache
-    directory, removed after; the law's compiled pieces are the ones already
-    cached, as they are for a user who edits a plant). The figure is the
-    first run of a 10 ms horizon less a second one.
+    call used. It runs on the first-tier loop, as a new drift does: the loop
+    for the law is the one already cached, as it is for a user who edits a
+    plant, and the drift compiles alone, in memory. With ``specialised``, on
+    the loop specialised to it, built from nothing in a temporary cache
+    directory (removed after). The figure is the first run of a 10 ms horizon
+    less a second one.
     """
     damping = 0.8 + 1e-3 * (next(_FRESH) + 1)
 
@@ -153,8 +159,14 @@ def new_drift_compile() -> float:
         return -(damping * x[1] + 2.0 * x[0]) / 2.0
 
     plant, ctrl, ref = Plant(2, drift, gain=0.5), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine()
+    if not specialised:
+        with tier("first"):
+            simulate(_case(0.01)[0], ctrl, ref, 0.01, TS)  # the law's first-tier loop: compiled, or loaded
+            first = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 1)
+            again = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 3)
+        return first - again
     saved = os.environ.get("MFSMC_CACHE_DIR")
-    with tempfile.TemporaryDirectory(prefix="mfsmc-bench-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="mfsmc-bench-") as tmp, tier("specialised"):
         os.environ["MFSMC_CACHE_DIR"] = tmp
         try:
             first = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 1)
@@ -192,6 +204,16 @@ def first_run(cases: Sequence[str] = (), t_final: float | None = None) -> dict[s
                 raise RuntimeError(f"mfsmc reproduce failed in the first-run benchmark: {last_error_line(done)}")
     cold, warm = seconds
     return {"reproduce_cold_s": cold, "reproduce_warm_s": warm, "cold_over_warm": cold / warm}
+
+
+def _on(name: str, fn: Callable[[], object]) -> Callable[[], object]:
+    """``fn`` run with every drift on the loop of tier ``name`` (:func:`mfsmc.simulation.kernels.tier`)."""
+
+    def run() -> object:
+        with tier(name):
+            return fn()
+
+    return run
 
 
 def _twice(fn: Callable[[], object]) -> float:
@@ -287,11 +309,15 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     first = time.perf_counter() - start
     py = _best(lambda: simulate(plant, ctrl, ref, python_steps * TS, TS, settle=0.0, compiled=False), max(1, repeats // 3))
     arm, arm_ctrl, arm_refs = _arm()
+    def case(**models: object) -> Callable[[], object]:  # on the loop specialised to the drift
+        return _on("specialised", lambda: simulate(plant, ctrl, ref, t_final, TS, **models))  # type: ignore[arg-type]
+
     runs: dict[str, Callable[[], object]] = {
-        "compiled": lambda: simulate(plant, ctrl, ref, t_final, TS),
-        "sensor": lambda: simulate(plant, ctrl, ref, t_final, TS, sensor=BENCH_SENSOR),
-        "actuator": lambda: simulate(plant, ctrl, ref, t_final, TS, actuator=BENCH_ACTUATOR),
-        "both": lambda: simulate(plant, ctrl, ref, t_final, TS, sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
+        "compiled": case(),
+        "first_tier": _on("first", lambda: simulate(plant, ctrl, ref, t_final, TS)),
+        "sensor": case(sensor=BENCH_SENSOR),
+        "actuator": case(actuator=BENCH_ACTUATOR),
+        "both": case(sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
         "arm": lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS),
         # the same arm with no law (a zero torque per joint): what integrating and recording the plant costs alone
         "arm_plant": lambda: simulate(arm, PerChannel([ConstantInput(2, 0.0)] * 2), arm_refs, t_final, TS),
@@ -312,6 +338,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     step_us = step_costs(repeats)
     exported_ns = None if cc is None else exported_c_step(cc, repeats)
     compile_s = min(new_drift_compile() for _ in range(3))
+    specialised_compile_s = min(new_drift_compile(specialised=True) for _ in range(3))
     return BenchReport(
         steps=STEPS,
         repeats=repeats,
@@ -332,6 +359,8 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         arm_plant_ns_per_step=ns["arm_plant"],
         step_us=step_us,
         new_drift_compile_s=compile_s,
+        first_tier_ns_per_step=ns["first_tier"],
+        new_drift_specialised_compile_s=specialised_compile_s,
         first_run=first_run() if reproduce else None,
         exported_c_step_ns=exported_ns,
     )
@@ -348,6 +377,8 @@ def format_report(r: BenchReport) -> str:
         f"mf-lin2-sign, {r.steps:,} steps, every signal recorded; best of {r.repeats}",
         f"  {'first call (compile, or load from the disk cache)':<44} {r.first_call_ms:9.1f} ms",
         row("mfsmc.simulate, compiled", r.compiled_ns_per_step),
+        row("  a new drift's first loop (drift by address)", r.first_tier_ns_per_step,
+            f"  ({r.first_tier_ns_per_step / r.compiled_ns_per_step:.2f}x)"),
         row(f"same loop in pure Python ({r.python_steps:,} steps)", r.python_ns_per_step,
             f"  ({r.speedup_over_python:,.0f}x slower)", total=False),
     ]  # fmt: skip
@@ -356,7 +387,8 @@ def format_report(r: BenchReport) -> str:
             row("C loop, gcc -O2, new output arrays", r.c_fresh_ns_per_step,
                 f"  (simulate / C = {r.compiled_ns_per_step / r.c_fresh_ns_per_step:.2f})"),
             row("C loop, gcc -O2, reused output arrays", r.c_reuse_ns_per_step,
-                f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f})"),
+                f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f}; "
+                f"first loop {r.first_tier_ns_per_step / r.c_reuse_ns_per_step:.2f})"),
             f"  x(t_final): mfsmc {r.x_final_python:.9e}, C {r.x_final_c:.9e}",
         ]  # fmt: skip
     else:
@@ -377,6 +409,7 @@ def format_report(r: BenchReport) -> str:
             f"  ({r.arm_plant_ns_per_step / base:.2f}x)"),
         "  compiling:",
         f"    {'a new drift: first simulate, before sample 0':<42} {r.new_drift_compile_s:6.2f} s",
+        f"    {'  its own loop, when it is compiled':<42} {r.new_drift_specialised_compile_s:6.2f} s",
     ]
     if r.first_run is not None:
         f = r.first_run
