@@ -505,3 +505,48 @@ def test_per_channel_refuses_laws_of_different_kinds() -> None:
         mfsmc.PerChannel([mfsmc.PID(kp=1.0), mfsmc.TDC(2, lam=1.0)])
     with pytest.raises(TypeError, match="single-channel laws"):
         mfsmc.PerChannel([mfsmc.ModelFreeSMC((2, 2), 20.0, 0.1)])
+
+
+def _arm_with_every_model() -> mfsmc.MultiChannelResult:
+    arm = mfsmc.two_link_arm()
+    bbar = arm.B(0.0, np.array([0.0, 0.0, math.pi / 2, 0.0]))
+    law = mfsmc.ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, input_gain=bbar)
+    sensor = mfsmc.Sensor(noise_std=[1e-6, 1e-5, 0.0], seed=2, measured_up_to=1, estimator="filtered", cutoff=200.0)
+    return mfsmc.simulate(arm, law, [mfsmc.Sine(0.5), mfsmc.Sine(0.5, offset=math.pi / 2)], 0.2, TS,
+                          sensor=[sensor, sensor], actuator=mfsmc.Actuator(limits=(-30.0, 30.0), lag=1e-3),
+                          disturbance=[mfsmc.SineDisturbance(0.2, 1.0), None], settle=0.0)  # fmt: skip
+
+
+def _constant_gain_pid() -> mfsmc.MultiChannelResult:
+    plant = mfsmc.Plant(order=(2, 1), drift=mck_and_first, gain=[[0.5, 0.1], [0.0, 1.0]])
+    law = mfsmc.PerChannel([mfsmc.PID(300.0, 20.0, 25.0), mfsmc.PID(40.0, 5.0, 0.0, order=1)])
+    return mfsmc.simulate(plant, law, [mfsmc.Sine(), mfsmc.Sine(0.3)], 0.3, TS, record_every=3, settle=0.0)
+
+
+@pytest.mark.parametrize("run", [_arm_with_every_model, _constant_gain_pid], ids=["arm-gain-function", "constant-gain"])
+def test_the_first_tier_many_channel_loop_computes_what_the_specialised_one_does_to_the_bit(run) -> None:  # type: ignore[no-untyped-def]
+    from mfsmc.simulation import kernels
+
+    with kernels.tier("first"):
+        first = run()
+    with kernels.tier("specialised"):
+        own = run()
+    assert first.info["compiled"] and not first.info["specialised"] and own.info["specialised"]
+    for name in ("t", "x", "x_d", "u", "u_commanded"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(own, name), err_msg=name)
+    assert json.dumps(first.metrics, sort_keys=True) == json.dumps(own.metrics, sort_keys=True)
+
+
+def test_a_many_channel_plant_whose_own_loop_is_on_disk_runs_there_at_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mfsmc.simulation import kernels
+
+    plant = mfsmc.Plant(order=(2, 2), drift=mck2, gain=coupled_gain)
+    law = mfsmc.ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=0.2, input_gain=[[0.5, 0.1], [0.1, 1.0]])
+    refs = [mfsmc.Sine(), mfsmc.Sine(0.3)]
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "inf")
+    with kernels.tier("specialised"):
+        assert mfsmc.simulate(plant, law, refs, 0.01, TS).info["specialised"]  # compiled, or loaded, and saved
+    key = kernels.channels_key(plant, law)
+    monkeypatch.delitem(kernels._MODULES, key)
+    assert kernels._specialised_on_disk(key, "mfsmc_channels")  # as a new process sees it
+    assert mfsmc.simulate(plant, law, refs, 0.01, TS).info["specialised"]

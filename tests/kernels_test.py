@@ -297,18 +297,23 @@ def test_a_run_that_diverges_stops_at_the_same_sample_on_both_loops() -> None:
     _assert_same_to_the_bit(first, own)
 
 
-def test_a_new_drift_runs_on_the_first_tier_and_on_its_own_loop_once_it_has_run_enough(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_new_drift_runs_on_the_first_tier_and_on_its_own_loop_once_it_has_run_long_enough(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     from mfsmc.simulation import kernels
 
     def drift(t: float, x: np.ndarray) -> float:
         return -(0.8123 * x[1] + 2.0 * x[0]) / 2.0
 
     plant, ctrl = Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1)
-    monkeypatch.setattr(kernels, "_specialised_on_disk", lambda key: False)
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "1500")
-    monkeypatch.setitem(kernels._SAMPLES, kernels.kernel_key(plant, ctrl), 0)
-    runs = [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0) for _ in range(3)]  # 1001 samples each
-    assert [r.info["specialised"] for r in runs] == [False, False, True]  # 1001, 2002 ≥ 1500: its own loop
+    monkeypatch.setattr(kernels, "_specialised_on_disk", lambda key, prefix: False)
+    monkeypatch.setitem(kernels._SECONDS, kernels.kernel_key(plant, ctrl), 0.0)
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "inf")
+    runs = [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0) for _ in range(2)]
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "1e-9")  # a run takes longer than a nanosecond
+    runs += [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0)]
+    assert [r.info["specialised"] for r in runs] == [False, False, True]
+    assert kernels._SECONDS[kernels.kernel_key(plant, ctrl)] > 0.0
     _assert_same_to_the_bit(runs[0], runs[2])
 
 
@@ -322,10 +327,10 @@ def test_a_drift_whose_own_loop_is_on_disk_runs_there_at_once(monkeypatch: pytes
     key = kernels.kernel_key(plant, ctrl)
     monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "0")
     assert simulate(plant, ctrl, Sine(), 0.01, 1e-4).info["specialised"]  # compiled and saved
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", str(10**15))
+    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "inf")
     assert simulate(plant, ctrl, Sine(), 0.01, 1e-4).info["specialised"]  # loaded in this process
     monkeypatch.delitem(kernels._MODULES, key)
-    assert kernels._specialised_on_disk(key)  # as a new process sees it: Numba's index of the copy holds its code
+    assert kernels._specialised_on_disk(key, "mfsmc_loop")  # as a new process sees it: Numba's index of the copy holds its code
 
 
 def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_caller() -> None:
@@ -344,10 +349,10 @@ def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_
     assert r.info["specialised"] and r.x[-1, 0] == pytest.approx(100.0 * 0.01, rel=1e-12)
 
 
-@pytest.mark.parametrize("value", ["-1", "many", "1.5"])
+@pytest.mark.parametrize("value", ["-1", "many", "nan", "-inf"])
 def test_a_bad_specialise_after_is_refused_by_name(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
     monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", value)
-    with pytest.raises(ValueError, match=rf"MFSMC_SPECIALISE_AFTER='{re.escape(value)}': give a whole number"):
+    with pytest.raises(ValueError, match=rf"MFSMC_SPECIALISE_AFTER='{re.escape(value)}': give the seconds a drift runs"):
         simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.01, 1e-3)
 
 

@@ -288,8 +288,11 @@ def stack_empty(typingctx: Any, size: Any, extra: Any) -> Any:
     return array_type(size, extra), codegen
 
 
-# A drift compiled alone, called through its address: f(t, x, p) on the data of x and p.
-BY_ADDRESS = nbtypes.float64(nbtypes.float64, nbtypes.CPointer(nbtypes.float64), nbtypes.CPointer(nbtypes.float64))
+# A drift compiled alone, called through its address: f(t, x, p) on the data of x and p, or, for
+# many channels, f(t, x, p, out) writing its values into out (the value returned is not used).
+_F64P = nbtypes.CPointer(nbtypes.float64)
+BY_ADDRESS = nbtypes.float64(nbtypes.float64, _F64P, _F64P)
+INTO_BY_ADDRESS = nbtypes.float64(nbtypes.float64, _F64P, _F64P, _F64P)
 
 
 @intrinsic
@@ -306,19 +309,42 @@ def call_by_address(typingctx: Any, t: Any, x: Any, p: Any) -> Any:
         return None
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        t_value, x_value, p_value = args
-        x_array = context.make_array(signature.args[1])(context, builder, x_value)
-        p_array = context.make_array(signature.args[2])(context, builder, p_value)
-        last = builder.sub(builder.extract_value(p_array.shape, 0), context.get_constant(nbtypes.intp, 1))
-        slot = builder.bitcast(builder.gep(p_array.data, [last]), context.get_value_type(nbtypes.int64).as_pointer())
-        function_type = context.call_conv.get_function_type(BY_ADDRESS.return_type, BY_ADDRESS.args)
-        function = builder.inttoptr(builder.load(slot), function_type.as_pointer())
-        _, value = context.call_conv.call_function(
-            builder, function, BY_ADDRESS.return_type, BY_ADDRESS.args, [t_value, x_array.data, p_array.data]
-        )
-        return value
+        return _call_at(context, builder, signature, args, 1, BY_ADDRESS)
 
     return nbtypes.float64(t, x, p), codegen
+
+
+@intrinsic
+def call_into_by_address(typingctx: Any, t: Any, x: Any, p: Any, out: Any, back: Any) -> Any:
+    """f(t, x, p, out), as :func:`call_by_address`, for f of signature :data:`INTO_BY_ADDRESS`.
+
+    f's address is the bits of p's item ``len(p) - back`` (``back`` a
+    compile-time constant ≥ 1: a loop carries one address per function at
+    the end of p); f writes its values into ``out``.
+    """
+    arrays = (x, p, out)
+    if not all(isinstance(a, nbtypes.Array) for a in arrays) or not isinstance(back, nbtypes.IntegerLiteral):
+        return None
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return _call_at(context, builder, signature, args[:4], back.literal_value, INTO_BY_ADDRESS)
+
+    return nbtypes.float64(t, x, p, out, back), codegen
+
+
+def _call_at(context: Any, builder: Any, signature: Any, args: Any, back: int, callee: Any) -> Any:
+    """Call the function of signature ``callee`` whose address is p[len(p) - back]: t, then the arrays' data."""
+    t_value, *array_values = args
+    arrays = [context.make_array(ty)(context, builder, v) for ty, v in zip(signature.args[1:], array_values, strict=False)]
+    p_array = arrays[1]
+    at = builder.sub(builder.extract_value(p_array.shape, 0), context.get_constant(nbtypes.intp, back))
+    slot = builder.bitcast(builder.gep(p_array.data, [at]), context.get_value_type(nbtypes.int64).as_pointer())
+    function_type = context.call_conv.get_function_type(callee.return_type, callee.args)
+    function = builder.inttoptr(builder.load(slot), function_type.as_pointer())
+    _, value = context.call_conv.call_function(
+        builder, function, callee.return_type, callee.args, [t_value, *(a.data for a in arrays)]
+    )
+    return value
 
 
 def address_of(dispatcher: Any, signature: Any = BY_ADDRESS) -> int:

@@ -70,6 +70,7 @@ class BenchReport:
     new_drift_compile_s: float
     first_tier_ns_per_step: float
     new_drift_specialised_compile_s: float
+    arm_first_tier_ns_per_step: float
     first_run: dict[str, float] | None
     exported_c_step_ns: float | None = None
 
@@ -309,18 +310,21 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     first = time.perf_counter() - start
     py = _best(lambda: simulate(plant, ctrl, ref, python_steps * TS, TS, settle=0.0, compiled=False), max(1, repeats // 3))
     arm, arm_ctrl, arm_refs = _arm()
+
     def case(**models: object) -> Callable[[], object]:  # on the loop specialised to the drift
         return _on("specialised", lambda: simulate(plant, ctrl, ref, t_final, TS, **models))  # type: ignore[arg-type]
 
+    no_law = PerChannel([ConstantInput(2, 0.0)] * 2)
     runs: dict[str, Callable[[], object]] = {
         "compiled": case(),
         "first_tier": _on("first", lambda: simulate(plant, ctrl, ref, t_final, TS)),
         "sensor": case(sensor=BENCH_SENSOR),
         "actuator": case(actuator=BENCH_ACTUATOR),
         "both": case(sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
-        "arm": lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS),
+        "arm": _on("specialised", lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS)),
+        "arm_first_tier": _on("first", lambda: simulate(arm, arm_ctrl, arm_refs, t_final, TS)),
         # the same arm with no law (a zero torque per joint): what integrating and recording the plant costs alone
-        "arm_plant": lambda: simulate(arm, PerChannel([ConstantInput(2, 0.0)] * 2), arm_refs, t_final, TS),
+        "arm_plant": _on("specialised", lambda: simulate(arm, no_law, arm_refs, t_final, TS)),
     }
     for fn in runs.values():
         fn()  # compile, or load from the cache
@@ -361,6 +365,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         new_drift_compile_s=compile_s,
         first_tier_ns_per_step=ns["first_tier"],
         new_drift_specialised_compile_s=specialised_compile_s,
+        arm_first_tier_ns_per_step=ns["arm_first_tier"],
         first_run=first_run() if reproduce else None,
         exported_c_step_ns=exported_ns,
     )
@@ -405,6 +410,8 @@ def format_report(r: BenchReport) -> str:
         + ("not run" if r.exported_c_step_ns is None else f"{r.exported_c_step_ns / 1e3:6.3f} µs"),
         "  many channels (same horizon, compiled):",
         row("  two-link arm, 2 joints (two-link-arm example)", r.arm_ns_per_step, f"  ({r.arm_ns_per_step / base:.2f}x)"),
+        row("    on the first-tier loop (drift and B by address)", r.arm_first_tier_ns_per_step,
+            f"  ({r.arm_first_tier_ns_per_step / r.arm_ns_per_step:.2f}x the arm)"),
         row("  the same arm, no law (its plant alone)", r.arm_plant_ns_per_step,
             f"  ({r.arm_plant_ns_per_step / base:.2f}x)"),
         "  compiling:",

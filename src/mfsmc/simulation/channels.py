@@ -130,7 +130,8 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
             warn_if_unstable_matrix(Bs, controller.input_gain, "at states of the run")
     terms = dict(zip(names, term_arrays, strict=True))
     info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": substeps,
-            "compiled": kernel.compiled, "sensor": repr(sensor), "actuator": repr(actuator),
+            "compiled": kernel.compiled, "specialised": kernel.compiled and kernel.specialised,
+            "sensor": repr(sensor), "actuator": repr(actuator),
             "disturbance": repr(disturbance), "computation_delay": delay, "settle": settle, "t_end": (samples - 1) * ts,
             "channels": m}  # fmt: skip
     return many_channel_result(controller, plant.order, (t_, x_, xd_, u_, uc_), terms, ts, settle, diverged, t_diverged,

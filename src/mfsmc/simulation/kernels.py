@@ -12,7 +12,7 @@ Two copies serve a single-channel drift (:func:`compiled_kernel`). The
 first-tier loop calls the drift by its address (:func:`drift_by_address`):
 one copy per law, pieces and plant order serves every drift, so a new or
 edited drift compiles alone, in a fraction of a second, and runs at once.
-Once a drift has run :func:`specialise_after` samples in a process, or when
+Once a drift has run :func:`specialise_after` seconds there in a process, or when
 its own copy is on disk from an earlier run, it runs on the loop specialised
 to it, the drift inlined: seconds to compile, a quarter less time a sample
 for a light drift. Both compute the same numbers to the bit. Editing the
@@ -29,11 +29,13 @@ import contextlib
 import functools
 import importlib.util
 import inspect
+import math
 import os
 import pickle
 import sys
 import tempfile
 import threading
+import time
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
@@ -49,10 +51,12 @@ from numba.core.registry import CPUDispatcher
 from mfsmc import __version__
 from mfsmc._jit import (
     BY_ADDRESS,
+    INTO_BY_ADDRESS,
     PYTHON_TWINS,
     PerformanceWarning,
     address_of,
     call_by_address,
+    call_into_by_address,
     fingerprint,
     jit_copy,
     may_raise,
@@ -342,8 +346,8 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     A drift starts on the first-tier loop, which calls it by its address: one
     loop for every drift of the plant's order, compiled once per law and
     kept on disk, so that a new drift compiles alone (a fraction of a
-    second). Once the drift has run :func:`specialise_after` samples in this
-    process, or when its own loop is on disk from an earlier run, it runs on
+    second). Once the drift has run there for :func:`specialise_after` seconds
+    in this process, or when its own loop is on disk from an earlier run, it runs on
     the loop specialised to it, the drift inlined (seconds to compile,
     faster a sample). A drift that can raise an exception goes to its own
     loop at once, where the exception reaches the caller. Both loops compute
@@ -356,11 +360,12 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     if key in _PYTHON_FALLBACK:
         _warn_slow(_PYTHON_FALLBACK[key])
         return python_kernel(plant, controller, pieces, _PYTHON_FALLBACK[key])
-    first = _TIER[0] == "first" or (_TIER[0] is None and _SAMPLES[key] < specialise_after() and not _specialised_on_disk(key))
-    if first:
-        address = _drift_address(plant)
-        if address is not None:
-            return _first_tier_kernel(key, address, plant, controller, pieces)
+    if _on_first_tier(key, "mfsmc_loop"):
+        addresses = _drift_addresses(plant)
+        if addresses is not None:
+            first = _bound_copy(first_tier_key(plant, controller, pieces), lambda: drift_by_address, plant.order,
+                                controller, pieces)  # fmt: skip
+            return _first_tier_kernel(key, addresses, first.closed_loop)
     loop = _bound_copy(key, lambda: _drift3(plant), plant.order, controller, pieces).closed_loop
 
     def run(*args: Any) -> int:
@@ -369,41 +374,42 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     return Kernel(run, compiled=True, key=key)
 
 
-SPECIALISE_AFTER = 100_000_000  # samples: about 2 s of the first tier's extra cost, as much as a specialised compile
+SPECIALISE_AFTER = 10.0  # seconds on the first tier: its extra time by then (2-4 s) is about a specialised compile
 
 
-def specialise_after() -> int:
-    """Samples a drift runs on the first-tier loop in a process before its own loop is compiled.
+def specialise_after() -> float:
+    """Seconds a drift runs on the first-tier loop in a process before the loop specialised to it is compiled.
 
-    ``$MFSMC_SPECIALISE_AFTER`` when set (0: every drift's own loop at once),
-    else :data:`SPECIALISE_AFTER`. The default is where the first tier's extra
-    time has cost about what the specialised loop's compile costs: a drift
-    used for a few runs never waits for that compile, and a long study pays at
-    most twice the best of the two.
+    ``$MFSMC_SPECIALISE_AFTER`` when set (0: every drift's own loop at once;
+    ``inf``: never), else :data:`SPECIALISE_AFTER`. The first tier takes 1.3×
+    the specialised loop's time on a light drift and 1.6× on the two-link
+    arm, so after 10 s it has cost 2–4 s more, about what the specialised
+    compile costs (3–10 s): a drift used for a few runs never waits for that
+    compile, and a long study pays at most about twice the better of the two.
 
     Raises
     ------
     ValueError
-        When ``$MFSMC_SPECIALISE_AFTER`` is not a whole number ≥ 0.
+        When ``$MFSMC_SPECIALISE_AFTER`` is not a number of seconds ≥ 0.
     """
     text = os.environ.get("MFSMC_SPECIALISE_AFTER")
     if text is None:
         return SPECIALISE_AFTER
     try:
-        value = int(text)
+        value = float(text)
     except ValueError:
-        value = -1
-    if value < 0:
+        value = math.nan
+    if not value >= 0.0:
         raise ValueError(
-            f"MFSMC_SPECIALISE_AFTER={text!r}: give a whole number of samples, 0 or more "
-            "(0 compiles every drift's own loop at once)"
+            f"MFSMC_SPECIALISE_AFTER={text!r}: give the seconds a drift runs on the first-tier loop, 0 or more "
+            "(0: every drift on its own loop at once; inf: never)"
         )
     return value
 
 
 @contextlib.contextmanager
 def tier(name: str) -> Iterator[None]:
-    """Run every single-channel drift on the ``"first"``-tier loop, or on its ``"specialised"`` one, in the block.
+    """Run every drift on the ``"first"``-tier loop, or on the one ``"specialised"`` to it, in the block.
 
     For measuring and testing the two loops side by side; outside it the
     choice is :func:`compiled_kernel`'s. A drift that can raise runs on its
@@ -413,6 +419,18 @@ def tier(name: str) -> Iterator[None]:
     ------
     ValueError
         When ``name`` is neither.
+
+    Examples
+    --------
+    >>> import mfsmc
+    >>> from mfsmc.simulation.kernels import tier
+    >>> plant, law = mfsmc.mck_linear(), mfsmc.ModelFreeSMC(2, 20.0, 0.1)
+    >>> with tier("first"):
+    ...     first = mfsmc.simulate(plant, law, mfsmc.Sine(), 0.05, 1e-3)
+    >>> with tier("specialised"):
+    ...     own = mfsmc.simulate(plant, law, mfsmc.Sine(), 0.05, 1e-3)
+    >>> first.info["specialised"], own.info["specialised"], bool((first.x == own.x).all())
+    (False, True, True)
     """
     if name not in ("first", "specialised"):
         raise ValueError(f"tier must be 'first' or 'specialised', got {name!r}")
@@ -425,20 +443,25 @@ def tier(name: str) -> Iterator[None]:
 
 
 _TIER: list[str | None] = [None]  # the tier a `tier` block asks for
-_SAMPLES: collections.Counter[str] = collections.Counter()  # key -> samples its drift ran on the first tier
-_DRIFTS: dict[str, tuple[Any, int | None]] = {}  # drift key -> (its compiled function, its address or None)
+_SECONDS: collections.Counter[str] = collections.Counter()  # key -> seconds its drift ran on the first tier
+_NATIVES: dict[str, tuple[Any, int | None]] = {}  # what a function compiled alone is -> (it, its address or None)
 
 
-def _first_tier_kernel(key: str, address: int, plant: Plant, controller: SampledLaw, pieces: Pieces) -> Kernel:
-    loop = _bound_copy(first_tier_key(plant, controller, pieces), lambda: drift_by_address, plant.order, controller,
-                       pieces).closed_loop  # fmt: skip
+def _on_first_tier(key: str, prefix: str) -> bool:
+    """Whether the drift of the loop ``key`` (a copy named with ``prefix``) runs on the first tier now."""
+    if _TIER[0] is not None:
+        return _TIER[0] == "first"
+    return _SECONDS[key] < specialise_after() and not _specialised_on_disk(key, prefix)
+
+
+def _first_tier_kernel(key: str, addresses: tuple[int, ...], loop: LoopFunction) -> Kernel:
+    """The first-tier ``loop`` run with the plant's parameters followed by its functions' addresses."""
+    extra = np.array(addresses, dtype=np.int64).view(np.float64)
 
     def run(p_plant: np.ndarray, *rest: Any) -> int:
-        p = np.empty(p_plant.shape[0] + 1)  # the drift's parameters, then its address
-        p[:-1] = p_plant
-        p.view(np.int64)[-1] = address
-        count = loop(p, *rest)
-        _SAMPLES[key] += count
+        start = time.perf_counter()
+        count = loop(np.concatenate((p_plant, extra)), *rest)
+        _SECONDS[key] += time.perf_counter() - start
         return count  # type: ignore[no-any-return]
 
     return Kernel(run, compiled=True, key=key, specialised=False)
@@ -446,43 +469,55 @@ def _first_tier_kernel(key: str, address: int, plant: Plant, controller: Sampled
 
 @numba.njit(error_model="numpy", inline="always")
 def drift_by_address(t, x, p):  # type: ignore[no-untyped-def]
-    """The first-tier loop's drift: the compiled drift whose address ends p (:func:`_drift_address`)."""
+    """The first-tier loop's drift: the compiled drift whose address ends p (:func:`_drift_addresses`)."""
     return call_by_address(t, x, p)
 
 
-def _drift_address(plant: Plant) -> int | None:
-    """The address of the plant's drift compiled alone for the first-tier loop; None when it can raise.
-
-    Compiled once per fingerprint of the drift in a process. A drift Numba
-    cannot compile gets None: its own loop then fails to compile too, and
-    falls back to Python with the reason.
-    """
+def _drift_addresses(plant: Plant) -> tuple[int] | None:
+    """The address of the plant's drift compiled alone for the first-tier loop; None when it can raise."""
     n, n_p = plant.order, plant.param_array.shape[0]
-    key = fingerprint(_numerics_source_hash(), n, n_p, plant.takes_params, python_function(plant.drift))
+
+    def build() -> Callable[..., float]:
+        drift = _drift3(plant)
+
+        def by_address(t, x, p):  # type: ignore[no-untyped-def]
+            return drift(t, numba.carray(x, n), numba.carray(p, n_p))
+
+        return by_address
+
+    address = _native(build, BY_ADDRESS, n, n_p, plant.takes_params, python_function(plant.drift))
+    return None if address is None else (address,)
+
+
+def _native(build: Callable[[], Callable[..., float]], signature: Any, *identity: object) -> int | None:
+    """The address of ``build()`` compiled alone for ``signature``, once per ``identity`` in a process.
+
+    None when it can raise (:func:`~mfsmc._jit.may_raise`) or Numba cannot
+    compile it: its loop is then the one specialised to the plant, which
+    lets the exception through, or fails to compile and falls back to Python
+    with the reason.
+    """
+    key = fingerprint(_numerics_source_hash(), str(signature), *identity)
     with _LOCK:
-        if key not in _DRIFTS:
-            drift = _drift3(plant)
-
-            def by_address(t, x, p):  # type: ignore[no-untyped-def]
-                return drift(t, numba.carray(x, n), numba.carray(p, n_p))
-
+        if key not in _NATIVES:
             try:
-                native = numba.njit(BY_ADDRESS, error_model="numpy")(by_address)
+                native = numba.njit(signature, error_model="numpy")(build())
             except NumbaError:
-                _DRIFTS[key] = (None, None)
+                _NATIVES[key] = (None, None)
             else:
-                _DRIFTS[key] = (native, None if may_raise(native) else address_of(native))
-        return _DRIFTS[key][1]
+                _NATIVES[key] = (native, None if may_raise(native, signature) else address_of(native, signature))
+        return _NATIVES[key][1]
 
 
-def _specialised_on_disk(key: str) -> bool:
-    """Whether the loop specialised to this key is loaded, or its machine code is in Numba's cache."""
+def _specialised_on_disk(key: str, prefix: str) -> bool:
+    """Whether the loop specialised to ``key`` is loaded, or its machine code is in Numba's cache."""
     if key in _MODULES:
         return True
-    if not _copy_path(key).exists():
+    if not _copy_path(key, prefix).exists():
         return False
+    template = _CHANNELS_TEMPLATE if prefix == "mfsmc_channels" else _TEMPLATE
     try:
-        return bool(_load_copy(key).closed_loop._cache._cache_file._load_index())
+        return bool(_load_copy(key, template, prefix).closed_loop._cache._cache_file._load_index())
     except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
         return False
 
@@ -549,7 +584,12 @@ def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDE
 
 
 def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL, compiled: bool = True) -> Kernel:
-    """The closed loop of a plant of m channels (``_channels_loop.py``), compiled or its Python twin."""
+    """The closed loop of a plant of m channels (``_channels_loop.py``), compiled or its Python twin.
+
+    Compiled, the tiers are :func:`compiled_kernel`'s: the drift (and the input
+    matrix, when it is a function) called by address from one loop per law,
+    pieces and channel orders, then, once used enough, the loop specialised to them.
+    """
     if not compiled:
         bindings = {"drift": _python_drift3(plant), "gain": _gain4(plant, python=True),
                     "control": pure_python(controller.compiled_step), **channels_constants(plant, controller)}  # fmt: skip
@@ -558,12 +598,101 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
     if key in _PYTHON_FALLBACK:
         _warn_slow(_PYTHON_FALLBACK[key])
         return channels_kernel(plant, controller, pieces, compiled=False)
+    if _on_first_tier(key, "mfsmc_channels"):
+        addresses = _channel_addresses(plant)
+        if addresses is not None:
+            return _first_tier_kernel(key, addresses, _channels_first_tier(plant, controller, pieces).closed_loop)
     loop = channels_module(plant, controller, pieces).closed_loop
 
     def run(*args: Any) -> int:
         return loop(*args)
 
     return Kernel(run, compiled=True, key=key)
+
+
+def _channels_first_tier(plant: MultiChannelPlant, controller: Any, pieces: Pieces) -> ModuleType:
+    """The many-channel loop that calls the drift (and a gain function) by address: one for every such plant."""
+    by_function = plant.gain_function is not None
+    key = fingerprint(_numerics_source_hash(), __version__, numba.__version__, "channels by address", plant.order,
+                      by_function, controller.kernel_key(), controller.kind.memory.size, controller.kind.sliding,
+                      (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__))  # fmt: skip
+    module = _load_copy(key, _CHANNELS_TEMPLATE, "mfsmc_channels")
+    if module.drift is None:
+        m = plant.channels
+        module.drift = _channel_values_by_address(m, 2 if by_function else 1)
+        module.gain = _channel_matrix_by_address(m) if by_function else _gain4(plant)
+        module.control = controller.loop_step
+        module.sense, module.estimate, module.actuate = pieces.sense, pieces.estimate, pieces.actuate
+        for name, value in channels_constants(plant, controller).items():
+            setattr(module, name, value)
+    return module
+
+
+@functools.cache
+def _channel_values_by_address(m: int, back: int) -> Callable[..., Any]:
+    """drift(t, X, p) → the m values f_i, from the compiled drift whose address is p[len(p) − back]."""
+
+    @numba.njit(error_model="numpy", inline="always")
+    def drift(t, x, p):  # type: ignore[no-untyped-def]
+        out = stack_empty(m, 0)
+        call_into_by_address(t, x, p, out, back)
+        return out
+
+    return drift  # type: ignore[no-any-return]
+
+
+@functools.cache
+def _channel_matrix_by_address(m: int) -> Callable[..., Any]:
+    """gain(t, X, p, bmat) → the m × m input matrix, from the compiled gain function whose address ends p."""
+
+    size = m * m  # a constant of the closure, as stack_empty needs
+
+    @numba.njit(error_model="numpy", inline="always")
+    def gain(t, x, p, bmat):  # type: ignore[no-untyped-def]
+        out = stack_empty(size, 0)
+        call_into_by_address(t, x, p, out, 1)
+        return out.reshape((m, m))
+
+    return gain  # type: ignore[no-any-return]
+
+
+def _channel_addresses(plant: MultiChannelPlant) -> tuple[int, ...] | None:
+    """The addresses of the drift and of the gain function (if any) compiled alone; None when one can raise."""
+    nx, n_p, m = plant.state_size, plant.param_array.shape[0], plant.channels
+
+    def values() -> Callable[..., float]:
+        drift = _drift3(plant)
+
+        def by_address(t, x, p, out):  # type: ignore[no-untyped-def]
+            f = drift(t, numba.carray(x, nx), numba.carray(p, n_p))
+            o = numba.carray(out, m)
+            for i in range(m):
+                o[i] = f[i]
+            return 0.0
+
+        return by_address
+
+    addresses = [_native(values, INTO_BY_ADDRESS, "values", nx, n_p, m, plant.takes_params,
+                         python_function(plant.drift))]  # fmt: skip
+    if plant.gain_function is not None:
+
+        def matrix() -> Callable[..., float]:
+            gain = _gain4(plant)
+
+            def by_address(t, x, p, out):  # type: ignore[no-untyped-def]
+                ps = numba.carray(p, n_p)
+                B = gain(t, numba.carray(x, nx), ps, ps)  # a gain function never reads the constant matrix
+                o = numba.carray(out, m * m)
+                for i in range(m):
+                    for j in range(m):
+                        o[i * m + j] = B[i][j]
+                return 0.0
+
+            return by_address
+
+        addresses.append(_native(matrix, INTO_BY_ADDRESS, "matrix", nx, n_p, m, plant.gain_takes_params,
+                                 python_function(plant.gain_function)))  # fmt: skip
+    return None if None in addresses else tuple(addresses)  # type: ignore[arg-type]
 
 
 def channels_module(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> ModuleType:
