@@ -29,18 +29,19 @@ def test_the_c_sweep_yardstick_computes_what_the_batched_loop_does() -> None:
     assert c_variation == pytest.approx(ours["u_total_variation"], rel=1e-9)
 
 
-@pytest.mark.parametrize("specialised", [False, True], ids=["first-tier", "specialised"])
+@pytest.mark.parametrize(("specialised", "channels"), [(False, False), (True, False), (False, True)],
+                         ids=["first-tier", "specialised", "many-channels-first-tier"])  # fmt: skip
 def test_a_new_drift_leaves_nothing_in_the_users_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                       specialised: bool) -> None:  # fmt: skip
-    from mfsmc.bench import _case, new_drift_compile
+                                                       specialised: bool, channels: bool) -> None:  # fmt: skip
+    from mfsmc.bench import _arm, _case, new_drift_compile
     from mfsmc.simulation.kernels import tier
 
     monkeypatch.setenv("MFSMC_CACHE_DIR", str(tmp_path))
-    plant, ctrl, ref, _ = _case(0.01)
+    plant, ctrl, ref = _arm() if channels else _case(0.01)[:3]
     with tier("first"):
         assert not mfsmc.simulate(plant, ctrl, ref, 0.01, 1e-4).info["specialised"]  # the law's loop, as a user has it
     before = sorted(tmp_path.rglob("*"))
-    assert new_drift_compile(specialised) > 0.0
+    assert new_drift_compile(specialised, channels) > 0.0
     assert sorted(tmp_path.rglob("*")) == before  # the new drift compiled in memory, or in a cache of its own
     assert os.environ["MFSMC_CACHE_DIR"] == str(tmp_path)
 

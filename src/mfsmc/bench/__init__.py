@@ -71,6 +71,8 @@ class BenchReport:
     first_tier_ns_per_step: float
     new_drift_specialised_compile_s: float
     arm_first_tier_ns_per_step: float
+    new_arm_drift_compile_s: float
+    new_arm_drift_specialised_compile_s: float
     first_run: dict[str, float] | None
     exported_c_step_ns: float | None = None
 
@@ -143,26 +145,39 @@ def step_costs(repeats: int, calls: int = 50_000) -> dict[str, float | None]:
 _FRESH = itertools.count()
 
 
-def new_drift_compile(specialised: bool = False) -> float:
+def new_drift_compile(specialised: bool = False, channels: bool = False) -> float:
     """Seconds the first ``simulate`` of a drift never seen before spends before its first sample.
 
-    The drift is the benchmark's mass-spring-damper with a damping no earlier
-    call used. It runs on the first-tier loop, as a new drift does: the loop
-    for the law is the one already cached, as it is for a user who edits a
-    plant, and the drift compiles alone, in memory. With ``specialised``, on
-    the loop specialised to it, built from nothing in a temporary cache
-    directory (removed after). The figure is the first run of a 10 ms horizon
-    less a second one.
+    The drift is the benchmark's mass-spring-damper (with ``channels``, the
+    two-link arm's, its input matrix a function of the state) with a damping
+    no earlier call used. It runs on the first-tier loop, as a new drift
+    does: the loop for the law is the one already cached, as it is for a user
+    who edits a plant, and the drift compiles alone, in memory. With
+    ``specialised``, on the loop specialised to it, built from nothing in a
+    temporary cache directory (removed after). The figure is the first run of
+    a 10 ms horizon less a second one.
     """
-    damping = 0.8 + 1e-3 * (next(_FRESH) + 1)
+    damping = 1e-3 * (next(_FRESH) + 1)
+    if channels:
+        from mfsmc.plants.builtin import two_link_arm_drift
 
-    def drift(t: float, x: np.ndarray) -> float:
-        return -(damping * x[1] + 2.0 * x[0]) / 2.0
+        arm, ctrl, ref = _arm()
 
-    plant, ctrl, ref = Plant(2, drift, gain=0.5), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine()
+        def arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+            f = two_link_arm_drift(t, x, p)
+            return f[0] - damping * x[1], f[1] - damping * x[3]
+
+        plant, known = Plant(order=(2, 2), drift=arm_drift, gain=arm.gain_function, params=arm.params), arm
+    else:
+
+        def drift(t: float, x: np.ndarray) -> float:
+            return -((0.8 + damping) * x[1] + 2.0 * x[0]) / 2.0
+
+        plant, ctrl, ref = Plant(2, drift, gain=0.5), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine()
+        known = _case(0.01)[0]
     if not specialised:
         with tier("first"):
-            simulate(_case(0.01)[0], ctrl, ref, 0.01, TS)  # the law's first-tier loop: compiled, or loaded
+            simulate(known, ctrl, ref, 0.01, TS)  # the law's first-tier loop: compiled, or loaded
             first = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 1)
             again = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 3)
         return first - again
@@ -343,6 +358,8 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     exported_ns = None if cc is None else exported_c_step(cc, repeats)
     compile_s = min(new_drift_compile() for _ in range(3))
     specialised_compile_s = min(new_drift_compile(specialised=True) for _ in range(3))
+    arm_compile_s = min(new_drift_compile(channels=True) for _ in range(3))
+    arm_specialised_compile_s = min(new_drift_compile(specialised=True, channels=True) for _ in range(2))
     return BenchReport(
         steps=STEPS,
         repeats=repeats,
@@ -366,6 +383,8 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         first_tier_ns_per_step=ns["first_tier"],
         new_drift_specialised_compile_s=specialised_compile_s,
         arm_first_tier_ns_per_step=ns["arm_first_tier"],
+        new_arm_drift_compile_s=arm_compile_s,
+        new_arm_drift_specialised_compile_s=arm_specialised_compile_s,
         first_run=first_run() if reproduce else None,
         exported_c_step_ns=exported_ns,
     )
@@ -417,6 +436,8 @@ def format_report(r: BenchReport) -> str:
         "  compiling:",
         f"    {'a new drift: first simulate, before sample 0':<42} {r.new_drift_compile_s:6.2f} s",
         f"    {'  its own loop, when it is compiled':<42} {r.new_drift_specialised_compile_s:6.2f} s",
+        f"    {'a new drift of the arm (B a function of x)':<42} {r.new_arm_drift_compile_s:6.2f} s",
+        f"    {'  its own loop, when it is compiled':<42} {r.new_arm_drift_specialised_compile_s:6.2f} s",
     ]
     if r.first_run is not None:
         f = r.first_run

@@ -665,11 +665,12 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
     Prints ns per step for mfsmc.simulate (compiled, plant written as a plain Python
-    function), for the same loop in pure Python, and for the same algorithm as a C loop
+    function; on the loop specialised to the drift, and on the first-tier loop a new
+    drift starts on), for the same loop in pure Python, and for the same algorithm as a C loop
     built with gcc -O2 on this machine, writing into new output arrays (as a simulator
     returning its results must) and into reused ones. The first call, which compiles or
     loads the loop from the disk cache, is reported apart; so are the compile of a new
-    drift and a fresh install's first `mfsmc reproduce` against the next.
+    drift (on either loop) and a fresh install's first `mfsmc reproduce` against the next.
     """
     from mfsmc.bench import benchmark, c_compiler, format_report, format_sweep_report
 
