@@ -333,6 +333,18 @@ def test_a_drift_whose_own_loop_is_on_disk_runs_there_at_once(monkeypatch: pytes
     assert kernels._specialised_on_disk(key, "mfsmc_loop")  # as a new process sees it: Numba's index of the copy holds its code
 
 
+def test_a_copy_of_the_loop_without_machine_code_does_not_count_as_on_disk() -> None:
+    from mfsmc.simulation import kernels
+
+    def drift(t: float, x: np.ndarray) -> float:
+        return -(0.8131 * x[1] + 2.0 * x[0]) / 2.0
+
+    key = kernels.kernel_key(Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1))
+    kernels._load_copy(key)  # the copy written and loaded, as by a process that stopped before compiling it
+    assert not kernels._specialised_on_disk(key, "mfsmc_loop")
+    assert not kernels._specialised_on_disk(key, "mfsmc_loop")  # and loading it did not make it so
+
+
 def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_caller() -> None:
     def drift(t: float, x: np.ndarray) -> float:
         if x[0] > 2.0:

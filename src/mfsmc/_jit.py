@@ -288,7 +288,7 @@ def stack_empty(typingctx: Any, size: Any, extra: Any) -> Any:
     return array_type(size, extra), codegen
 
 
-# A drift compiled alone, called through its address: f(t, x, p) on the data of x and p, or, for
+# A plant's function compiled alone, called through its address: f(t, x, p) on the data of x and p, or, for
 # many channels, f(t, x, p, out) writing its values into out (the value returned is not used).
 _F64P = nbtypes.CPointer(nbtypes.float64)
 BY_ADDRESS = nbtypes.float64(nbtypes.float64, _F64P, _F64P)

@@ -175,24 +175,30 @@ def new_drift_compile(specialised: bool = False, channels: bool = False) -> floa
 
         plant, ctrl, ref = Plant(2, drift, gain=0.5), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine()
         known = _case(0.01)[0]
+
+    def run() -> object:
+        return simulate(plant, ctrl, ref, 0.01, TS)
+
     if not specialised:
         with tier("first"):
             simulate(known, ctrl, ref, 0.01, TS)  # the law's first-tier loop: compiled, or loaded
-            first = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 1)
-            again = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 3)
-        return first - again
+            return _best(run, 1) - _best(run, 3)
+    with tempfile.TemporaryDirectory(prefix="mfsmc-bench-") as tmp, _cache_in(tmp), tier("specialised"):
+        return _best(run, 1) - _best(run, 3)
+
+
+@contextmanager
+def _cache_in(directory: str) -> Iterator[None]:
+    """``$MFSMC_CACHE_DIR`` set to ``directory`` in the block, and as it was after."""
     saved = os.environ.get("MFSMC_CACHE_DIR")
-    with tempfile.TemporaryDirectory(prefix="mfsmc-bench-") as tmp, tier("specialised"):
-        os.environ["MFSMC_CACHE_DIR"] = tmp
-        try:
-            first = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 1)
-            again = _best(lambda: simulate(plant, ctrl, ref, 0.01, TS), 3)
-        finally:
-            if saved is None:
-                del os.environ["MFSMC_CACHE_DIR"]
-            else:
-                os.environ["MFSMC_CACHE_DIR"] = saved
-    return first - again
+    os.environ["MFSMC_CACHE_DIR"] = directory
+    try:
+        yield
+    finally:
+        if saved is None:
+            del os.environ["MFSMC_CACHE_DIR"]
+        else:
+            os.environ["MFSMC_CACHE_DIR"] = saved
 
 
 def first_run(cases: Sequence[str] = (), t_final: float | None = None) -> dict[str, float]:

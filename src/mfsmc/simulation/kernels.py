@@ -454,14 +454,16 @@ def _on_first_tier(key: str, prefix: str) -> bool:
     return _SECONDS[key] < specialise_after() and not _specialised_on_disk(key, prefix)
 
 
-def _first_tier_kernel(key: str, addresses: tuple[int, ...], loop: LoopFunction) -> Kernel:
+def _first_tier_kernel(key: str, addresses: tuple[int, ...], loop: Any) -> Kernel:
     """The first-tier ``loop`` run with the plant's parameters followed by its functions' addresses."""
     extra = np.array(addresses, dtype=np.int64).view(np.float64)
 
     def run(p_plant: np.ndarray, *rest: Any) -> int:
+        running = bool(loop.signatures)  # a call that compiles (or loads) the shared loop is not time on it
         start = time.perf_counter()
         count = loop(np.concatenate((p_plant, extra)), *rest)
-        _SECONDS[key] += time.perf_counter() - start
+        if running:
+            _SECONDS[key] += time.perf_counter() - start
         return count  # type: ignore[no-any-return]
 
     return Kernel(run, compiled=True, key=key, specialised=False)
@@ -510,14 +512,17 @@ def _native(build: Callable[[], Callable[..., float]], signature: Any, *identity
 
 
 def _specialised_on_disk(key: str, prefix: str) -> bool:
-    """Whether the loop specialised to ``key`` is loaded, or its machine code is in Numba's cache."""
-    if key in _MODULES:
+    """Whether the loop specialised to ``key`` has machine code: compiled in this process, or in Numba's cache."""
+    module = _MODULES.get(key)
+    if module is None:
+        if not _copy_path(key, prefix).exists():
+            return False
+        module = _load_copy(key, _CHANNELS_TEMPLATE if prefix == "mfsmc_channels" else _TEMPLATE, prefix)
+    loop = module.closed_loop
+    if loop.signatures:
         return True
-    if not _copy_path(key, prefix).exists():
-        return False
-    template = _CHANNELS_TEMPLATE if prefix == "mfsmc_channels" else _TEMPLATE
     try:
-        return bool(_load_copy(key, template, prefix).closed_loop._cache._cache_file._load_index())
+        return bool(loop._cache._cache_file._load_index())
     except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
         return False
 
@@ -575,10 +580,14 @@ def channels_constants(plant: MultiChannelPlant, controller: Any) -> dict[str, A
 
 
 def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDEAL) -> str:
-    """The fingerprint of the many-channel loop for this plant, law and pieces."""
+    """The fingerprint of the many-channel loop specialised to this plant, law and pieces."""
     gain = "constant" if plant.gain_function is None else python_function(plant.gain_function)
-    return fingerprint(_numerics_source_hash(), __version__, numba.__version__, "channels", plant.order,
-                       plant.takes_params, python_function(plant.drift), plant.gain_takes_params, gain,
+    return _channels_loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift),
+                              plant.gain_takes_params, gain)  # fmt: skip
+
+
+def _channels_loop_key(controller: Any, pieces: Pieces, *plant: object) -> str:
+    return fingerprint(_numerics_source_hash(), __version__, numba.__version__, "channels", *plant,
                        controller.kernel_key(), controller.kind.memory.size, controller.kind.sliding,
                        (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__))  # fmt: skip
 
@@ -613,9 +622,7 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
 def _channels_first_tier(plant: MultiChannelPlant, controller: Any, pieces: Pieces) -> ModuleType:
     """The many-channel loop that calls the drift (and a gain function) by address: one for every such plant."""
     by_function = plant.gain_function is not None
-    key = fingerprint(_numerics_source_hash(), __version__, numba.__version__, "channels by address", plant.order,
-                      by_function, controller.kernel_key(), controller.kind.memory.size, controller.kind.sliding,
-                      (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__))  # fmt: skip
+    key = _channels_loop_key(controller, pieces, plant.order, "by address", by_function)
     module = _load_copy(key, _CHANNELS_TEMPLATE, "mfsmc_channels")
     if module.drift is None:
         m = plant.channels
