@@ -543,7 +543,7 @@ def test_a_many_channel_plant_whose_own_loop_is_on_disk_runs_there_at_once(monke
     plant = mfsmc.Plant(order=(2, 2), drift=mck2, gain=coupled_gain)
     law = mfsmc.ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=0.2, input_gain=[[0.5, 0.1], [0.1, 1.0]])
     refs = [mfsmc.Sine(), mfsmc.Sine(0.3)]
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "inf")
+    monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", "inf")
     with kernels.tier("specialised"):
         assert mfsmc.simulate(plant, law, refs, 0.01, TS).info["specialised"]  # compiled, or loaded, and saved
     key = kernels.channels_key(plant, law)

@@ -38,20 +38,20 @@ PROBE = textwrap.dedent(
 )
 
 
-@pytest.mark.parametrize("specialise_after", [None, "0"], ids=["first-tier", "specialised"])
-def test_a_second_process_loads_the_compiled_loop_from_disk(tmp_path: Path, specialise_after: str | None) -> None:
+@pytest.mark.parametrize("own_loop_after", [None, "0"], ids=["first-tier", "specialised"])
+def test_a_second_process_loads_the_compiled_loop_from_disk(tmp_path: Path, own_loop_after: str | None) -> None:
     (tmp_path / "user_plant.py").write_text("def drift(t, x):\n    return -(0.8 * x[1] + 2.0 * x[0]) / 2.0\n")
     env = {**os.environ, "MFSMC_CACHE_DIR": str(tmp_path / "cache")}
-    env.pop("MFSMC_SPECIALISE_AFTER", None)
-    if specialise_after is not None:
-        env["MFSMC_SPECIALISE_AFTER"] = specialise_after
+    env.pop("MFSMC_OWN_LOOP_AFTER", None)
+    if own_loop_after is not None:
+        env["MFSMC_OWN_LOOP_AFTER"] = own_loop_after
 
     def probe() -> dict:
         out = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path)], env=env, capture_output=True, text=True, check=True)
         return json.loads(out.stdout.strip().splitlines()[-1])
 
     first, second = probe(), probe()
-    assert first["specialised"] == second["specialised"] == (specialise_after == "0")
+    assert first["specialised"] == second["specialised"] == (own_loop_after == "0")
     assert first["misses"] == 1 and first["hits"] == 0  # compiled, then saved
     assert second["hits"] == 1 and second["misses"] == 0  # loaded: nothing compiled
     assert first["x"] == second["x"]
@@ -308,9 +308,9 @@ def test_a_new_drift_runs_on_the_first_tier_and_on_its_own_loop_once_it_has_run_
     plant, ctrl = Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1)
     monkeypatch.setattr(kernels, "_specialised_on_disk", lambda key, prefix: False)
     monkeypatch.setitem(kernels._SECONDS, kernels.kernel_key(plant, ctrl), 0.0)
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "inf")
+    monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", "inf")
     runs = [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0) for _ in range(2)]
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "1e-9")  # a run takes longer than a nanosecond
+    monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", "1e-9")  # a run takes longer than a nanosecond
     runs += [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0)]
     assert [r.info["specialised"] for r in runs] == [False, False, True]
     assert kernels._SECONDS[kernels.kernel_key(plant, ctrl)] > 0.0
@@ -325,9 +325,9 @@ def test_a_drift_whose_own_loop_is_on_disk_runs_there_at_once(monkeypatch: pytes
 
     plant, ctrl = Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1)
     key = kernels.kernel_key(plant, ctrl)
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "0")
+    monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", "0")
     assert simulate(plant, ctrl, Sine(), 0.01, 1e-4).info["specialised"]  # compiled and saved
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", "inf")
+    monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", "inf")
     assert simulate(plant, ctrl, Sine(), 0.01, 1e-4).info["specialised"]  # loaded in this process
     monkeypatch.delitem(kernels._MODULES, key)
     assert kernels._specialised_on_disk(key, "mfsmc_loop")  # as a new process sees it: Numba's index of the copy holds its code
@@ -362,9 +362,9 @@ def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_
 
 
 @pytest.mark.parametrize("value", ["-1", "many", "nan", "-inf"])
-def test_a_bad_specialise_after_is_refused_by_name(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
-    monkeypatch.setenv("MFSMC_SPECIALISE_AFTER", value)
-    with pytest.raises(ValueError, match=rf"MFSMC_SPECIALISE_AFTER='{re.escape(value)}': give the seconds a drift runs"):
+def test_a_bad_own_loop_after_is_refused_by_name(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
+    monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", value)
+    with pytest.raises(ValueError, match=rf"MFSMC_OWN_LOOP_AFTER='{re.escape(value)}': give the seconds a drift runs"):
         simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.01, 1e-3)
 
 

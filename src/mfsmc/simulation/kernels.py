@@ -12,7 +12,7 @@ Two copies serve a single-channel drift (:func:`compiled_kernel`). The
 first-tier loop calls the drift by its address (:func:`drift_by_address`):
 one copy per law, pieces and plant order serves every drift, so a new or
 edited drift compiles alone, in a fraction of a second, and runs at once.
-Once a drift has run :func:`specialise_after` seconds there in a process, or when
+Once a drift has run :func:`own_loop_after` seconds there in a process, or when
 its own copy is on disk from an earlier run, it runs on the loop specialised
 to it, the drift inlined: seconds to compile, a quarter less time a sample
 for a light drift. Both compute the same numbers to the bit. Editing the
@@ -346,7 +346,7 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     A drift starts on the first-tier loop, which calls it by its address: one
     loop for every drift of the plant's order, compiled once per law and
     kept on disk, so that a new drift compiles alone (a fraction of a
-    second). Once the drift has run there for :func:`specialise_after` seconds
+    second). Once the drift has run there for :func:`own_loop_after` seconds
     in this process, or when its own loop is on disk from an earlier run, it runs on
     the loop specialised to it, the drift inlined (seconds to compile,
     faster a sample). A drift that can raise an exception goes to its own
@@ -374,14 +374,14 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
     return Kernel(run, compiled=True, key=key)
 
 
-SPECIALISE_AFTER = 10.0  # seconds on the first tier: its extra time by then (2-4 s) is about a specialised compile
+OWN_LOOP_AFTER = 10.0  # seconds on the first tier: its extra time by then (2-4 s) is about a specialised compile
 
 
-def specialise_after() -> float:
+def own_loop_after() -> float:
     """Seconds a drift runs on the first-tier loop in a process before the loop specialised to it is compiled.
 
-    ``$MFSMC_SPECIALISE_AFTER`` when set (0: every drift's own loop at once;
-    ``inf``: never), else :data:`SPECIALISE_AFTER`. The first tier takes 1.3×
+    ``$MFSMC_OWN_LOOP_AFTER`` when set (0: every drift's own loop at once;
+    ``inf``: never), else :data:`OWN_LOOP_AFTER`. The first tier takes 1.3×
     the specialised loop's time on a light drift and 1.6× on the two-link
     arm, so after 10 s it has cost 2–4 s more, about what the specialised
     compile costs (3–10 s): a drift used for a few runs never waits for that
@@ -390,18 +390,18 @@ def specialise_after() -> float:
     Raises
     ------
     ValueError
-        When ``$MFSMC_SPECIALISE_AFTER`` is not a number of seconds ≥ 0.
+        When ``$MFSMC_OWN_LOOP_AFTER`` is not a number of seconds ≥ 0.
     """
-    text = os.environ.get("MFSMC_SPECIALISE_AFTER")
+    text = os.environ.get("MFSMC_OWN_LOOP_AFTER")
     if text is None:
-        return SPECIALISE_AFTER
+        return OWN_LOOP_AFTER
     try:
         value = float(text)
     except ValueError:
         value = math.nan
     if not value >= 0.0:
         raise ValueError(
-            f"MFSMC_SPECIALISE_AFTER={text!r}: give the seconds a drift runs on the first-tier loop, 0 or more "
+            f"MFSMC_OWN_LOOP_AFTER={text!r}: give the seconds a drift runs on the first-tier loop, 0 or more "
             "(0: every drift on its own loop at once; inf: never)"
         )
     return value
@@ -451,7 +451,7 @@ def _on_first_tier(key: str, prefix: str) -> bool:
     """Whether the drift of the loop ``key`` (a copy named with ``prefix``) runs on the first tier now."""
     if _TIER[0] is not None:
         return _TIER[0] == "first"
-    return _SECONDS[key] < specialise_after() and not _specialised_on_disk(key, prefix)
+    return _SECONDS[key] < own_loop_after() and not _specialised_on_disk(key, prefix)
 
 
 def _first_tier_kernel(key: str, addresses: tuple[int, ...], loop: Any) -> Kernel:
