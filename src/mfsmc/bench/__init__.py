@@ -362,10 +362,11 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         ns = interleaved(timers, repeats)
     step_us = step_costs(repeats)
     exported_ns = None if cc is None else exported_c_step(cc, repeats)
-    compile_s = min(new_drift_compile() for _ in range(3))
-    specialised_compile_s = min(new_drift_compile(specialised=True) for _ in range(3))
-    arm_compile_s = min(new_drift_compile(channels=True) for _ in range(3))
-    arm_specialised_compile_s = min(new_drift_compile(specialised=True, channels=True) for _ in range(2))
+    few, fewer = range(min(3, repeats)), range(min(2, repeats))  # compiles are long: the best of at most 3, or 2
+    compile_s = min(new_drift_compile() for _ in few)
+    specialised_compile_s = min(new_drift_compile(specialised=True) for _ in few)
+    arm_compile_s = min(new_drift_compile(channels=True) for _ in few)
+    arm_specialised_compile_s = min(new_drift_compile(specialised=True, channels=True) for _ in fewer)
     return BenchReport(
         steps=STEPS,
         repeats=repeats,
