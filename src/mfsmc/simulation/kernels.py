@@ -361,11 +361,18 @@ def compiled_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL
         _warn_slow(_PYTHON_FALLBACK[key])
         return python_kernel(plant, controller, pieces, _PYTHON_FALLBACK[key])
     if _on_first_tier(key, "mfsmc_loop"):
-        addresses = _drift_addresses(plant)
-        if addresses is not None:
+
+        def first_tier() -> tuple[tuple[int, ...], Any] | None:
+            addresses = _drift_addresses(plant)
+            if addresses is None:
+                return None
             first = _bound_copy(first_tier_key(plant, controller, pieces), lambda: drift_by_address, plant.order,
                                 controller, pieces)  # fmt: skip
-            return _first_tier_kernel(key, addresses, first.closed_loop)
+            return addresses, first.closed_loop
+
+        kernel = _first_tier_kernel(key, first_tier)
+        if kernel is not None:
+            return kernel
     loop = _bound_copy(key, lambda: _drift3(plant), plant.order, controller, pieces).closed_loop
 
     def run(*args: Any) -> int:
@@ -445,17 +452,35 @@ def tier(name: str) -> Iterator[None]:
 _TIER: list[str | None] = [None]  # the tier a `tier` block asks for
 _SECONDS: collections.Counter[str] = collections.Counter()  # key -> seconds its drift ran on the first tier
 _NATIVES: dict[str, tuple[Any, int | None]] = {}  # what a function compiled alone is -> (it, its address or None)
+_FIRST_TIER: dict[str, tuple[tuple[int, ...], Any] | None] = {}  # key -> (addresses, first-tier loop), or None
 
 
 def _on_first_tier(key: str, prefix: str) -> bool:
-    """Whether the drift of the loop ``key`` (a copy named with ``prefix``) runs on the first tier now."""
+    """Whether the drift of the loop ``key`` (a copy named with ``prefix``) runs on the first tier now.
+
+    Its own loop's machine code is looked for once, at the drift's first run in
+    the process; after that only the time on the first tier moves it.
+    """
     if _TIER[0] is not None:
         return _TIER[0] == "first"
-    return _SECONDS[key] < own_loop_after() and not _specialised_on_disk(key, prefix)
+    if _SECONDS[key] >= own_loop_after():
+        return False
+    return key in _FIRST_TIER or not _specialised_on_disk(key, prefix)
 
 
-def _first_tier_kernel(key: str, addresses: tuple[int, ...], loop: Any) -> Kernel:
-    """The first-tier ``loop`` run with the plant's parameters followed by its functions' addresses."""
+def _first_tier_kernel(key: str, first_tier: Callable[[], tuple[tuple[int, ...], Any] | None]) -> Kernel | None:
+    """The first-tier loop for ``key``, run with the plant's parameters followed by its functions' addresses.
+
+    ``first_tier()`` gives the addresses and the loop, or None when the drift
+    cannot be called by address; asked once per key in a process (a run's
+    fixed cost stays that of the specialised loop).
+    """
+    if key not in _FIRST_TIER:
+        _FIRST_TIER[key] = first_tier()
+    found = _FIRST_TIER[key]
+    if found is None:
+        return None
+    addresses, loop = found
     extra = np.array(addresses, dtype=np.int64).view(np.float64)
 
     def run(p_plant: np.ndarray, *rest: Any) -> int:
@@ -608,9 +633,14 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
         _warn_slow(_PYTHON_FALLBACK[key])
         return channels_kernel(plant, controller, pieces, compiled=False)
     if _on_first_tier(key, "mfsmc_channels"):
-        addresses = _channel_addresses(plant)
-        if addresses is not None:
-            return _first_tier_kernel(key, addresses, _channels_first_tier(plant, controller, pieces).closed_loop)
+
+        def first_tier() -> tuple[tuple[int, ...], Any] | None:
+            addresses = _channel_addresses(plant)
+            return None if addresses is None else (addresses, _channels_first_tier(plant, controller, pieces).closed_loop)
+
+        kernel = _first_tier_kernel(key, first_tier)
+        if kernel is not None:
+            return kernel
     loop = channels_module(plant, controller, pieces).closed_loop
 
     def run(*args: Any) -> int:
