@@ -43,7 +43,6 @@ samples where the sliding condition held (a law with a sliding variable only).
 import math
 
 import numba
-import numpy as np
 
 from mfsmc._jit import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, SA_LAST, SA_RING, actuate_with_delay
@@ -76,6 +75,18 @@ BLOCK_PP = 64  # BLOCK · PP
 BLOCK_M = 896  # BLOCK · NCOL
 BLOCK_A = 384  # BLOCK · PA_SIZE
 BLOCK_C = 64  # BLOCK · NCARRY
+
+
+@numba.njit(inline="always")
+def _larger(a, b):
+    """max(a, b) for the metrics, which never see a NaN (a cell's metrics stop at its first bad sample)."""
+    return b if b > a else a  # noqa: FURB136 (max() lowers to a compare and a masked store)
+
+
+@numba.njit(inline="always")
+def _smaller(a, b):
+    """min(a, b) for the metrics, as :func:`_larger`."""
+    return b if b < a else a  # noqa: FURB136
 
 
 def metric_columns(order: int) -> int:
@@ -214,19 +225,20 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                 # 3. the metrics (columns: see the module docstring)
                 meas[ORDER] = hd
                 rec = live & after
-                # np.fmax/np.fmin, not max/min: those lower to a compare and a store of either
-                # value, which LLVM turns into a masked store (slow); these store unconditionally.
+                # Running extrema as selects (_larger, _smaller): a compare and a masked move each. Not
+                # np.fmax/np.fmin, whose NaN handling adds compares and blends (the loop took 20-25 %
+                # longer with them on an AVX-512 machine), nor max/min (a compare and a masked store).
                 for i in range(ORDER + 1):
                     e = meas[i] - ref_k[i]
                     a = abs(e)
                     col = (1 + 5 * i) * BLOCK + j
-                    M[col] = np.fmax(M[col], a if live & (not after) else 0.0)
+                    M[col] = _larger(M[col], a if live & (not after) else 0.0)
                     M[col + BLOCK] += e * e if rec else 0.0
                     M[col + 2 * BLOCK] += a if rec else 0.0
-                    M[col + 3 * BLOCK] = np.fmin(M[col + 3 * BLOCK], e if rec else math.inf)
-                    M[col + 4 * BLOCK] = np.fmax(M[col + 4 * BLOCK], e if rec else -math.inf)
+                    M[col + 3 * BLOCK] = _smaller(M[col + 3 * BLOCK], e if rec else math.inf)
+                    M[col + 4 * BLOCK] = _larger(M[col + 4 * BLOCK], e if rec else -math.inf)
                 col = (NCOL - 3) * BLOCK + j
-                M[col] = np.fmax(M[col], abs(u) if live else 0.0)
+                M[col] = _larger(M[col], abs(u) if live else 0.0)
                 M[col + BLOCK] += abs(u - u_last) if live & (k > 0) else 0.0
                 if SLIDING:
                     s, sd = surface(p, SURFACE_AT, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
