@@ -15,18 +15,23 @@ from mfsmc.simulation.batch import simulate_batch
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")
-def test_the_c_sweep_yardstick_computes_what_the_batched_loop_does() -> None:
-    from mfsmc.bench.sweep import run_c
+def test_both_c_sweep_yardsticks_compute_what_the_batched_loop_does() -> None:
+    from mfsmc.bench import c_compiler
+    from mfsmc.bench.sweep import c_yardsticks
 
     cells, steps = 70, 12_000  # two blocks, past the 1 s of settling
-    figures = run_c(cells, threads=2, steps=steps, repeats=1)
-    assert figures is not None
-    _, (c_max_error, c_variation), _ = figures
     laws = [mfsmc.ModelFreeSMC(2, float(lam), 0.1) for lam in np.geomspace(2.0, 200.0, cells)]
     ours = simulate_batch([mfsmc.mck_linear()] * cells, laws, mfsmc.Sine(), steps * 1e-4, 1e-4)[cells // 2]
-    # the same loop; the C evaluates sin and cos where mfsmc tabulates the reference
-    assert c_max_error == pytest.approx(ours["max_abs_error"][0], rel=1e-6)
-    assert c_variation == pytest.approx(ours["u_total_variation"], rel=1e-9)
+    with c_yardsticks(c_compiler()) as builds:
+        assert set(builds) == {"c", "c_contracted"}
+        for yardstick in builds.values():
+            wall, (c_max_error, c_variation) = yardstick(cells, steps, 2)
+            assert wall > 0.0
+            # the same loop; the C evaluates sin and cos where mfsmc tabulates the reference
+            assert c_max_error == pytest.approx(ours["max_abs_error"][0], rel=1e-6)
+            assert c_variation == pytest.approx(ours["u_total_variation"], rel=1e-9)
+    with c_yardsticks(None) as builds:
+        assert builds == {}
 
 
 @pytest.mark.parametrize(("specialised", "channels"), [(False, False), (True, False), (False, True)],

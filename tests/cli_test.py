@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -251,6 +252,21 @@ def test_bench_json_runs(tmp_path: Path) -> None:
     assert report["new_arm_drift_compile_s"] > 0 and report["first_tier_ratio_to_c_reuse"] is None
     assert set(report["step_us"]) >= {"simple_pid.PID", "model_free", "tdc", "ipid", "pid"}
     assert report["exported_c_step_ns"] is None  # --no-c: no compiler is used
+
+
+def test_bench_sweep_times_the_batched_loop_beside_both_c_builds(tmp_path: Path) -> None:
+    proc = run_mfsmc("bench", "--sweep", "16", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    figures = json.loads(proc.stdout)
+    assert figures["cells"] == 16 and figures["steps"] == 300_000 and figures["wall_s"] > 0
+    assert figures["trajectory_steps_per_s"] == pytest.approx(16 * 300_000 / figures["wall_s"])
+    if shutil.which("gcc") or shutil.which("cc"):
+        assert "-ffp-contract=off" in figures["c_compiler"] and figures["c_contracted_wall_s"] > 0
+        for check in (figures["c_check"], figures["c_contracted_check"]):
+            assert check == pytest.approx(figures["check"], rel=1e-6)  # the same loop in C
+        text = run_mfsmc("bench", "--sweep", "16", cwd=tmp_path)
+        assert text.returncode == 0 and "mfsmc.simulate_batch" in text.stdout
+        assert "as mfsmc computes" in text.stdout and "with contraction" in text.stdout
 
 
 def test_files_that_are_not_scenarios_say_so_in_one_line(tmp_path: Path) -> None:

@@ -457,7 +457,7 @@ def format_sweep_report(f: dict[str, Any]) -> str:
     """The sweep benchmark (``python -m mfsmc.bench.sweep``'s figures) as a few lines."""
     rate = f["trajectory_steps_per_s"]
     head = (f"batched sweep loop, mf-lin2-sign, {f['cells']:,} cells × {f['steps']:,} steps, "
-            f"every metric streamed, {f['threads']} threads; best of {f['repeats']}")  # fmt: skip
+            f"every metric streamed, {f['threads']} threads; best of {f['repeats']} turns")  # fmt: skip
     ours = (f"  {'mfsmc.simulate_batch':<44} {f['wall_s']:9.2f} s {rate / 1e6:7.0f} M trajectory-steps/s"
             f"  peak memory {f['peak_rss_mb']:.0f} MB")  # fmt: skip
     lines = [head, f"  {'first call (compile, or load from the disk cache)':<44} {f['first_call_s']:9.2f} s", ours]
@@ -466,7 +466,10 @@ def format_sweep_report(f: dict[str, Any]) -> str:
         lines += [
             f"  {'same work in C (bench/mf_lin2_sign_sweep.c)':<44} {f['c_wall_s']:9.2f} s "
             f"{c_rate / 1e6:7.0f} M trajectory-steps/s  (mfsmc / C = {rate / c_rate:.2f})",
-            f"    built with {f['c_compiler']}",
+            f"    built with {f['c_compiler']}: every product and sum rounded, as mfsmc computes",
+            f"  {'the same C with contraction (fused a·b + c)':<44} {f['c_contracted_wall_s']:9.2f} s "
+            f"{f['cells'] * f['steps'] / f['c_contracted_wall_s'] / 1e6:7.0f} M trajectory-steps/s  "
+            f"(mfsmc / C = {f['c_contracted_wall_s'] / f['wall_s']:.2f})",
             f"  check, middle cell (max |x̃| after settling, Σ|Δu|): mfsmc {f['check']}, C {f['c_check']}",
         ]  # fmt: skip
     else:
