@@ -17,15 +17,28 @@ from mfsmc import FunctionReference, Polynomial, Sine, SmoothStep
     omega=st.floats(0.1, 10),
     phase=st.floats(-3, 3),
     offset=st.floats(-2, 2),
+    order=st.integers(0, 5),  # each way the table writes its rows: orders 1, 2 and 3 have their own
 )
-def test_sine_table_matches_libm(amplitude: float, omega: float, phase: float, offset: float) -> None:
+def test_sine_table_matches_libm(amplitude: float, omega: float, phase: float, offset: float, order: int) -> None:
     ref = Sine(amplitude, omega, phase, offset)
-    table = ref.table(1e-3, 3000, 4)
+    table = ref.table(1e-3, 3000, order)
+    assert table.shape == (3000, order + 1)
     t = np.arange(3000) * 1e-3
-    for j in range(5):
+    for j in range(order + 1):
         exact = amplitude * omega**j * np.sin(omega * t + phase + j * math.pi / 2) + (offset if j == 0 else 0.0)
         scale = max(1.0, abs(amplitude) * omega**j)
         np.testing.assert_allclose(table[:, j], exact, atol=1e-13 * scale * (1 + omega * 3))
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_a_sine_table_in_pieces_is_the_whole_table(order: int) -> None:
+    ref = Sine(1.3, 2.0, 0.4, 0.2)
+    whole = ref.table(1e-4, 5000, order)
+    pieces = [ref.table(1e-4, m, order, start) for start, m in ((0, 1280), (1280, 3008), (4288, 712))]  # starts: multiples of 64
+    assert np.array_equal(np.concatenate(pieces), whole)  # to the bit: a run split into pieces sees one reference
+    out = np.full((777, order + 1), np.nan)
+    ref.fill(1e-4, order, 1280, out)
+    assert np.array_equal(out, whole[1280:2057])
 
 
 @pytest.mark.parametrize(
