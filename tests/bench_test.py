@@ -77,3 +77,18 @@ def test_the_exported_step_benchmark_runs_the_law_python_runs(tmp_path: Path) ->
         expected += law.step((x, 0.0, -0.5 * x), (0.0, 0.0, 0.0), dt=TS)
     assert total == pytest.approx(expected, rel=1e-12) and ns > 0
     assert exported_c_step(c_compiler(), 1) > 0  # type: ignore[arg-type]
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")
+@pytest.mark.parametrize(("flags", "plant"), [((), (2.0, 0.8, 2.0)), (("-DPARAMETERS_AT_RUN_TIME",), (2.0, 0.8, 2.0)),
+                                              (("-DPARAMETERS_AT_RUN_TIME",), (3.0, 0.5, 1.0))])  # fmt: skip
+def test_the_c_yardstick_computes_what_simulate_does(flags: tuple[str, ...], plant: tuple[float, float, float]) -> None:
+    from mfsmc.bench import STEPS, TS, _case, built_c, c_compiler
+
+    _, law, ref, t_final = _case(STEPS * TS)
+    ours = mfsmc.simulate(mfsmc.mck_linear(*plant), law, ref, t_final, TS).x[-1, 0]
+    with built_c("mf_lin2_sign.c", c_compiler(), ["-O2", *flags]) as run:  # type: ignore[arg-type]
+        ns, x_final = map(float, run(1, "fresh", *plant))
+    # x(30 s) is the tracking error at a zero of x_d (about 1e-9): the C evaluates sin and cos
+    # where mfsmc tabulates the reference, and agrees to within a small part of it
+    assert abs(x_final - ours) < 1e-11 and abs(ours) > 1e-10 and ns > 0

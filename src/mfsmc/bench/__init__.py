@@ -58,6 +58,7 @@ class BenchReport:
     python_ns_per_step: float
     c_fresh_ns_per_step: float | None
     c_reuse_ns_per_step: float | None
+    c_reuse_parameters_ns_per_step: float | None  # the same C with m, c, k read at run time, as mfsmc's loop reads them
     c_compiler: str | None
     x_final_python: float
     x_final_c: float | None
@@ -84,7 +85,7 @@ class BenchReport:
         d = asdict(self)
         d["speedup_over_python"] = self.speedup_over_python
         d["arm_ratio"] = self.arm_ns_per_step / self.compiled_ns_per_step
-        for name in ("fresh", "reuse"):
+        for name in ("fresh", "reuse", "reuse_parameters"):
             c = getattr(self, f"c_{name}_ns_per_step")
             d[f"ratio_to_c_{name}"] = None if c is None else self.compiled_ns_per_step / c
             d[f"first_tier_ratio_to_c_{name}"] = None if c is None else self.first_tier_ns_per_step / c
@@ -359,6 +360,8 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
             x_final_c = float(run(1, "fresh")[1])
             timers["c_fresh"] = lambda: float(run(1, "fresh")[0])
             timers["c_reuse"] = lambda: float(run(2, "reuse")[0])  # its first run touches the arrays and is not kept
+            at_run_time = stack.enter_context(built_c("mf_lin2_sign.c", cc, ["-O2", "-DPARAMETERS_AT_RUN_TIME"]))
+            timers["c_reuse_parameters"] = lambda: float(at_run_time(2, "reuse", *plant.param_array)[0])
         ns = interleaved(timers, repeats)
     step_us = step_costs(repeats)
     exported_ns = None if cc is None else exported_c_step(cc, repeats)
@@ -377,6 +380,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         python_ns_per_step=py / python_steps * 1e9,
         c_fresh_ns_per_step=ns.get("c_fresh"),
         c_reuse_ns_per_step=ns.get("c_reuse"),
+        c_reuse_parameters_ns_per_step=ns.get("c_reuse_parameters"),
         c_compiler=cc,
         x_final_python=float(result.x[-1, 0]),
         x_final_c=x_final_c,
@@ -413,13 +417,15 @@ def format_report(r: BenchReport) -> str:
         row(f"same loop in pure Python ({r.python_steps:,} steps)", r.python_ns_per_step,
             f"  ({r.speedup_over_python:,.0f}x slower)", total=False),
     ]  # fmt: skip
-    if r.c_fresh_ns_per_step is not None and r.c_reuse_ns_per_step is not None:
+    if r.c_fresh_ns_per_step is not None and r.c_reuse_ns_per_step is not None and r.c_reuse_parameters_ns_per_step:
         lines += [
             row("C loop, gcc -O2, new output arrays", r.c_fresh_ns_per_step,
                 f"  (simulate / C = {r.compiled_ns_per_step / r.c_fresh_ns_per_step:.2f})"),
             row("C loop, gcc -O2, reused output arrays", r.c_reuse_ns_per_step,
                 f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f}; "
                 f"first loop {r.first_tier_ns_per_step / r.c_reuse_ns_per_step:.2f})"),
+            row("  with m, c, k read at run time, as in mfsmc", r.c_reuse_parameters_ns_per_step,
+                f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_parameters_ns_per_step:.2f})"),
             f"  x(t_final): mfsmc {r.x_final_python:.9e}, C {r.x_final_c:.9e}",
         ]  # fmt: skip
     else:

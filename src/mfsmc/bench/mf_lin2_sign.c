@@ -5,15 +5,28 @@
  * RK4 with the input held, every signal recorded: the algorithm of
  * mfsmc.simulate (docs/method.md §2), written the way one writes it in C.
  *
+ * The plant's m, c and k are literals, which the compiler folds (the division by
+ * m = 2 becomes a multiplication). Built with -DPARAMETERS_AT_RUN_TIME they are
+ * read from the command line instead, as mfsmc's loop reads them from the plant's
+ * parameter array: one compiled loop for every m, c and k.
+ *
  * Build: gcc -O2 -o mf_lin2_sign mf_lin2_sign.c -lm
- * Run:   ./mf_lin2_sign [repeats] [fresh|reuse]   prints the best ns per step and x(t_final).
+ * Run:   ./mf_lin2_sign [repeats] [fresh|reuse] [m c k]   prints the best ns per step and x(t_final).
  */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 
-static double drift(double t, const double *x) { (void)t; return -(0.8 * x[1] + 2.0 * x[0]) / 2.0; }
+#ifdef PARAMETERS_AT_RUN_TIME
+static double PM = 2.0, PC = 0.8, PK = 2.0; /* m, c, k: set from the command line */
+#else
+#define PM 2.0
+#define PC 0.8
+#define PK 2.0
+#endif
+
+static double drift(double t, const double *x) { (void)t; return -(PC * x[1] + PK * x[0]) / PM; }
 
 static double sgn(double y) { return y > 0.0 ? 1.0 : (y < 0.0 ? -1.0 : 0.0); }
 
@@ -24,7 +37,7 @@ static double now(void) {
 }
 
 static double run(long samples, double *X, double *XD, double *U, double *S, double *SD, double *PHI, double *W) {
-    const double ts = 1e-4, lam = 20.0, K = 0.1 /* = η */, ks = 0.0, bbar = 1.0, b = 0.5;
+    const double ts = 1e-4, lam = 20.0, K = 0.1 /* = η */, ks = 0.0, bbar = 1.0, b = 1.0 / PM;
     const double A = 1.0, w = M_PI / 2;
     double x[2] = {0.0, A * w}; /* matched to x_d(0), ẋ_d(0) */
     double u_prev = 0.0;
@@ -71,6 +84,9 @@ int main(int argc, char **argv) {
     /* "fresh": new output arrays every run, as a simulator that hands back its
        results must; "reuse": the same arrays every run (no page faults). */
     int reuse = argc > 2 && argv[2][0] == 'r';
+#ifdef PARAMETERS_AT_RUN_TIME
+    if (argc > 5) { PM = atof(argv[3]); PC = atof(argv[4]); PK = atof(argv[5]); }
+#endif
     double best = 1e30, check = 0.0;
     double *X = 0, *XD = 0, *U = 0, *S = 0, *SD = 0, *PHI = 0, *W = 0;
     for (int r = 0; r < repeats; r++) {
