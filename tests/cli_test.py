@@ -248,6 +248,7 @@ def test_bench_json_runs(tmp_path: Path) -> None:
     assert report["steps"] == 300_000 and report["compiled_ns_per_step"] > 0 and report["c_fresh_ns_per_step"] is None
     assert report["new_drift_compile_s"] > 0 and report["first_run"] is None
     assert report["first_tier_ns_per_step"] > 0 and report["arm_first_tier_ns_per_step"] > 0
+    assert report["parameters_ns_per_step"] > 0 and report["parameters_ratio_to_c_reuse_parameters"] is None
     assert report["new_drift_specialised_compile_s"] > report["new_drift_compile_s"] > 0  # the first tier's point
     assert report["new_arm_drift_compile_s"] > 0 and report["first_tier_ratio_to_c_reuse"] is None
     assert set(report["step_us"]) >= {"simple_pid.PID", "model_free", "tdc", "ipid", "pid"}

@@ -30,6 +30,7 @@ from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.channels import PerChannel
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.open_loop import ConstantInput
+from mfsmc.plants.builtin import mck_linear
 from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Sine
 from mfsmc.sensors.sensor import Sensor
@@ -54,11 +55,12 @@ class BenchReport:
     first_call_ms: float
     compiled_ms: float
     compiled_ns_per_step: float
+    parameters_ns_per_step: float  # the built-in mck-linear: the same plant, m, c, k read at run time
     python_steps: int
     python_ns_per_step: float
     c_fresh_ns_per_step: float | None
     c_reuse_ns_per_step: float | None
-    c_reuse_parameters_ns_per_step: float | None  # the same C with m, c, k read at run time, as mfsmc's loop reads them
+    c_reuse_parameters_ns_per_step: float | None  # the C with m, c, k read at run time (PARAMETERS_AT_RUN_TIME)
     c_compiler: str | None
     x_final_python: float
     x_final_c: float | None
@@ -85,10 +87,12 @@ class BenchReport:
         d = asdict(self)
         d["speedup_over_python"] = self.speedup_over_python
         d["arm_ratio"] = self.arm_ns_per_step / self.compiled_ns_per_step
-        for name in ("fresh", "reuse", "reuse_parameters"):
+        for name in ("fresh", "reuse"):
             c = getattr(self, f"c_{name}_ns_per_step")
             d[f"ratio_to_c_{name}"] = None if c is None else self.compiled_ns_per_step / c
             d[f"first_tier_ratio_to_c_{name}"] = None if c is None else self.first_tier_ns_per_step / c
+        c = self.c_reuse_parameters_ns_per_step
+        d["parameters_ratio_to_c_reuse_parameters"] = None if c is None else self.parameters_ns_per_step / c
         return d
 
 
@@ -333,13 +337,17 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
     py = _best(lambda: simulate(plant, ctrl, ref, python_steps * TS, TS, settle=0.0, compiled=False), max(1, repeats // 3))
     arm, arm_ctrl, arm_refs = _arm()
 
-    def case(**models: object) -> Callable[[], object]:  # on the loop specialised to the drift
+    def case_of(plant: Plant, **models: object) -> Callable[[], object]:  # on the loop specialised to the drift
         return _on("specialised", lambda: simulate(plant, ctrl, ref, t_final, TS, **models))  # type: ignore[arg-type]
+
+    def case(**models: object) -> Callable[[], object]:
+        return case_of(plant, **models)
 
     no_law = PerChannel([ConstantInput(2, 0.0)] * 2)
     runs: dict[str, Callable[[], object]] = {
         "compiled": case(),
         "first_tier": _on("first", lambda: simulate(plant, ctrl, ref, t_final, TS)),
+        "parameters": case_of(mck_linear()),  # the same plant, its m, c, k read from its parameters at run time
         "sensor": case(sensor=BENCH_SENSOR),
         "actuator": case(actuator=BENCH_ACTUATOR),
         "both": case(sensor=BENCH_SENSOR, actuator=BENCH_ACTUATOR),
@@ -376,6 +384,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         first_call_ms=first * 1e3,
         compiled_ms=ns["compiled"] * STEPS / 1e6,
         compiled_ns_per_step=ns["compiled"],
+        parameters_ns_per_step=ns["parameters"],
         python_steps=python_steps,
         python_ns_per_step=py / python_steps * 1e9,
         c_fresh_ns_per_step=ns.get("c_fresh"),
@@ -412,6 +421,7 @@ def format_report(r: BenchReport) -> str:
         f"mf-lin2-sign, {r.steps:,} steps, every signal recorded; best of {r.repeats}",
         f"  {'first call (compile, or load from the disk cache)':<44} {r.first_call_ms:9.1f} ms",
         row("mfsmc.simulate, compiled", r.compiled_ns_per_step),
+        row("  the built-in mck-linear (m, c, k at run time)", r.parameters_ns_per_step),
         row("  a new drift's first loop (drift by address)", r.first_tier_ns_per_step,
             f"  ({r.first_tier_ns_per_step / r.compiled_ns_per_step:.2f}x)"),
         row(f"same loop in pure Python ({r.python_steps:,} steps)", r.python_ns_per_step,
@@ -424,8 +434,8 @@ def format_report(r: BenchReport) -> str:
             row("C loop, gcc -O2, reused output arrays", r.c_reuse_ns_per_step,
                 f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f}; "
                 f"first loop {r.first_tier_ns_per_step / r.c_reuse_ns_per_step:.2f})"),
-            row("  with m, c, k read at run time, as in mfsmc", r.c_reuse_parameters_ns_per_step,
-                f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_parameters_ns_per_step:.2f})"),
+            row("  m, c, k read at run time", r.c_reuse_parameters_ns_per_step,
+                f"  (built-in mck-linear / C = {r.parameters_ns_per_step / r.c_reuse_parameters_ns_per_step:.2f})"),
             f"  x(t_final): mfsmc {r.x_final_python:.9e}, C {r.x_final_c:.9e}",
         ]  # fmt: skip
     else:
