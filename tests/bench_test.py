@@ -51,11 +51,23 @@ def test_a_new_drift_leaves_nothing_in_the_users_cache(tmp_path: Path, monkeypat
     assert os.environ["MFSMC_CACHE_DIR"] == str(tmp_path)
 
 
-def test_the_first_run_benchmark_times_two_reproduce_runs_and_leaves_nothing() -> None:
+def test_the_first_run_benchmark_times_pairs_of_reproduce_runs_and_leaves_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+    import mfsmc.bench
     from mfsmc.bench import first_run
 
+    caches = []  # the compile caches each reproduce run was given, and whether they held anything
+
+    def run_child(command: list[str], env: dict[str, str]) -> object:
+        caches.append((env["MFSMC_CACHE_DIR"], env["NUMBA_CACHE_DIR"], Path(env["MFSMC_CACHE_DIR"]).exists()))
+        return real(command, env)
+
+    real = mfsmc.bench.run_child
+    monkeypatch.setattr(mfsmc.bench, "run_child", run_child)
     before = set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*"))
-    figures = first_run(["mf-lin1-sign", "--no-figures"], t_final=0.2)
+    figures = first_run(["mf-lin1-sign", "--no-figures"], t_final=0.2, pairs=2)
+    (cold1, warm1, cold2, warm2) = caches
+    assert cold1[:2] == warm1[:2] and cold2[:2] == warm2[:2] and cold1[:2] != cold2[:2]  # a pair shares its caches
+    assert not cold1[2] and warm1[2] and not cold2[2] and warm2[2]  # each cold run starts from nothing
     assert set(figures) == {"reproduce_cold_s", "reproduce_warm_s", "cold_over_warm"}
     assert figures["cold_over_warm"] == pytest.approx(figures["reproduce_cold_s"] / figures["reproduce_warm_s"])
     assert set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*")) == before

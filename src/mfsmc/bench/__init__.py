@@ -206,31 +206,33 @@ def _cache_in(directory: str) -> Iterator[None]:
             os.environ["MFSMC_CACHE_DIR"] = saved
 
 
-def first_run(cases: Sequence[str] = (), t_final: float | None = None) -> dict[str, float]:
+def first_run(cases: Sequence[str] = (), t_final: float | None = None, pairs: int = 2) -> dict[str, float]:
     """Seconds of ``mfsmc reproduce`` as a fresh install runs it, then again, and their ratio.
 
-    Both runs are new processes sharing two empty temporary directories as
+    Each pair is two new processes sharing two empty temporary directories as
     Numba's and mfsmc's compile caches (removed after): the first compiles
-    everything, the second loads it. ``cases`` and ``t_final`` are
-    ``reproduce``'s (default: the whole study).
+    everything, the second loads it. The pairs run one after the other and
+    the best of each kind is kept (a run takes seconds, and this machine's
+    speed drifts by more than the compiling costs over a minute). ``cases``
+    and ``t_final`` are ``reproduce``'s (default: the whole study).
 
     Raises
     ------
     RuntimeError
         When a ``reproduce`` run fails (its last line of error output said).
     """
-    with tempfile.TemporaryDirectory(prefix="mfsmc-first-run-") as tmp:
-        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp, "numba")), "MFSMC_CACHE_DIR": str(Path(tmp, "mfsmc"))}
-        command = [sys.executable, "-m", "mfsmc", "reproduce", *cases, *([] if t_final is None else ["--t-final", str(t_final)])]
-        seconds = []
-        for run in ("cold", "warm"):
-            start = time.perf_counter()
-            done = run_child([*command, "--out", str(Path(tmp, run))], env)
-            seconds.append(time.perf_counter() - start)
-            if done.returncode != 0:
-                raise RuntimeError(f"mfsmc reproduce failed in the first-run benchmark: {last_error_line(done)}")
-    cold, warm = seconds
-    return {"reproduce_cold_s": cold, "reproduce_warm_s": warm, "cold_over_warm": cold / warm}
+    command = [sys.executable, "-m", "mfsmc", "reproduce", *cases, *([] if t_final is None else ["--t-final", str(t_final)])]
+    best = {"cold": math.inf, "warm": math.inf}
+    for _ in range(pairs):
+        with tempfile.TemporaryDirectory(prefix="mfsmc-first-run-") as tmp:
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp, "numba")), "MFSMC_CACHE_DIR": str(Path(tmp, "mfsmc"))}
+            for run in best:
+                start = time.perf_counter()
+                done = run_child([*command, "--out", str(Path(tmp, run))], env)
+                best[run] = min(best[run], time.perf_counter() - start)
+                if done.returncode != 0:
+                    raise RuntimeError(f"mfsmc reproduce failed in the first-run benchmark: {last_error_line(done)}")
+    return {"reproduce_cold_s": best["cold"], "reproduce_warm_s": best["warm"], "cold_over_warm": best["cold"] / best["warm"]}
 
 
 def _on(name: str, fn: Callable[[], object]) -> Callable[[], object]:
@@ -328,7 +330,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         The C compiler (default gcc, else cc).
     reproduce : bool
         Also time a fresh install's first ``mfsmc reproduce`` against the next
-        (:func:`first_run`, about half a minute).
+        (:func:`first_run`: the best of two pairs of runs, about a minute).
     """
     plant, ctrl, ref, t_final = _case(STEPS * TS)
     start = time.perf_counter()
@@ -405,7 +407,7 @@ def benchmark(repeats: int = 7, python_steps: int = 20_000, c: bool = True, comp
         arm_first_tier_ns_per_step=ns["arm_first_tier"],
         new_arm_drift_compile_s=arm_compile_s,
         new_arm_drift_specialised_compile_s=arm_specialised_compile_s,
-        first_run=first_run() if reproduce else None,
+        first_run=first_run(pairs=min(2, repeats)) if reproduce else None,
         exported_c_step_ns=exported_ns,
     )
 

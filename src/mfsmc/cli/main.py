@@ -655,7 +655,7 @@ def list_() -> None:
 @click.option("--cc", default=None, metavar="COMPILER", help="C compiler for the yardstick (default gcc, else cc).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead of the table.")
 @click.option("--no-first-run", is_flag=True,
-              help="Skip timing a fresh install's first `mfsmc reproduce` against the next (about half a minute).")
+              help="Skip timing a fresh install's first `mfsmc reproduce` against the next (two pairs of runs, about a minute).")
 @click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
               help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case), "
                    "and the same work in C.")  # fmt: skip
