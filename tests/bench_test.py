@@ -72,7 +72,9 @@ def test_the_first_run_benchmark_times_pairs_of_reproduce_runs_and_leaves_nothin
     assert figures["cold_over_warm"] == pytest.approx(figures["reproduce_cold_s"] / figures["reproduce_warm_s"])
     assert set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*")) == before
     with pytest.raises(RuntimeError, match="unknown case"):
-        first_run(["no-such-case"])
+        first_run(["no-such-case"], pairs=1)
+    with pytest.raises(ValueError, match="pairs must be an integer >= 1"):
+        first_run(pairs=0)
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")

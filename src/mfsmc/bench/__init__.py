@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mfsmc._processes import last_error_line, run_child
+from mfsmc._validation import check_count
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.channels import PerChannel
 from mfsmc.controllers.model_free import ModelFreeSMC
@@ -223,10 +224,10 @@ def first_run(cases: Sequence[str] = (), t_final: float | None = None, pairs: in
     """
     command = [sys.executable, "-m", "mfsmc", "reproduce", *cases, *([] if t_final is None else ["--t-final", str(t_final)])]
     best = {"cold": math.inf, "warm": math.inf}
-    for _ in range(pairs):
+    for _ in range(check_count("pairs", pairs)):
         with tempfile.TemporaryDirectory(prefix="mfsmc-first-run-") as tmp:
             env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp, "numba")), "MFSMC_CACHE_DIR": str(Path(tmp, "mfsmc"))}
-            for run in best:
+            for run in ("cold", "warm"):
                 start = time.perf_counter()
                 done = run_child([*command, "--out", str(Path(tmp, run))], env)
                 best[run] = min(best[run], time.perf_counter() - start)
@@ -429,15 +430,15 @@ def format_report(r: BenchReport) -> str:
         row(f"same loop in pure Python ({r.python_steps:,} steps)", r.python_ns_per_step,
             f"  ({r.speedup_over_python:,.0f}x slower)", total=False),
     ]  # fmt: skip
-    if r.c_fresh_ns_per_step is not None and r.c_reuse_ns_per_step is not None and r.c_reuse_parameters_ns_per_step:
+    c, c_parameters = r.c_reuse_ns_per_step, r.c_reuse_parameters_ns_per_step
+    if r.c_fresh_ns_per_step is not None and c is not None and c_parameters is not None:
         lines += [
             row("C loop, gcc -O2, new output arrays", r.c_fresh_ns_per_step,
                 f"  (simulate / C = {r.compiled_ns_per_step / r.c_fresh_ns_per_step:.2f})"),
-            row("C loop, gcc -O2, reused output arrays", r.c_reuse_ns_per_step,
-                f"  (simulate / C = {r.compiled_ns_per_step / r.c_reuse_ns_per_step:.2f}; "
-                f"first loop {r.first_tier_ns_per_step / r.c_reuse_ns_per_step:.2f})"),
-            row("  m, c, k read at run time", r.c_reuse_parameters_ns_per_step,
-                f"  (built-in mck-linear / C = {r.parameters_ns_per_step / r.c_reuse_parameters_ns_per_step:.2f})"),
+            row("C loop, gcc -O2, reused output arrays", c,
+                f"  (simulate / C = {r.compiled_ns_per_step / c:.2f}; first loop {r.first_tier_ns_per_step / c:.2f})"),
+            row("  m, c, k read at run time", c_parameters,
+                f"  (built-in mck-linear / C = {r.parameters_ns_per_step / c_parameters:.2f})"),
             f"  x(t_final): mfsmc {r.x_final_python:.9e}, C {r.x_final_c:.9e}",
         ]  # fmt: skip
     else:

@@ -658,7 +658,7 @@ def list_() -> None:
               help="Skip timing a fresh install's first `mfsmc reproduce` against the next (two pairs of runs, about a minute).")
 @click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
               help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case), "
-                   "and the same work in C.")  # fmt: skip
+                   "and the same work in C, built with mfsmc's arithmetic and with fused multiply-adds.")  # fmt: skip
 @user_errors
 def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, no_first_run: bool,
           sweep_cells: int | None) -> None:  # fmt: skip
