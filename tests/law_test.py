@@ -139,3 +139,25 @@ def test_the_law_reads_only_the_memory_it_declares_carried(switching: str) -> No
         untouched = [] if switching == "super_twisting" else [law.S_V]  # v: neither read nor written here
         np.testing.assert_array_equal(np.delete(scrambled, untouched), np.delete(full, untouched))
         kept = scrambled
+
+
+@pytest.mark.parametrize("lo", [-math.inf, -1.5, 0.25])
+@pytest.mark.parametrize("hi", [math.inf, 0.25, 2.0])
+def test_the_scalar_clip_is_the_clip(lo: float, hi: float) -> None:
+    # the single loop's clip (a test for the unlimited case first) and the batched loop's give the same numbers
+    for u in (-math.inf, -3.0, -1.5, -0.0, 0.0, 0.25, 1.0, 2.0, 7.5, math.inf):
+        assert law.apply_limits_scalar(u, lo, hi) == law.apply_limits(u, lo, hi) == min(max(u, lo), hi)
+    assert math.isnan(law.apply_limits_scalar(math.nan, lo, hi)) and math.isnan(law.apply_limits(math.nan, lo, hi))
+
+
+@pytest.mark.parametrize("u_limits", [None, (-math.inf, 0.3), (-0.2, math.inf), (-0.2, 0.3)])
+def test_the_single_and_batched_steps_of_the_model_free_law_agree(u_limits: tuple[float, float] | None) -> None:
+    ctrl = ModelFreeSMC(2, lam=20.0, eta=0.1, K=0.5, u_limits=u_limits)
+    p, rng = ctrl.parameters, np.random.default_rng(7)
+    single, batched = ctrl.initial_state(), ctrl.initial_state()
+    for _ in range(50):
+        meas, ref = rng.normal(size=3), rng.normal(size=3)
+        u = law.model_free_loop_step(p, single, meas, ref, 0.0, 1e-3, 2, ctrl.variant)
+        assert u == law.model_free_batch_step(p, batched, meas, ref, 0.0, 1e-3, 2, ctrl.variant)
+        assert np.array_equal(single, batched)
+    assert u_limits is None or np.all((single[0] >= u_limits[0]) & (single[0] <= u_limits[1]))

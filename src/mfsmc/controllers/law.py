@@ -247,6 +247,28 @@ def apply_limits(u: float, lo: float, hi: float) -> float:
 
 
 @numba.njit(cache=True, error_model="numpy")
+def apply_limits_scalar(u: float, lo: float, hi: float) -> float:
+    """:func:`apply_limits` for code run one sample at a time: u itself when both limits are infinite.
+
+    The test reads the limits alone, the same at every sample: a branch the
+    processor predicts, so an unlimited law's u_k skips the clip's compare and
+    select, which would otherwise sit on the sample's chain of dependent
+    operations (about 1 ns of a 31 ns step of the single loop). The clip is
+    written out here: calling :func:`apply_limits` instead, LLVM turned the test
+    into selects too, and the gain was gone. A vector loop would test every lane
+    and pay more than the clip costs (8-10 % of the batched loop); it takes
+    :func:`apply_limits`.
+    """
+    if lo == -math.inf and hi == math.inf:
+        return u
+    if u < lo:
+        return lo
+    if u > hi:
+        return hi
+    return u
+
+
+@numba.njit(cache=True, error_model="numpy")
 def model_free_step(
     p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float
 ) -> float:
@@ -290,17 +312,25 @@ def model_free_law(
 
     The body of :func:`model_free_step`, with the order and the switching
     code as arguments rather than read from ``p``: a caller that passes
-    compile-time constants (the batched loop) gets the surface unrolled and
-    the other switching functions compiled away, so the compiler can run many
-    cells in one vector instruction. ``p[P_ORDER]`` and ``p[P_MODE]`` must agree
-    with ``n`` and ``mode``.
+    compile-time constants (the loops) gets the surface unrolled and the other
+    switching functions compiled away. ``p[P_ORDER]`` and ``p[P_MODE]`` must
+    agree with ``n`` and ``mode``. For code run one sample at a time; the
+    batched loop's lanes take :func:`model_free_batch_step`, the same numbers.
     """
+    u = apply_limits_scalar(model_free_command(p, state, meas, ref, dt, n, mode), p[P_ULO], p[P_UHI])
+    state[S_UPREV] = u
+    return u
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def model_free_command(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, n: int, mode: float
+) -> float:
+    """The model-free law's command u_k before the actuator limits (eq. 43), also kept in ``state``."""
     correction = sliding_correction(p, state, meas, ref, dt, n, mode)
     u_cmd = state[S_UPREV] - correction * p[P_INV_BBAR]  # eq. 43
-    u = apply_limits(u_cmd, p[P_ULO], p[P_UHI])
-    state[S_UPREV] = u
     state[S_UCMD] = u_cmd
-    return u
+    return u_cmd
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
@@ -331,11 +361,25 @@ def sliding_correction(
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
+def model_free_loop_step(
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float, n: int, mode: float
+) -> float:
+    """:func:`model_free_law` in the loops' signature, for the single loop: the order compiled in."""
+    return model_free_law(p, state, meas, ref, dt, n, mode)
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def model_free_batch_step(
     p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float, n: int, mode: int
 ) -> float:
-    """:func:`model_free_law` in the loops' signature: the order compiled in, and the switching code in the batched loop."""
-    return model_free_law(p, state, meas, ref, dt, n, mode)
+    """:func:`model_free_law` for the batched loop's lanes: the order and the switching code compiled in.
+
+    The same numbers; its limits are clipped without a test for the unlimited
+    case (:func:`apply_limits`), which every vector lane would pay for.
+    """
+    u = apply_limits(model_free_command(p, state, meas, ref, dt, n, mode), p[P_ULO], p[P_UHI])
+    state[S_UPREV] = u
+    return u
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -114,6 +114,7 @@ class ModelFreeSMC(SlidingModeLaw):
         table=ModelFreeTable,
         build=_build,
         batch_step=law.model_free_batch_step,
+        loop_step=law.model_free_loop_step,
         channels=True,
         description="the model-free sliding mode law: time-delay estimation and a switching term (eq. 40-56)",
         c_source=c_source("model_free.c"),

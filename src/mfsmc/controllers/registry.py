@@ -29,6 +29,11 @@ else is edited to add one:
   batched loop passes both as compile-time constants (to unroll and
   vectorise), the single loop the order (its variant as a value, so that one
   loop serves every variant); without it the loops call the ordinary step.
+- ``loop_step`` (optional): the single loop's form of ``batch_step``, where
+  code run one sample at a time is best written otherwise than code run in
+  vector lanes (the model-free law tests for unlimited actuators, a branch in
+  the one, a cost in every lane of the other); the same numbers. Without it
+  the single loop takes ``batch_step``.
 - ``parameters`` and ``c_source`` (optional): the names of the parameter
   array's slots, and the step written in C99 for :func:`mfsmc.export_c`: a
   ``static inline mfsmc_real_t mfsmc_law_step(p, memory, meas, ref, t, dt)``
@@ -94,6 +99,7 @@ class LawKind:
     table: Any = None
     build: Callable[..., Any] | None = None
     batch_step: Callable[..., float] | None = None
+    loop_step: Callable[..., float] | None = None
     channels: bool = False
     description: str = ""
     parameters: Layout | None = None

@@ -71,6 +71,7 @@ class TDC(SampledLaw):
         build=lambda t, order, resolve: TDC(order, t.lam, t.reaching_gain, t.input_gain,
                                             None if t.u_limits is None else (t.u_limits[0], t.u_limits[1])),
         batch_step=law.model_free_batch_step,
+        loop_step=law.model_free_loop_step,
         description="time-delay control: the model-free law without its switching term",
         parameters=law.SMC_PARAMETERS,
         c_source=c_source("model_free.c"),  # the model-free law's step, with w = 0

@@ -300,15 +300,20 @@ def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, 
 
 
 def loop_step(controller: SampledLaw, python: bool = False) -> Callable[..., float]:
-    """The law's step as the loops call it, ``step(p, memory, meas, ref, t, dt, n, variant)``.
+    """The law's step as the single loop calls it, ``step(p, memory, meas, ref, t, dt, n, variant)``.
 
-    The kind's ``batch_step`` where it has one (the model-free law's, whose
-    surface the loop unrolls with the order compiled in; the single loop
-    passes the variant as a value, the batched loop as a constant), else the
-    ordinary step, which ignores the two. ``python``: its pure-Python twin.
+    The kind's ``loop_step`` or else its ``batch_step`` where it has one (the
+    model-free law's, whose surface the loop unrolls with the order compiled
+    in; the variant is passed as a value), else the ordinary step, which
+    ignores the two. ``python``: its pure-Python twin.
     """
-    step = controller.kind.batch_step or _batch_step(controller.compiled_step)
+    step = controller.kind.loop_step or batched_step(controller)
     return pure_python(step) if python else step
+
+
+def batched_step(controller: SampledLaw) -> Callable[..., float]:
+    """The law's step as the batched loop calls it: the kind's ``batch_step``, else the ordinary step."""
+    return controller.kind.batch_step or _batch_step(controller.compiled_step)
 
 
 def _python_twin(template: Path, bindings: dict[str, Any], pieces: Pieces, reason: str | None) -> Kernel:
@@ -776,7 +781,7 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
         for name, value in sizes.items():
             setattr(module, name, value)
         module.load_carried, module.store_carried = carried_movers(carried, BLOCK)
-        module.law_step = loop_step(controller)
+        module.law_step = batched_step(controller)
         module.drift = _drift3(plant)
     return module.batch_loop  # type: ignore[no-any-return]
 
