@@ -146,6 +146,50 @@ def test_scenario_files_sweeps_and_the_command_line_take_it(tmp_path: Path) -> N
     assert "sliding_condition" not in ds and "u_total_variation" in ds  # no sliding metrics for a law without s
 
 
+@numba.njit(cache=False, error_model="numpy")
+def scheduled_step(p, memory, meas, ref, t, dt):  # type: ignore[no-untyped-def]
+    k = int(memory[1])
+    u = -p[k % p.shape[0]] * (meas[0] - ref[0])  # the gain scheduled on the sample, from a table of any length
+    memory[1] = k + 1.0
+    memory[0] = u
+    return u
+
+
+class ScheduledGain(SampledLaw):
+    """u_k = −g[k mod N]·e_k: a law whose parameter array is as long as its table (not registered)."""
+
+    kind = LawKind(name="test_scheduled_gain", memory=Layout(("u_prev", "k")), carried=("k",), terms=())
+
+    def __init__(self, order: int, gains: np.ndarray) -> None:
+        self.order, self.gains = order, np.asarray(gains, dtype=np.float64)
+        super().__init__()
+
+    def _parameters(self) -> np.ndarray:
+        return self.gains.copy()
+
+    @property
+    def compiled_step(self) -> Callable[..., float]:
+        return scheduled_step
+
+    def kernel_key(self) -> tuple[object, ...]:
+        return ("test_scheduled_gain", scheduled_step)
+
+
+@pytest.mark.parametrize("sizes", [(3, 200), (200, 3)])
+def test_a_law_of_any_parameter_count_runs_compiled_as_in_python(sizes: tuple[int, int]) -> None:
+    # the single loop copies small parameter arrays onto its stack and reads large ones in place;
+    # two laws of one kind and key but of other sizes, in either order, each get their own loop
+    for size in sizes:
+        gains = np.linspace(5.0, 50.0, size)
+        law = ScheduledGain(2, gains)
+        compiled = mfsmc.simulate(PLANT, law, mfsmc.Sine(), 0.5, TS)
+        python = mfsmc.simulate(PLANT, law, mfsmc.Sine(), 0.5, TS, compiled=False)
+        assert compiled.info["compiled"] and np.array_equal(compiled.u, python.u) and np.array_equal(compiled.x, python.x)
+        e = compiled.x[:, 0] - compiled.x_d[:, 0]
+        k = np.arange(e.size)
+        np.testing.assert_array_equal(compiled.u, -gains[k % size] * e)  # the law by hand, sample by sample
+
+
 def test_the_registry_lists_the_shipped_laws_and_this_one() -> None:
     assert {"model_free", "slotine", "constant", "test_pi"} <= set(LAWS)
     assert LAWS["model_free"].sliding and not LAWS["test_pi"].sliding

@@ -60,6 +60,7 @@ actuate = None  # actuate(pa, sa, k, u_cmd, u_out, ts) -> (u0, c)
 ORDER = 1  # the plant order n, a compile-time constant in each copy
 record_terms = None  # record_terms(memory, TERMS, k): the law's terms into row k (kernels.term_recorder)
 MEMORY = 1  # the size of the law's memory; slot 0 is u_{k-1}
+PARAMETERS = 1  # the size of the law's parameter array, copied to the stack (0: too large to copy; read in place)
 SLIDING = False  # whether the law has a sliding variable: then s and ṡ are recorded
 
 
@@ -80,10 +81,16 @@ def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps
     meas = stack_empty(ORDER, 1)
     ref_k = stack_empty(ORDER, 1)
     state = stack_empty(MEMORY, 0)  # the law's memory, copied back on return
+    # The law's parameters, copied: an array of the caller's handed to the law's inlined step is
+    # reference-counted at each sample where the law's branches defeat Numba's pruning of the
+    # counts (with a sensor: three atomic increments and three calls a sample); a copy has no count.
+    params = stack_empty(PARAMETERS, 0) if PARAMETERS > 0 else p_ctrl
     for i in range(n):
         x[i] = x0[i]
     for i in range(MEMORY):
         state[i] = memory[i]
+    for i in range(PARAMETERS):
+        params[i] = p_ctrl[i]
     h = ts / substeps
     tau = pa[PA_TAU]
     e_half = math.exp(-0.5 * h / tau) if tau > 0.0 else 0.0  # lag decay over h/2 and h
@@ -105,7 +112,7 @@ def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps
             state[0] = u_fb  # u_{k-1}: the input that produced the measurement
         for i in range(n + 1):
             ref_k[i] = ref[k, i]
-        u_cmd = control(p_ctrl, state, meas, ref_k, t, ts, ORDER, variant)  # the surface unrolled, meas in registers
+        u_cmd = control(params, state, meas, ref_k, t, ts, ORDER, variant)  # the surface unrolled, meas in registers
         u0, c = actuate(pa, sa, kg, u_cmd, u_out, ts)
         hd = f0 + (b * u0 + d0)  # x^(n) at t_k⁺
         ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound

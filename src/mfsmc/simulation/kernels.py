@@ -172,10 +172,14 @@ class Pieces:
 IDEAL = Pieces()
 
 
+STACK_PARAMETERS = 64  # a law's parameter arrays up to this size are copied onto the single loop's stack
+
+
 def law_constants(controller: SampledLaw) -> dict[str, Any]:
-    """What a loop copy compiles in of the law: its memory size, how to record its terms, whether it slides."""
-    kind = controller.kind
-    return {"MEMORY": kind.memory.size, "record_terms": term_recorder(kind.term_slots), "SLIDING": kind.sliding}
+    """What a loop copy compiles in of the law: its memory and parameter sizes, how to record its terms, whether it slides."""
+    kind, size = controller.kind, controller.parameters.shape[0]
+    return {"MEMORY": kind.memory.size, "PARAMETERS": size if size <= STACK_PARAMETERS else 0,
+            "record_terms": term_recorder(kind.term_slots), "SLIDING": kind.sliding}  # fmt: skip
 
 
 @functools.cache
@@ -261,6 +265,7 @@ def _loop_key(controller: SampledLaw, pieces: Pieces, *drift: object) -> str:
         *drift,
         controller.kernel_key(),
         controller.kind.memory.size,
+        controller.parameters.shape[0],
         controller.kind.term_slots,
         controller.kind.sliding,
         (pieces.sense.__name__, pieces.estimate.__name__, pieces.actuate.__name__),
