@@ -38,8 +38,9 @@ from mfsmc.simulation.batch import available_cpus, simulate_batch
 STEPS = 300_000
 TS = 1e-4
 REPEATS = 5  # turns per figure, the best kept (this machine's timings vary by 10-20 % run to run)
-C_FLAGS = ("-O3", "-march=native", "-fopenmp-simd", "-pthread", "-ffp-contract=off")
-CONTRACTED = ("-O3", "-march=native", "-fopenmp-simd", "-pthread", "-ffp-contract=fast")
+BUILD = ("-O3", "-march=native", "-fopenmp-simd", "-pthread")
+C_FLAGS = (*BUILD, "-ffp-contract=off")  # mfsmc's arithmetic: every product and sum rounded
+CONTRACTED = (*BUILD, "-ffp-contract=fast")  # gcc's default for C: a·b + c fused
 
 
 def run(cells: int = 1024, c: bool = True, compiler: str | None = None) -> dict[str, Any]:

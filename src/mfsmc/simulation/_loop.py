@@ -83,7 +83,8 @@ def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps
     state = stack_empty(MEMORY, 0)  # the law's memory, copied back on return
     # The law's parameters, copied: an array of the caller's handed to the law's inlined step is
     # reference-counted at each sample where the law's branches defeat Numba's pruning of the
-    # counts (with a sensor: three atomic increments and three calls a sample); a copy has no count.
+    # counts (with a sensor: three increments and three decrements a sample, each an atomic
+    # operation behind a call); a copy on the stack has no count.
     params = stack_empty(PARAMETERS, 0) if PARAMETERS > 0 else p_ctrl
     for i in range(n):
         x[i] = x0[i]
