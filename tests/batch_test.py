@@ -83,6 +83,22 @@ def test_cells_diverging_at_different_samples_across_blocks() -> None:
         _same(single, b)
 
 
+def test_blocks_whose_every_cell_diverges_before_settling() -> None:
+    # 70 cells past the TDE limit, all diverged before settling: both blocks stop before the
+    # settling sample, so max |x̃| before settling comes out of the extrema when the block stops.
+    gains = np.linspace(3.0, 4.0, 70)
+    plants = [mfsmc.mck_linear().with_gain(g) for g in gains]
+    laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1)] * len(gains)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+        batched = simulate_batch(plants, laws, mfsmc.Sine(), 0.2, 1e-4, settle=0.15, bound=1e3)
+        singles = [mfsmc.simulate(p, laws[0], mfsmc.Sine(), 0.2, 1e-4, settle=0.15, bound=1e3).metrics for p in plants]
+    assert all(s["diverged"] and s["t_diverged"] < 0.15 for s in singles)
+    assert all(s["max_abs_error_all"][0] > 0.0 for s in singles)
+    for single, b in zip(singles, batched, strict=True):
+        _same(single, b)
+
+
 def test_threads_do_not_change_the_numbers() -> None:
     laws = [mfsmc.ModelFreeSMC(2, float(lam), 0.1) for lam in np.geomspace(2.0, 200.0, 150)]
     plants = [mfsmc.mck_linear()] * len(laws)

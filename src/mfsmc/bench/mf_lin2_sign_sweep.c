@@ -13,6 +13,11 @@
  * metrics, one for the RK4 step: gcc vectorises the two apart better than
  * fused), blocks spread over threads.
  *
+ * mfsmc's loop takes max |x̃| before settling from the running extrema at the
+ * settling sample, which then restart: four columns streamed a sample, not five.
+ * Written that way here, the loop ran 10-25 % slower under gcc 12 (either build);
+ * the yardstick keeps the faster form, which gives the same numbers.
+ *
  * Build: gcc -O3 -march=native -fopenmp-simd -pthread -o sweep mf_lin2_sign_sweep.c -lm
  * Run:   ./sweep CELLS STEPS THREADS REPEATS
  * Prints the best wall time in seconds, then max |x̃| after settling and Σ|Δu| of

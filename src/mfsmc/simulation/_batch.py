@@ -89,6 +89,21 @@ def _smaller(a, b):
     return b if b < a else a  # noqa: FURB136
 
 
+@numba.njit(inline="always")
+def _settle(M, lanes):
+    """At settling, for each order: max |x̃| before it from the running extrema so far, which restart.
+
+    max |x̃| over the samples before settling is max(max x̃, −min x̃) over them, exactly; the
+    extrema then run over the samples after it, as the output columns mean.
+    """
+    for j in range(lanes):
+        for i in range(ORDER + 1):
+            col = (1 + 5 * i) * BLOCK + j
+            M[col] = _larger(M[col], _larger(M[col + 4 * BLOCK], -M[col + 3 * BLOCK]))
+            M[col + 3 * BLOCK] = math.inf
+            M[col + 4 * BLOCK] = -math.inf
+
+
 def metric_columns(order: int) -> int:
     """The number of output columns per cell for plant order n."""
     return 1 + 5 * (order + 1) + 3
@@ -173,11 +188,14 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
         for i in range(SA_RING + 1):
             sa[i] = 0.0
         h = ts / substeps
+        after = False
         for k in range(samples):
             t = k * ts
             for i in range(ORDER + 1):
                 ref_k[i] = ref[k, i]
             after = k >= k_settle
+            if k == k_settle:
+                _settle(M, lanes)
             alive = 0
             j0 = 2 * substeps * k  # the disturbance at t_k, t_k + h/2, t_k + h (none past the last sample)
             d0 = dist[j0] if has_dist else 0.0
@@ -228,15 +246,16 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                 # Running extrema as selects (_larger, _smaller): a compare and a masked move each. Not
                 # np.fmax/np.fmin, whose NaN handling adds compares and blends (the loop took 20-25 %
                 # longer with them on an AVX-512 machine), nor max/min (a compare and a masked store).
+                # The extrema run over every sample recorded; at settling, _settle takes max |x̃| before
+                # it from them and restarts them (one column less to stream at each sample).
                 for i in range(ORDER + 1):
                     e = meas[i] - ref_k[i]
                     a = abs(e)
                     col = (1 + 5 * i) * BLOCK + j
-                    M[col] = _larger(M[col], a if live & (not after) else 0.0)
                     M[col + BLOCK] += e * e if rec else 0.0
                     M[col + 2 * BLOCK] += a if rec else 0.0
-                    M[col + 3 * BLOCK] = _smaller(M[col + 3 * BLOCK], e if rec else math.inf)
-                    M[col + 4 * BLOCK] = _larger(M[col + 4 * BLOCK], e if rec else -math.inf)
+                    M[col + 3 * BLOCK] = _smaller(M[col + 3 * BLOCK], e if live else math.inf)
+                    M[col + 4 * BLOCK] = _larger(M[col + 4 * BLOCK], e if live else -math.inf)
                 col = (NCOL - 3) * BLOCK + j
                 M[col] = _larger(M[col], abs(u) if live else 0.0)
                 M[col + BLOCK] += abs(u - u_last) if live & (k > 0) else 0.0
@@ -272,6 +291,8 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                     UO[j] = rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, c, eh, ef, da, dh, de, fa, xt, k1, k2, k3, k4)
                     for i in range(ORDER):
                         X[i * BLOCK + j] = xs[i]
+        if not after:  # the block stopped before settling
+            _settle(M, lanes)
         for j in range(lanes):
             for i in range(NCOL):
                 OUT[c0 + j, i] = M[i * BLOCK + j]
