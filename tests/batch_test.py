@@ -166,18 +166,19 @@ def test_a_drift_numba_cannot_compile_still_runs_with_a_warning() -> None:
     gain=st.floats(0.2, 2.6),
     switching=st.sampled_from(["sign", "sat", "boundary_layer"]),
     x0=st.tuples(st.floats(-1.0, 1.0), st.floats(-2.0, 2.0)),
+    settle=st.floats(0.0, 0.0499),  # from the first sample to the last
 )
-def test_any_cell_equals_its_single_run(lam, eta, extra_k, gain, switching, x0) -> None:  # type: ignore[no-untyped-def]
+def test_any_cell_equals_its_single_run(lam, eta, extra_k, gain, switching, x0, settle) -> None:  # type: ignore[no-untyped-def]
     law = mfsmc.ModelFreeSMC(2, lam, eta, K=eta + extra_k, switching=switching, phi=0.02 if switching == "sat" else None)
     plant = mfsmc.mck_nonlinear().with_gain(gain)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)  # b/b̄ up to 2.6: some cells diverge
-        single = mfsmc.simulate(plant, law, mfsmc.Sine(), 0.05, 1e-4, x0=x0, settle=0.01).metrics
+        single = mfsmc.simulate(plant, law, mfsmc.Sine(), 0.05, 1e-4, x0=x0, settle=settle).metrics
         # the cell in the middle of a block of copies of a neighbour, so that it shares vectors
         others = mfsmc.ModelFreeSMC(2, 10.0, 0.1)
         batched = simulate_batch([mfsmc.mck_nonlinear()] * 3 + [plant] + [mfsmc.mck_nonlinear()] * 3,
                                  [others] * 3 + [law] + [others] * 3, mfsmc.Sine(), 0.05, 1e-4,
-                                 x0=[None] * 3 + [x0] + [None] * 3, settle=0.01)[3]  # fmt: skip
+                                 x0=[None] * 3 + [x0] + [None] * 3, settle=settle)[3]  # fmt: skip
     _same(single, batched)
 
 
