@@ -481,14 +481,13 @@ def format_sweep_report(f: dict[str, Any]) -> str:
             f"  peak memory {f['peak_rss_mb']:.0f} MB")  # fmt: skip
     lines = [head, f"  {'first call (compile, or load from the disk cache)':<44} {f['first_call_s']:9.2f} s", ours]
     if "c_wall_s" in f:
-        c_rate = f["c_trajectory_steps_per_s"]
+        c_rate, fused_rate = f["c_trajectory_steps_per_s"], f["c_contracted_trajectory_steps_per_s"]
         lines += [
             f"  {'same work in C (bench/mf_lin2_sign_sweep.c)':<44} {f['c_wall_s']:9.2f} s "
             f"{c_rate / 1e6:7.0f} M trajectory-steps/s  (mfsmc / C = {rate / c_rate:.2f})",
             f"    built with {f['c_compiler']}: every product and sum rounded, as mfsmc computes",
             f"  {'the same C with contraction (fused a·b + c)':<44} {f['c_contracted_wall_s']:9.2f} s "
-            f"{f['cells'] * f['steps'] / f['c_contracted_wall_s'] / 1e6:7.0f} M trajectory-steps/s  "
-            f"(mfsmc / C = {f['c_contracted_wall_s'] / f['wall_s']:.2f})",
+            f"{fused_rate / 1e6:7.0f} M trajectory-steps/s  (mfsmc / C = {rate / fused_rate:.2f})",
             f"  check, middle cell (max |x̃| after settling, Σ|Δu|): mfsmc {f['check']}, C {f['c_check']}",
         ]  # fmt: skip
     else:

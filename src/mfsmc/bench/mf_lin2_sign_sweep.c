@@ -18,7 +18,8 @@
  * Written that way here, the loop ran 10-25 % slower under gcc 12 (either build);
  * the yardstick keeps the faster form, which gives the same numbers.
  *
- * Build: gcc -O3 -march=native -fopenmp-simd -pthread -o sweep mf_lin2_sign_sweep.c -lm
+ * Build: gcc -O3 -march=native -fopenmp-simd -pthread -ffp-contract=off -o sweep mf_lin2_sign_sweep.c -lm
+ *        (mfsmc's arithmetic; `mfsmc bench --sweep` also builds it with -ffp-contract=fast)
  * Run:   ./sweep CELLS STEPS THREADS REPEATS
  * Prints the best wall time in seconds, then max |x̃| after settling and Σ|Δu| of
  * cell CELLS/2, a check that this loop and mfsmc's agree.

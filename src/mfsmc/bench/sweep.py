@@ -5,8 +5,9 @@ a child process, so that the peak memory it reports is the sweep's own). Prints 
 object: cells, steps, threads, repeats, wall_s (the best), first_call_s, trajectory_steps_per_s,
 peak_rss_mb, and for the same work in C (``mf_lin2_sign_sweep.c``, built here with gcc)
 c_wall_s, c_trajectory_steps_per_s and c_compiler, with check values of the middle cell
-from both (max |x̃| after settling and Σ|Δu|); and c_contracted_wall_s, the C built with
-floating-point contraction (a·b + c as one fused multiply-add).
+from both (max |x̃| after settling and Σ|Δu|); and c_contracted_wall_s and
+c_contracted_trajectory_steps_per_s, the C built with floating-point contraction (a·b + c as
+one fused multiply-add).
 
 The yardstick C is built with ``-ffp-contract=off``: every product and every sum rounded,
 the arithmetic mfsmc's loops do (they round every operation, so that a batched cell, a
@@ -74,7 +75,9 @@ def run(cells: int = 1024, c: bool = True, compiler: str | None = None) -> dict[
     if cc is not None:
         out |= {"c_wall_s": best["c"], "c_trajectory_steps_per_s": cells * STEPS / best["c"],
                 "c_compiler": f"{Path(cc).name} {' '.join(C_FLAGS)}", "c_check": last["c"],
-                "c_contracted_wall_s": best["c_contracted"], "c_contracted_check": last["c_contracted"]}  # fmt: skip
+                "c_contracted_wall_s": best["c_contracted"],
+                "c_contracted_trajectory_steps_per_s": cells * STEPS / best["c_contracted"],
+                "c_contracted_check": last["c_contracted"]}  # fmt: skip
     return out
 
 

@@ -80,7 +80,7 @@ BLOCK_C = 64  # BLOCK · NCARRY
 @numba.njit(inline="always")
 def _larger(a, b):
     """max(a, b) for the metrics, which never see a NaN (a cell's metrics stop at its first bad sample)."""
-    return b if b > a else a  # noqa: FURB136 (max() lowers to a compare and a masked store)
+    return b if b > a else a  # noqa: FURB136 (written out: the compare the metrics need, no NaN case)
 
 
 @numba.njit(inline="always")
@@ -243,11 +243,11 @@ def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle,
                 # 3. the metrics (columns: see the module docstring)
                 meas[ORDER] = hd
                 rec = live & after
-                # Running extrema as selects (_larger, _smaller): a compare and a masked move each. Not
+                # Running extrema by _larger/_smaller (a compare and a masked store each), not
                 # np.fmax/np.fmin, whose NaN handling adds compares and blends (the loop took 20-25 %
-                # longer with them on an AVX-512 machine), nor max/min (a compare and a masked store).
-                # The extrema run over every sample recorded; at settling, _settle takes max |x̃| before
-                # it from them and restarts them (one column less to stream at each sample).
+                # longer with them on an AVX-512 machine). The extrema run over every sample recorded;
+                # at settling, _settle takes max |x̃| before it from them and restarts them (four
+                # columns streamed a sample for each derivative, not five).
                 for i in range(ORDER + 1):
                     e = meas[i] - ref_k[i]
                     a = abs(e)
