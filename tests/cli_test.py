@@ -197,7 +197,7 @@ BAD = [
     ("bad switching", SCENARIO.replace('"boundary_layer"', '"tanh"'), "controller.switching: input should be 'sign', 'sat', 'boundary_layer' or 'super_twisting'"),
     ("toml syntax", SCENARIO.replace("lam = 20.0", "lam = = 20"), "re:TOML syntax error: .*line 12, column 7"),
     ("no import", SCENARIO.replace('builtin = "mck-linear"', 'function = "no_such_module:f"\norder = 2').replace(
-        "params = {m = 2.0, c = 0.8, k = 2.0}\n", ""), "plant.function: cannot import module 'no_such_module'"),
+        "params = {m = 2.0, c = 0.8, k = 2.0}\n", ""), "plant.function: no module 'no_such_module' in the scenario file's folder"),
     ("unknown plant", SCENARIO.replace("mck-linear", "mck"), "plant.builtin: must be one of"),
     ("x0 length", SCENARIO.replace("settle = 0.5", "settle = 0.5\nx0 = [0.0]"), "simulation.x0: must hold 2 values"),
     ("infinite horizon", SCENARIO.replace("t_final = 2.0", "t_final = inf"), "simulation.t_final: must be a finite number, got inf"),

@@ -345,7 +345,8 @@ def test_a_copy_of_the_loop_without_machine_code_does_not_count_as_on_disk() -> 
     assert not kernels._specialised_on_disk(key, "mfsmc_loop")  # and loading it did not make it so
 
 
-def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_caller() -> None:
+@pytest.mark.parametrize("tier", ["first", "specialised"])
+def test_a_drift_that_raises_reaches_the_caller_named_with_its_time(tier: str) -> None:
     def drift(t: float, x: np.ndarray) -> float:
         if x[0] > 2.0:
             raise ValueError("the model is only valid below x = 2")
@@ -353,12 +354,16 @@ def test_a_drift_that_raises_runs_on_its_own_loop_and_the_exception_reaches_the_
 
     from mfsmc.simulation import kernels
 
-    ctrl = mfsmc.ConstantInput(1, u=100.0)
-    with kernels.tier("first"), pytest.raises(ValueError, match="only valid below x = 2"):
+    ctrl = mfsmc.ConstantInput(1, u=100.0)  # x = 100·t: past 2 in the interval after t = 0.02
+    with kernels.tier(tier), pytest.raises(mfsmc.UserFunctionError) as caught:
         simulate(Plant(1, drift), ctrl, Sine(), 0.1, 1e-3, x0=(0.0,), settle=0.0)
-    with kernels.tier("first"):
+    err = caught.value
+    assert isinstance(err.__cause__, ValueError) and "only valid below x = 2" in str(err)
+    assert err.function.endswith(".drift") and err.function.startswith("kernels_test:")
+    assert 0.02 <= err.t <= 0.021 and err.state[0] > 2.0
+    with kernels.tier(tier):
         r = simulate(Plant(1, drift), ctrl, Sine(), 0.01, 1e-3, x0=(0.0,), settle=0.0)  # never above 2: runs
-    assert r.info["specialised"] and r.x[-1, 0] == pytest.approx(100.0 * 0.01, rel=1e-12)
+    assert r.info["specialised"] == (tier == "specialised") and r.x[-1, 0] == pytest.approx(100.0 * 0.01, rel=1e-12)
 
 
 @pytest.mark.parametrize("value", ["-1", "many", "nan", "-inf"])

@@ -71,17 +71,18 @@ def test_the_league_is_reproducible(small: dict) -> None:
 
 
 def test_summaries_by_hand() -> None:
-    runs = [{"diverged": False, "max_abs_error": [v, 0, 0], "rms_error": [v / 2, 0, 0], "u_total_variation": 10 * v,
-             "u_max": 1.0} for v in (1.0, 2.0, 3.0)] + [{"diverged": True}]  # fmt: skip
+    runs = [{"diverged": False, "failed": False, "max_abs_error": [v, 0, 0], "rms_error": [v / 2, 0, 0],
+             "u_total_variation": 10 * v, "u_max": 1.0} for v in (1.0, 2.0, 3.0)]  # fmt: skip
+    runs += [{"diverged": True, "failed": True}, {"diverged": False, "failed": True, "max_abs_error": [9.0, 0, 0]}]
     s = summarise(runs)
-    assert s["runs"] == 4 and s["diverged"] == 0.25
+    assert s["runs"] == 5 and s["diverged"] == 0.2 and s["failed"] == 0.4  # a run that did not track failed too
     assert s["max_error_median"] == 2.0 and s["rms_median"] == 1.0 and s["tv_median"] == 20.0
     assert s["max_error_p95"] == pytest.approx(2.9)  # linear interpolation between 2 and 3
 
 
-def test_the_ranking_puts_divergence_first_then_the_median_error() -> None:
-    def result(law: str, diverged: float, err: float | None) -> dict:
-        summary = {"diverged": diverged, "max_error_median": err}
+def test_the_ranking_puts_failure_first_then_the_median_error() -> None:
+    def result(law: str, failed: float, err: float | None) -> dict:
+        summary = {"failed": failed, "max_error_median": err}
         return {"plant": "p", "law": law, "conditions": {c: summary for c in
                 ("nominal", "variation", "noise", "step", "sine", "tight")}}  # fmt: skip
 

@@ -124,7 +124,7 @@ params = {gain = {dist = "uniform", low = 0.4, high = 0.6}}
         ('[actuator]\nlimits = [1.0, -1.0]\n', "actuator: limits must have lo < hi"),
         ('[disturbance]\namplitude = 1.0\n', "disturbance.kind: missing"),
         ('[disturbance]\nkind = "sine"\namplitude = 1.0\n', "disturbance.frequency: missing"),
-        ('[disturbance]\nkind = "function"\nfunction = "nowhere:d"\n', "disturbance.function: cannot import module 'nowhere'"),
+        ('[disturbance]\nkind = "function"\nfunction = "nowhere:d"\n', "disturbance.function: no module 'nowhere' in the"),
         ('[variation]\nruns = 0\nparams = {}\n', "variation.runs"),
         ('[variation]\nruns = 2\nparams = {k = {dist = "normal", mean = 1.0}}\n', "variation: params.k: normal needs mean and std"),
     ],

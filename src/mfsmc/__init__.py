@@ -56,6 +56,7 @@ from mfsmc.plants import (
     slotine,
     two_link_arm,
 )
+from mfsmc.simulation.failure import Failure, UserFunctionError
 from mfsmc.references import FunctionReference, Polynomial, Reference, Sine, SmoothStep
 from mfsmc.sensors import BackwardDifference, FilteredDifference, Levant, Sensor, levant_differentiate
 from mfsmc.simulation import METRIC_KEYS, SimulationResult, simulate
@@ -101,6 +102,8 @@ __all__ = [
     "register",
     "ModelFreeSMC",
     "PerformanceWarning",
+    "UserFunctionError",
+    "Failure",
     "FMUPlant",
     "MujocoPlant",
     "Plant",

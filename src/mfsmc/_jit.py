@@ -133,6 +133,85 @@ def jit_copy(fn: Callable[..., Any], _memo: dict[int, Any] | None = None, **opti
     return compiled
 
 
+_SUBSCRIPTS = {"BINARY_SUBSCR", "STORE_SUBSCR", "DELETE_SUBSCR", "BINARY_SLICE", "STORE_SLICE"}
+
+
+def indices_in_bounds(fn: Callable[..., Any], sizes: dict[int, int]) -> bool:
+    """Whether every index ``fn`` takes is proven in bounds from its byte code alone.
+
+    Numba's compiled code does not check indices: a read past an array's end
+    returns whatever lies in memory there. A function passes when each of its
+    array arguments (positional index → size, in ``sizes``) is used only as
+    ``a[c]`` with an integer literal ``-size ≤ c < size``, it indexes nothing
+    else, and the plain functions it reaches (its helpers) index nothing at
+    all; none of them raises an exception of its own. Anything this cannot read — an index computed at run time, an array
+    passed on or aliased, a slice, a table of the module's — fails the proof,
+    and the caller compiles ``fn`` with Numba's bounds check instead.
+
+    Examples
+    --------
+    >>> def drift(t, x):
+    ...     return -x[0] - 0.5 * x[1]
+    >>> def late(t, x):
+    ...     return x[2] if t > 0.5 else -x[0]
+    >>> indices_in_bounds(drift, {1: 2}), indices_in_bounds(late, {1: 2}), indices_in_bounds(late, {1: 3})
+    (True, False, True)
+    """
+    func = python_function(fn)
+    if not isinstance(func, types.FunctionType):
+        return False
+    code = func.__code__
+    names = {code.co_varnames[i]: size for i, size in sizes.items() if i < code.co_argcount}
+    return _code_in_bounds(code, names) and _helpers_index_nothing(func, {id(func)})
+
+
+def _code_in_bounds(code: types.CodeType, arrays: dict[str, int]) -> bool:
+    import dis
+
+    ops = [i for i in dis.get_instructions(code) if i.opname not in ("CACHE", "EXTENDED_ARG", "NOP")]
+    proven: set[int] = set()  # positions of the subscripts proven in bounds
+    for at, ins in enumerate(ops):
+        if ins.opname.startswith("LOAD_FAST") and ins.argval in arrays:
+            size = arrays[ins.argval]
+            pattern = ops[at + 1 : at + 3]
+            const = pattern[0].argval if len(pattern) == 2 and pattern[0].opname == "LOAD_CONST" else None
+            if not (isinstance(const, int) and not isinstance(const, bool) and -size <= const < size
+                    and pattern[1].opname == "BINARY_SUBSCR"):  # fmt: skip
+                return False
+            proven.add(at + 2)
+        elif ins.opname.startswith(("STORE_FAST", "DELETE_FAST", "LOAD_CLOSURE", "LOAD_DEREF")) and (
+            ins.argval in arrays or (isinstance(ins.argval, tuple) and set(ins.argval) & set(arrays))
+        ):
+            return False
+        elif ins.opname.startswith("LOAD_FAST") and isinstance(ins.argval, tuple) and set(ins.argval) & set(arrays):
+            return False  # a superinstruction loading an array with another value
+        elif (ins.opname in _SUBSCRIPTS or (ins.opname == "BINARY_OP" and "[" in (ins.argrepr or ""))) and at not in proven:
+            return False
+        elif ins.opname == "RAISE_VARARGS":  # an exception of its own: the guarded build stops the run there
+            return False
+    return all(_code_in_bounds(c, {}) for c in code.co_consts if isinstance(c, types.CodeType))
+
+
+def _helpers_index_nothing(func: types.FunctionType, seen: set[int]) -> bool:
+    """Whether the plain (or Numba-compiled) functions ``func`` reaches index nothing, recursively."""
+    values = [func.__globals__.get(name) for name in _referenced_names(func.__code__)]
+    values += [cell.cell_contents for cell in func.__closure__ or ()]
+    for value in values:
+        helper = python_function(value)
+        if not isinstance(helper, types.FunctionType) or id(helper) in seen or _is_library(helper):
+            continue
+        seen.add(id(helper))
+        if not (_code_in_bounds(helper.__code__, {}) and _helpers_index_nothing(helper, seen)):
+            return False
+    return True
+
+
+def _is_library(fn: types.FunctionType) -> bool:
+    """A function of NumPy's, Numba's or the standard library's: Numba compiles its own version of those."""
+    module = fn.__module__ or ""
+    return module.split(".")[0] in ("numpy", "numba", "math", "cmath", "builtins")
+
+
 def _referenced_names(code: types.CodeType) -> set[str]:
     names = set(code.co_names)
     for const in code.co_consts:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import math
@@ -21,6 +22,14 @@ from mfsmc import __version__
 F = TypeVar("F", bound=Callable[..., Any])
 
 
+@contextlib.contextmanager
+def user_code() -> Any:
+    """While mfsmc runs the user's code (importing their modules, their drifts): what it prints goes to stderr,
+    so that stdout carries only mfsmc's own output (one JSON object under --json)."""
+    with contextlib.redirect_stdout(sys.stderr):
+        yield
+
+
 class UserError(click.ClickException):
     """A one-line error for bad input: printed as ``mfsmc: error: …``, exit code 2, no traceback."""
 
@@ -33,10 +42,14 @@ class UserError(click.ClickException):
 def user_errors(fn: F) -> F:
     """Turn the library's ValueError and TypeError for bad input, and MemoryError and OSError, into one line."""
 
+    from mfsmc.simulation.failure import UserFunctionError
+
     @wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
+        except UserFunctionError as err:  # the user's code raised: say which function, what and when
+            raise UserError(str(err)) from None
         except (ValueError, TypeError) as err:
             raise UserError(str(err)) from None
         except MemoryError:
@@ -156,7 +169,7 @@ def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_
     """Run one scenario file, or a thesis case by id, and print its metrics.
 
     \b
-    The file is TOML (see the README for every key):
+    The file is TOML (every key: docs/guide/scenarios.md):
       [plant]       builtin = "mck-linear", params = {m = 2.0, c = 0.8, k = 2.0}
                     or function = "my_plants:drift", order = 3, gain = 1.0
       [reference]   kind = "sine" | "polynomial" | "smooth_step" and its parameters
@@ -174,7 +187,9 @@ def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_
                     time) | "noise" (std, cutoff, seed) | "function" (function)
       [variation]   runs, seed, params = {m = {dist = "uniform", low, high}, …}
                     (dist: uniform | normal (mean, std) | loguniform; "gain" is b)
-    A function "module:name" is imported from the current directory or PYTHONPATH.
+    A function "module:name" is imported from the scenario file's folder, then
+    the current directory, then the installed packages; "path/to/file.py:name"
+    names a file relative to the scenario's folder.
     With [variation] the metrics' spread over the runs is printed too.
 
     \b
@@ -192,31 +207,83 @@ def run(scenario: str, out: Path | None, formats: Sequence[str], plot: bool, as_
         raise UserError("--format needs --out DIR (where to write the files)")
     if "parquet" in formats and not all(importlib.util.find_spec(m) for m in ("pandas", "pyarrow")):
         raise UserError('--format parquet needs pandas and pyarrow: pip install "mfsmc[parquet]"')
-    case = load_scenario_or_case(scenario)
+    if record_every == 0 and plot:
+        raise UserError("--record-every 0 records no sample, so there is nothing to plot: drop --plot, or record "
+                        "every K-th sample (--record-every K)")  # fmt: skip
+    if record_every == 0 and any(f != "none" for f in formats):
+        raise UserError("--record-every 0 records no sample, so a trajectory file would be empty: give --format none "
+                        "(the metrics alone), or record every K-th sample (--record-every K)")  # fmt: skip
+    with user_code():
+        case = load_scenario_or_case(scenario)
     if out is None and plot:
         out = Path(f"mfsmc-run-{case.id}")
     if out is not None:
         preflight(out, force)  # before the run: a bad --out costs nothing
-    result = case.run(t_final, record_every=record_every)
-    metrics = result.metrics
-    variation = case.run_variation(t_final)
+    with user_code():
+        result = case.run(t_final, record_every=record_every)
+        metrics = result.metrics
+        variation = case.run_variation(t_final)
     spread = None if variation is None else variation.spread()
+    _note_horizon(result, t_final if t_final is not None else case.t_final)
     if out is not None:
-        _write_run(case.id, result, out, plot, spread, [f for f in formats or ("npz",) if f != "none"], force)
+        trajectory = [f for f in formats or (("npz",) if record_every else ()) if f != "none"]
+        if record_every == 0 and not formats:
+            click.echo("note: --record-every 0 records no sample: wrote the metrics only", err=True)
+        _write_run(case.id, result, out, plot, spread, trajectory, force)
     if as_json:
-        doc: dict[str, Any] = {"scenario": case.id, "metrics": metrics}
+        doc: dict[str, Any] = {"scenario": case.id, "metrics": metrics,
+                               "failure": None if result.failure is None else result.failure.to_dict()}  # fmt: skip
         if spread is not None:
             doc["variation"] = spread
         click.echo(json.dumps(doc, allow_nan=False))
         return
     click.echo(f"{case.id}: {case.title}")
     click.echo(_metrics_table(metrics, result.info.get("channels", 0)))
-    _note_horizon(result, t_final if t_final is not None else case.t_final)
+    verdict = run_verdict(result, case)
+    if verdict:
+        click.echo(verdict)
     if spread is not None:
-        click.echo(f"variation: {spread['runs']} runs, {spread['diverged']} diverged")
+        click.echo(f"variation: {spread['runs']} runs, {spread['diverged']} diverged, {spread['failed']} failed "
+                   "(diverged or did not track)")  # fmt: skip
         click.echo(_spread_table(spread))
     if out is not None:
         click.echo(f"wrote {out}/")
+
+
+def run_verdict(result: Any, case: Any) -> str:
+    """One line for a run that failed: why it stopped, or that it did not track, and the likely causes; else ''."""
+    from mfsmc.simulation.failure import likely_causes
+
+    m = result.metrics
+    if result.failure is not None:
+        return f"failed: {result.failure.summary()}"
+    if not m["failed"]:
+        return ""
+    if result.info.get("channels"):  # the channel that misses by most, against its own tolerance
+        worst, tol = max(((e[0], t) for e, t in zip(m["max_abs_error"], m["tolerance"], strict=True)
+                          if t is not None and e[0] is not None), key=lambda p: p[0] / p[1], default=(None, None))  # fmt: skip
+    else:
+        worst, tol = m["max_abs_error"][0], m["tolerance"]
+    limited = _at_limits(result, case)
+    hints = likely_causes(case.plant.gain, case.controller, case.ts, limited)
+    line = f"failed: did not track: max |x − x_d| after settling {_num(worst)} > the tolerance {_num(tol)}"
+    return line + (f" (likely: {'; '.join(hints)})" if hints else "")
+
+
+def _num(value: Any) -> str:
+    return "–" if value is None else f"{value:.4g}"
+
+
+def _at_limits(result: Any, case: Any) -> bool:
+    """Whether the applied input sat at the actuator's limits on a tenth of the recorded samples or more."""
+    limits = getattr(case.actuator, "limits", None)
+    if limits is None or len(result.u) == 0:
+        return False
+    import numpy as np
+
+    lo, hi = limits
+    at = np.count_nonzero((result.u <= lo + 1e-12 * abs(lo)) | (result.u >= hi - 1e-12 * abs(hi)))
+    return bool(at >= 0.1 * result.u.size)
 
 
 def _note_horizon(result: Any, t_final: float) -> None:
@@ -334,7 +401,7 @@ def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs
     the intelligent PID, PID, computed torque) is tuned on each nominal plant with the
     same budget and cost, then run on what it was not tuned on: parameter variation,
     noise with estimated derivatives, step and sine disturbances, tight actuator limits.
-    SUITE_FILE adds plants, laws and conditions to the default suite (see the README).
+    SUITE_FILE adds plants, laws and conditions to the default suite (its keys: docs/guide/league.md).
     """
     from mfsmc.league import compare as run_league
     from mfsmc.league import load_suite
@@ -435,9 +502,11 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
     if as_json:
         click.echo(json.dumps(outcome.as_dict(), allow_nan=False))
     elif outcome.already_done:
-        click.echo(f"{target}: complete, nothing to do ({outcome.cells} cells, {outcome.diverged} diverged)")
+        click.echo(f"{target}: complete, nothing to do ({outcome.cells} cells, {outcome.diverged} diverged, "
+                   f"{outcome.failed} failed)")
     else:
-        click.echo(f"{target}: {outcome.cells} cells, {outcome.diverged} diverged; {outcome.computed_chunks} chunks "
+        click.echo(f"{target}: {outcome.cells} cells, {outcome.diverged} diverged, {outcome.failed} failed (diverged or "
+                   f"did not track); {outcome.computed_chunks} chunks "
                    f"in {outcome.wall_s:.1f} s, {outcome.throughput / 1e6:.1f} M trajectory-steps/s")  # fmt: skip
 
 
@@ -545,7 +614,7 @@ def tune(scenario: str, law: str | None, budget: int, seed: int, out: Path, as_j
     preflight(out, force)
     result = tune_scenario(case, law, budget, seed)
     with output_directory(out, force) as stage:
-        result.write(stage, figure_format)
+        result.write(stage, figure_format, out)
     if as_json:
         click.echo(json.dumps(result.summary(), allow_nan=False))
         return
@@ -642,9 +711,10 @@ def list_() -> None:
         order = ", ".join(map(str, plant.order)) if isinstance(plant.order, tuple) else str(plant.order)
         click.echo(f"  {plant.id:<22} order {order:<5} {plant.equation:<42} {params}")
     click.echo("\nLaws ([controller] law = NAME, or law = \"module:LawClass\" for your own):")
+    width = max(len(kind.name) for kind in LAWS.values())
     for kind in LAWS.values():
         keys = ", ".join(k for k in kind.table.model_fields if k != "law") if kind.table is not None else ""
-        click.echo(f"  {kind.name:<12} {kind.description}" + (f"  [{keys}]" if keys else ""))
+        click.echo(f"  {kind.name:<{width}} {kind.description}" + (f"  [{keys}]" if keys else ""))
 
 
 @cli.command()

@@ -23,7 +23,7 @@ from mfsmc.league.run import CONDITIONS, compiles, rank, run_pair
 from mfsmc.league.suite import Suite
 from mfsmc.reporting import style
 
-COLUMNS = (("diverged", "diverged", "{:.0%}"), ("max_error_median", "max |x̃| median", "{:.3g}"),
+COLUMNS = (("failed", "failed", "{:.0%}"), ("diverged", "diverged", "{:.0%}"), ("max_error_median", "max |x̃| median", "{:.3g}"),
            ("max_error_p95", "max |x̃| p95", "{:.3g}"), ("rms_median", "RMS median", "{:.3g}"),
            ("tv_median", "TV(u) median", "{:.4g}"), ("u_max_median", "u_max median", "{:.3g}"))  # fmt: skip
 
@@ -114,7 +114,7 @@ def draw_spread(plant: str, runs: list[dict[str, Any]]) -> Figure:
     ax.boxplot(data, tick_labels=[r["law"] for r in runs], showfliers=True)
     ax.set_yscale("log")
     ax.set_ylabel(r"max $|\tilde{x}|$ after settling")
-    ax.set_title(f"{plant}: error over the parameter variation (diverged draws left out)", fontsize=10)
+    ax.set_title(f"{plant}: error over the parameter variation (draws that failed left out)", fontsize=10)
     ax.tick_params(axis="x", labelrotation=30)
     return fig
 

@@ -22,9 +22,11 @@ pure Python (``--quick``'s: 64,000 samples a pair, about 1.3 s) runs them in
 pure Python instead; the numbers agree with the compiled ones to rounding.
 
 **Ranking**: in each plant and condition the laws are ordered by the fraction
-of runs that diverged, then by the median of max |x̃| (the position error
-after ``settle``, the worst channel); the overall ranking is by the mean of
-those places over every plant and condition a law ran in.
+of runs that failed — diverged, or did not track (max |x̃| after ``settle``
+above 10 % of the reference's range) — then by the median of max |x̃| over
+the runs that did not fail (the position error, the worst channel); the
+overall ranking is by the mean of those places over every plant and
+condition a law ran in.
 """
 
 from __future__ import annotations
@@ -255,7 +257,7 @@ def evaluate(suite: Suite, law: LawEntry, entry: PlantEntry, gains: dict[str, fl
     u = nominal.u[window]
     return {
         "conditions": {name: summarise(r) for name, r in runs.items()},
-        "spread": [_worst(r["max_abs_error"], 0) for r in runs["variation"]],
+        "spread": [None if r["failed"] else _worst(r["max_abs_error"], 0) for r in runs["variation"]],
         "signal": {"t": nominal.t[window].tolist(), "u": (u if u.ndim == 1 else u[:, 0]).tolist()},
     }
 
@@ -266,8 +268,9 @@ def _noisy(n: int, std: float, seed: int, cutoff: float) -> Sensor:
 
 
 def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """Median and p95 of max |x̃|, medians of the RMS error, TV(u) and u_max over the runs that did not diverge."""
-    ok = [r for r in runs if not r["diverged"]]
+    """The shares of runs that diverged and that failed (diverged or did not track); median and p95 of
+    max |x̃|, medians of the RMS error, TV(u) and u_max over the runs that did not fail."""
+    ok = [r for r in runs if not r["failed"]]
 
     def stat(values: list[float | None], q: float) -> float | None:
         v = [x for x in values if x is not None and math.isfinite(x)]
@@ -279,7 +282,8 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     err = [_worst(r["max_abs_error"], 0) for r in ok]
     return {
         "runs": len(runs),
-        "diverged": (len(runs) - len(ok)) / len(runs),
+        "diverged": sum(1 for r in runs if r["diverged"]) / len(runs),
+        "failed": (len(runs) - len(ok)) / len(runs),
         "max_error_median": stat(err, 50),
         "max_error_p95": stat(err, 95),
         "rms_median": stat([_worst(r["rms_error"], 0) for r in ok], 50),
@@ -312,7 +316,7 @@ def rank(results: list[dict[str, Any]], plants: list[str], laws: list[str]) -> d
         tables[plant] = {}
         for cond in CONDITIONS:
             entries = [(law, by[(plant, law)]["conditions"][cond]) for law in laws if (plant, law) in by]
-            entries.sort(key=lambda e: (e[1]["diverged"], math.inf if e[1]["max_error_median"] is None
+            entries.sort(key=lambda e: (e[1]["failed"], math.inf if e[1]["max_error_median"] is None
                                         else e[1]["max_error_median"]))  # fmt: skip
             tables[plant][cond] = [law for law, _ in entries]
             for place, (law, _) in enumerate(entries, start=1):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextvars
 import importlib
+import importlib.util
 import os
 import sys
 import tomllib
@@ -75,6 +77,7 @@ class Scenario:
     disturbance: Disturbance | None = None
     computation_delay: int = 0
     variation: VariationTable | None = None
+    tolerance: float | None = None  # of metrics["tracked"]; None: 10 % of x_d's peak-to-peak range
     imported: dict[str, Callable[..., Any]] = field(default_factory=dict)  # the user functions the law imported
 
     def run(self, t_final: float | None = None, plant: Plant | None = None, record_every: int = 1) -> SimulationResult:
@@ -87,6 +90,7 @@ class Scenario:
             self.plant if plant is None else plant, self.controller, self.reference, horizon, self.ts,
             x0=self.x0, substeps=self.substeps, settle=settle, sensor=self.sensor, actuator=self.actuator,
             disturbance=self.disturbance, computation_delay=self.computation_delay, record_every=record_every,
+            tolerance=self.tolerance,
         )  # fmt: skip
 
     def _horizon(self, t_final: float | None) -> tuple[float, float]:
@@ -132,7 +136,7 @@ class Scenario:
             def run_all(plants: list[Plant]) -> list[dict[str, Any]]:
                 return simulate_batch(plants, [controller] * len(plants), self.reference, horizon, self.ts,  # type: ignore[list-item]
                                       [self.x0] * len(plants), self.substeps, settle, disturbance=self.disturbance,
-                                      actuators=[self.actuator] * len(plants))  # fmt: skip
+                                      actuators=[self.actuator] * len(plants), tolerance=self.tolerance)  # fmt: skip
 
         return monte_carlo(self.plant, lambda p: self.run(t_final, plant=p), dists, v.runs, v.seed, run_all=run_all)
 
@@ -147,7 +151,7 @@ def load_scenario(path: str | os.PathLike[str]) -> Scenario:
         a missing field, an out-of-range value, or a function that does not import.
     """
     path = Path(path)
-    return parse_scenario(read_toml(path, ScenarioError), str(path), default_id=path.stem)
+    return parse_scenario(read_toml(path, ScenarioError), str(path), default_id=path.stem, folder=path.parent)
 
 
 MAX_FILE_BYTES = 1 << 20  # a scenario or sweep file is a few kB of TOML
@@ -187,8 +191,24 @@ def load_scenario_or_case(name: str | os.PathLike[str]) -> Scenario:
     return load_scenario(path)
 
 
-def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_id: str = "scenario") -> Scenario:
-    """Check a scenario given as a mapping (the parsed TOML) and build it."""
+_FOLDER: contextvars.ContextVar[Path | None] = contextvars.ContextVar("scenario_folder", default=None)
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_id: str = "scenario",
+                   folder: str | os.PathLike[str] | None = None) -> Scenario:  # fmt: skip
+    """Check a scenario given as a mapping (the parsed TOML) and build it.
+
+    ``folder``: the scenario file's folder, where its functions (``module:name``)
+    are looked for first (:func:`import_function`).
+    """
+    token = _FOLDER.set(None if folder is None else Path(folder).resolve())
+    try:
+        return _parse_scenario(data, source, default_id)
+    finally:
+        _FOLDER.reset(token)
+
+
+def _parse_scenario(data: Mapping[str, Any], source: str, default_id: str) -> Scenario:
     data = dict(data)
     if isinstance(data.get("reference"), dict):
         data["reference"] = {"kind": "sine", **data["reference"]}
@@ -246,6 +266,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<scenario>", default_
         disturbance=disturbance,
         computation_delay=sim.computation_delay,
         variation=spec.variation,
+        tolerance=sim.tolerance,
         imported=imported,
     )
 
@@ -258,7 +279,9 @@ def explain(err: ValidationError, data: Any) -> tuple[str, str]:
     alternatives of a union) are left out.
     """
     first = err.errors()[0]
-    loc = list(first["loc"])
+    loc = [part for part in first["loc"] if not _internal(part)]
+    if first["type"] == "union_tag_invalid":
+        loc.append(str(first["ctx"]["discriminator"]).strip("'\""))
     node, where = data, ""
     for i, part in enumerate(loc):
         last = i == len(loc) - 1
@@ -271,6 +294,11 @@ def explain(err: ValidationError, data: Any) -> tuple[str, str]:
     return where, _describe(first)
 
 
+def _internal(part: object) -> bool:
+    """A validator's own name for a union's alternative in an error's location (``tagged-union[…]``, ``function-…``)."""
+    return isinstance(part, str) and ("[" in part or part.startswith(("tagged-union", "function-", "union[")))
+
+
 def _describe(error: Mapping[str, Any]) -> str:
     kind, msg = error["type"], error["msg"]
     if kind == "extra_forbidden":
@@ -278,7 +306,8 @@ def _describe(error: Mapping[str, Any]) -> str:
     if kind == "missing":
         return "missing (required)"
     if kind == "union_tag_invalid":
-        return f"kind {error['input'].get('kind')!r} is not one of {error['ctx']['expected_tags']}"
+        tags = ", ".join(t.strip().strip("'") for t in str(error["ctx"]["expected_tags"]).split(","))
+        return f"{error['ctx']['tag']!r} is not one of {tags}"
     if kind == "finite_number":
         return f"must be a finite number, got {error['input']!r}"
     given = repr(error["input"])
@@ -295,22 +324,31 @@ def _build(table: str, source: str, make: Callable[[], Any]) -> Any:
 
 
 def import_function(spec: str, source: str, key: str) -> Callable[..., Any]:
-    """Import ``module:name`` from the current directory or PYTHONPATH."""
+    """Import ``module:name``: from the scenario file's folder first, then the working directory, then the installed packages.
+
+    ``module`` may also be a file, ``path/to/plants.py:drift``, relative to
+    the scenario file's folder (or the working directory) or absolute: the
+    form ``mfsmc tune`` writes, so that a tuned file runs from anywhere.
+    """
     module_name, sep, attr = spec.partition(":")
     if not sep or not module_name or not attr:
         raise ScenarioError(source, key, f"must be 'module:name', got {spec!r}")
-    cwd = os.getcwd()
-    added = cwd not in sys.path
-    if added:
-        sys.path.insert(0, cwd)
+    folders = list(dict.fromkeys(str(f) for f in (_FOLDER.get(), Path.cwd().resolve()) if f is not None))
+    added = [f for f in folders if f not in sys.path]
+    sys.path[:0] = added
     try:
-        module = importlib.import_module(module_name)
+        module = _import_file(module_name, folders) if module_name.endswith(".py") else importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name != module_name.split(".")[0] and err.name != module_name:  # the module itself imports a missing one
+            raise ScenarioError(source, key, f"cannot import module {module_name!r} (ModuleNotFoundError: {err})") from None
+        where = " and ".join(f"the {what} ({f})" for what, f in zip(_searched(), folders, strict=False))
+        raise ScenarioError(source, key, f"no module {module_name!r} in {where}, nor among the installed packages") from None
     except (Exception, SystemExit) as err:  # an import runs user code: any failure is reported the same way
         what = f"it called sys.exit({err.code!r})" if isinstance(err, SystemExit) else f"{type(err).__name__}: {err}"
         raise ScenarioError(source, key, f"cannot import module {module_name!r} ({what})") from None
     finally:
-        if added:
-            sys.path.remove(cwd)
+        for f in added:
+            sys.path.remove(f)
     try:
         fn = getattr(module, attr)
     except AttributeError:
@@ -318,6 +356,36 @@ def import_function(spec: str, source: str, key: str) -> Callable[..., Any]:
     if not callable(fn):
         raise ScenarioError(source, key, f"{spec!r} is not a function")
     return fn  # type: ignore[no-any-return]
+
+
+def _import_file(name: str, folders: list[str]) -> Any:
+    """The module of a file ``path/to/file.py``, relative to the first of ``folders`` that has it (or absolute).
+
+    It is registered under the file's stem, as ``import stem`` from its folder
+    would, unless a module of that name from another file is loaded already.
+    """
+    candidates = [Path(name)] if Path(name).is_absolute() else [Path(f) / name for f in folders]
+    path = next((c.resolve() for c in candidates if c.is_file()), None)
+    if path is None:
+        raise ModuleNotFoundError(f"no file {name!r}", name=name)
+    loaded = sys.modules.get(path.stem)
+    if loaded is not None and getattr(loaded, "__file__", None) and Path(loaded.__file__).resolve() == path:
+        return loaded
+    spec = importlib.util.spec_from_file_location(path.stem if loaded is None else f"mfsmc_user_{path.stem}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[spec.name]
+        raise
+    return module
+
+
+def _searched() -> list[str]:
+    """What the folders :func:`import_function` searches are, in order."""
+    return (["scenario file's folder"] if _FOLDER.get() is not None else []) + ["working directory"]
 
 
 def _plant(t: PlantTable, source: str) -> Plant:

@@ -10,7 +10,7 @@ to run::
                    # [[reference]], one table per channel, for a plant of many channels
     [controller]   # law = a registered law ("model_free", "slotine", …) and its own keys
                    # (each law's table: mfsmc.controllers.registry)
-    [simulation]   # t_final, ts, substeps, settle, x0, computation_delay
+    [simulation]   # t_final, ts, substeps, settle, x0, computation_delay, tolerance
     [sensor]       # noise_std, seed, bias, quantization, delay_samples, measured_up_to,
                    # estimator = "difference" | "filtered" (cutoff) | "levant" (L)
     [actuator]     # limits, rate_limit, lag, feedback = "applied" | "commanded"
@@ -92,6 +92,7 @@ class SimulationTable(Table):
     settle: Annotated[float, Field(ge=0)] | None = None  # default: 1 s, or t_final/2 for a horizon of 2 s or less
     x0: list[float] | None = None
     computation_delay: Annotated[int, Field(ge=0)] = 0
+    tolerance: Positive | None = None  # of "tracked": default 10 % of x_d's peak-to-peak range
 
 
 PerChannel = NonNegative | list[NonNegative]

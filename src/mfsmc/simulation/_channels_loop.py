@@ -122,7 +122,15 @@ def closed_loop(p_plant, bmat, p_ctrl, memory, coef, ref, x0, ts, substeps, boun
             ok = ok and abs(hd[i]) <= bound and abs(u0[i]) <= bound and abs(u_cmd[i]) <= bound
         for i in range(NX):
             ok = ok and abs(x[i]) <= bound
-        if not ok:
+        if not ok:  # the failing sample's values in its row, for the caller to tell why (not a recorded sample)
+            T[k] = t
+            for i in range(M):
+                o = OFFSETS[i]
+                for j in range(ORDERS[i]):
+                    X[k, o + i + j] = x[o + j]
+                X[k, o + i + ORDERS[i]] = hd[i]
+                U[k, i] = u0[i]
+                UC[k, i] = u_cmd[i]
             for i in range(LAW_MEMORY):
                 memory[i] = state[i]
             return k

@@ -27,6 +27,7 @@ from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.channels import simulate_channels_batch
 from mfsmc.simulation.kernels import batch_kernel
+from mfsmc.simulation.result import check_tolerance, default_tolerance, verdict
 from mfsmc.simulation.simulate import default_settle, sample_count, simulate
 
 VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
@@ -52,6 +53,7 @@ def simulate_batch(
     bound: float = 1e10,
     threads: int | None = None,
     compiled: bool = True,
+    tolerance: float | None = None,
 ) -> list[dict[str, Any]]:
     """Run many cells at once and return each one's :attr:`~mfsmc.SimulationResult.metrics`.
 
@@ -84,6 +86,9 @@ def simulate_batch(
         per cell (None: the ideal actuator), as ``simulate(actuator=...)``.
     threads : int, optional
         Threads to run the cells on (default: every CPU this process may use).
+    tolerance : float, optional
+        The tolerance of each cell's ``tracked``, as for :func:`mfsmc.simulate`
+        (default: 10 % of x_d's peak-to-peak range).
     compiled : bool
         False runs each cell through ``simulate(..., compiled=False)`` instead,
         in pure Python: for a few short cells that costs less than compiling
@@ -101,9 +106,10 @@ def simulate_batch(
     cells = len(plants)
     if cells == 0 or len(controllers) != cells:
         raise ValueError(f"give one controller per plant, at least one cell; got {cells} plants, {len(controllers)} controllers")
+    tolerance = check_tolerance(tolerance)
     if not compiled:
         return _one_by_one(plants, controllers, reference, t_final, ts, x0, substeps, settle, disturbance, actuators,
-                           bound)  # fmt: skip
+                           bound, tolerance=tolerance)  # fmt: skip
     first = plants[0]
     if isinstance(first, MultiChannelPlant):  # references, disturbances and x0 as simulate takes them for it
         settle_ = None if settle is None else check_real("settle", settle)
@@ -113,7 +119,8 @@ def simulate_batch(
             raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle_}")
         return simulate_channels_batch(plants, controllers, reference, t_final, ts, x0, check_count("substeps", substeps),
                                        settle_, disturbance, actuators, check_positive("bound", bound),
-                                       available_cpus() if threads is None else check_count("threads", threads))  # fmt: skip
+                                       available_cpus() if threads is None else check_count("threads", threads),
+                                       tolerance)  # fmt: skip
     key = fingerprint_of_drift(first)
     for i, c in enumerate(controllers):
         if not isinstance(c, SampledLaw):
@@ -191,9 +198,10 @@ def simulate_batch(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
                 return _one_by_one(plants, controllers, reference, t_final, ts, starts, substeps, settle, disturbance,
-                                   acts, bound, compiled=True)  # fmt: skip
+                                   acts, bound, compiled=True, tolerance=tolerance)  # fmt: skip
         OUT[rows] = part
-    out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding) for i in range(cells)]
+    tol = tolerance if tolerance is not None else default_tolerance(ref[:, 0].min(), ref[:, 0].max(), np.abs(ref[:, 0]).max())
+    out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding, tol) for i in range(cells)]
     if sliding:
         for m, c, bw in zip(out, controllers, band, strict=True):
             m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
@@ -202,14 +210,16 @@ def simulate_batch(
 
 def _one_by_one(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Any, t_final: float, ts: float,
                 x0: Sequence[Any] | None, substeps: int, settle: float | None, disturbance: Any,
-                actuators: Sequence[Any] | None, bound: float, compiled: bool = False) -> list[dict[str, Any]]:  # fmt: skip
+                actuators: Sequence[Any] | None, bound: float, compiled: bool = False,
+                tolerance: float | None = None) -> list[dict[str, Any]]:  # fmt: skip
     """Each cell's metrics from its own ``simulate`` (in pure Python unless ``compiled``)."""
     cells = len(plants)
     for name, given in (("x0", x0), ("actuators", actuators)):
         if given is not None and len(given) != cells:
             raise ValueError(f"{name} must hold one entry per cell ({cells}), got {len(given)}")
     return [simulate(p, c, reference, t_final, ts, None if x0 is None else x0[i], substeps, settle, bound=bound,
-                     disturbance=disturbance, actuator=None if actuators is None else actuators[i], compiled=compiled).metrics
+                     disturbance=disturbance, actuator=None if actuators is None else actuators[i], compiled=compiled,
+                     tolerance=tolerance).metrics
             for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
 
 
@@ -259,7 +269,8 @@ def _run_on_threads(run: Callable[[int, int], None], cells: int, threads: int) -
             pass
 
 
-def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int, sliding: bool) -> dict[str, Any]:
+def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int, sliding: bool,
+             tolerance: float | None) -> dict[str, Any]:  # fmt: skip
     """A cell's metrics from its output columns (layout: ``_batch.py``), as ``compute_metrics`` gives them."""
     count = int(row[0])
     after = max(0, count - k_settle)
@@ -289,4 +300,4 @@ def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int, sl
     m["samples"] = count
     m["diverged"] = diverged
     m["t_diverged"] = count * ts if diverged else None
-    return m
+    return verdict(m, tolerance)

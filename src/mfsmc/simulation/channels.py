@@ -22,15 +22,24 @@ from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
-from mfsmc.simulation.kernels import Pieces, channels_kernel, run_kernel
-from mfsmc.simulation.result import RUN_KEYS, MetricStream, MultiChannelResult, SimulationResult
+from mfsmc.simulation.failure import Failure, function_name, likely_causes, stop_reason, watched
+from mfsmc.simulation.kernels import Pieces, channels_kernel, checked, run_kernel
+from mfsmc.simulation.result import (
+    MetricStream,
+    MultiChannelResult,
+    SimulationResult,
+    default_tolerance,
+    merge_channels,
+    reference_tolerance,
+)
 
 TDE_CHECKS = 64  # states of a run at which ρ(I − B·B̄⁻¹) is checked, when B depends on the state
 
 
 def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
                       x0: object, substeps: int, settle: float, bound: float, compiled: bool, sensor: Any,
-                      actuator: Any, disturbance: Any, delay: int, every: int) -> MultiChannelResult:  # fmt: skip
+                      actuator: Any, disturbance: Any, delay: int, every: int,
+                      tolerance: float | None = None) -> MultiChannelResult:  # fmt: skip
     """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared."""
     from mfsmc.simulation.simulate import SEGMENT, join_pieces, sample_count
 
@@ -110,16 +119,23 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
             for i, stream in enumerate(streams):
                 lo, hi = plant.offsets[i] + i, plant.offsets[i] + i + plant.order[i] + 1
                 stream.add(signals[0], signals[1][:, lo:hi] - signals[2][:, lo:hi], signals[3][:, i],
-                           {name: col[:, i] for name, col in zip(names, columns, strict=True)})  # fmt: skip
+                           {name: col[:, i] for name, col in zip(names, columns, strict=True)}, signals[2][:, lo])  # fmt: skip
             if every:
                 kept_parts.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
         else:
             kept_parts.append(signals)
         if count < rows:
+            stop = (float(T[count]), *map(float, X[count]), *map(float, U[count]), *map(float, UC[count]))
             break
 
     diverged = done < samples
     t_diverged = done * ts if diverged else None
+    tolerances = [tolerance] * m
+    failure = None
+    if diverged:
+        if tolerance is None:  # each reference's range over the whole run, not over the samples run
+            tolerances = [reference_tolerance(r, ts, samples, n) for r, n in zip(refs, plant.order, strict=True)]
+        failure = _channels_failure(plant, controller, done * ts, ts, stop, bound)
     recorded = join_pieces(kept_parts, [(0,), (0, width), (0, width), *[(0, m)] * (2 + len(names))])
     t_, x_, xd_, u_, uc_, *term_arrays = recorded
     if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
@@ -135,20 +151,35 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
             "disturbance": repr(disturbance), "computation_delay": delay, "settle": settle, "t_end": (samples - 1) * ts,
             "channels": m}  # fmt: skip
     return many_channel_result(controller, plant.order, (t_, x_, xd_, u_, uc_), terms, ts, settle, diverged, t_diverged,
-                               info, every, streams)  # fmt: skip
+                               info, every, streams, tolerances, failure)  # fmt: skip
+
+
+def _channels_failure(plant: MultiChannelPlant, controller: Any, t: float, ts: float, stop: tuple[float, ...],
+                      bound: float) -> Failure:  # fmt: skip
+    """Why a many-channel run stopped at t, from the values its loop checked there (t, X, U, U_cmd)."""
+    m = plant.channels
+    names = [f"x_{i + 1}^({j})" if j else f"x_{i + 1}" for i, n in enumerate(plant.order) for j in range(n + 1)]
+    names += [f"u_{i + 1}" for i in range(m)] + [f"u_cmd_{i + 1}" for i in range(m)]
+    kind, message = stop_reason(t, dict(zip(names, stop[1:], strict=True)), bound)
+    if kind == "non-finite" and checked(plant):
+        message += f" (a function of the plant's may have raised: run with compiled=False to see which)"
+    return Failure(kind, t, message, hints=likely_causes(None, controller, ts, False))
 
 
 def many_channel_result(controller: Any, orders: tuple[int, ...], signals: tuple[np.ndarray, ...],  # noqa: PLR0913
                         terms: dict[str, np.ndarray], ts: float, settle: float, diverged: bool, t_diverged: float | None,
-                        info: dict[str, Any], every: int, streams: list[MetricStream] | None) -> MultiChannelResult:  # fmt: skip
+                        info: dict[str, Any], every: int, streams: list[MetricStream] | None,
+                        tolerances: list[float | None] | None = None, failure: Any = None) -> MultiChannelResult:  # fmt: skip
     """The result of a many-channel run from its recorded ``signals`` (t, X, X_d, U, U_cmd) and terms, with each
-    channel's own result (and its metrics, from ``streams`` when the run streamed them)."""
+    channel's own result (and its metrics, from ``streams`` when the run streamed them; ``tolerances`` those of
+    each channel's ``tracked``, None for the default)."""
     t_, x_, xd_, u_, uc_ = signals
+    tolerances = tolerances or [None] * len(orders)
     channels = []
     lo = 0
     for i, n in enumerate(orders):
         law_i = _sliding_law(controller, i)
-        streamed = None if streams is None else streams[i].metrics(diverged, t_diverged)
+        streamed = None if streams is None else streams[i].metrics(diverged, t_diverged, tolerances[i])
         channel_terms = {name: a[:, i] for name, a in terms.items()}
         gain = None
         if law_i is not None:
@@ -159,10 +190,12 @@ def many_channel_result(controller: Any, orders: tuple[int, ...], signals: tuple
             terms=channel_terms, ts=ts, settle=settle, eta=None if law_i is None else law_i.eta,
             switching=None if law_i is None else law_i.switching.name, quasi_sliding_gain=gain, diverged=diverged,
             t_diverged=t_diverged, info={**info, "channel": i + 1}, record_every=every, streamed_metrics=streamed,
+            failure=failure, tolerance=tolerances[i],
         ))  # fmt: skip
         lo += n + 1
     return MultiChannelResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, channels=tuple(channels), ts=ts,
-                              settle=settle, diverged=diverged, t_diverged=t_diverged, info=info, record_every=every)  # fmt: skip
+                              settle=settle, diverged=diverged, t_diverged=t_diverged, info=info, record_every=every,
+                              failure=failure)  # fmt: skip
 
 
 def carve(shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
@@ -221,13 +254,13 @@ def _check_functions(plant: MultiChannelPlant, x0: np.ndarray) -> tuple[np.ndarr
     """Evaluate the drift and the gain once in Python at x0: m real values, an m×m real matrix."""
     m = plant.channels
     p = plant.param_array
-    drift = python_function(plant.drift)
+    drift = watched(python_function(plant.drift), function_name(plant.drift), False)
     with np.errstate(all="ignore"):
         value = drift(0.0, x0.copy(), p) if plant.takes_params else drift(0.0, x0.copy())
     f = _reals(value, (m,), f"drift of plant {plant.name!r}", f"{m} values, one per channel (a tuple)")
     if plant.gain_function is None:
         return f, plant.B(0.0, x0)
-    fn = python_function(plant.gain_function)
+    fn = watched(python_function(plant.gain_function), function_name(plant.gain_function), False)
     with np.errstate(all="ignore"):
         value = fn(0.0, x0.copy(), p) if plant.gain_takes_params else fn(0.0, x0.copy())
     B = _reals(value, (m, m), f"gain of plant {plant.name!r}", f"an {m}×{m} matrix (m rows of m values)")
@@ -303,7 +336,8 @@ def _disturbance_rows(dists: list[Any], whole: list[Any], ts: float, rows: int, 
 
 def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Sequence[Any], reference: Any,  # noqa: PLR0913
                             t_final: float, ts: float, x0: Any, substeps: int, settle: float, disturbance: Any,
-                            actuators: Any, bound: float, threads: int) -> list[dict[str, Any]]:  # fmt: skip
+                            actuators: Any, bound: float, threads: int,
+                            tolerance: float | None = None) -> list[dict[str, Any]]:  # fmt: skip
     """:func:`mfsmc.simulation.batch.simulate_batch` for plants of many channels: each cell's metrics, per channel.
 
     The cells share the plant's drift and gain functions, the law's step and
@@ -377,15 +411,15 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
                            band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
 
     _run_on_threads(run, cells, threads)
+    xd = [ref[:, first.offsets[i] + i] for i in range(m)]
+    tolerances = [tolerance if tolerance is not None else default_tolerance(c.min(), c.max(), np.abs(c).max()) for c in xd]
     out = []
     for c in range(cells):
         each = []
         for i, n in enumerate(first.order):
-            metric = _metrics(OUT[c, i], n, ts, samples, k_settle, sliding)
+            metric = _metrics(OUT[c, i], n, ts, samples, k_settle, sliding, tolerances[i])
             if sliding:
                 metric["quasi_sliding_band"] = float(band[c, i]) if sign[c, i] else None
             each.append(metric)
-        merged: dict[str, Any] = {k: [e[k] for e in each] for k in each[0] if k not in RUN_KEYS}
-        merged.update({k: each[0][k] for k in RUN_KEYS})
-        out.append(merged)
+        out.append(merge_channels(each))
     return out

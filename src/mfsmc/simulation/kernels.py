@@ -58,6 +58,7 @@ from mfsmc._jit import (
     call_by_address,
     call_into_by_address,
     fingerprint,
+    indices_in_bounds,
     jit_copy,
     may_raise,
     pure_python,
@@ -70,6 +71,7 @@ from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
 from mfsmc.sensors.steps import ideal_sense, no_estimate
+from mfsmc.simulation.failure import function_name, watched
 
 _TEMPLATE = Path(__file__).with_name("_loop.py")
 _LOCK = threading.Lock()
@@ -125,14 +127,39 @@ def cache_dir() -> Path:
     return path
 
 
+def checked(plant: Plant) -> bool:
+    """Whether the plant's functions run with Numba's bounds check: their indices are not proven in bounds.
+
+    :func:`~mfsmc._jit.indices_in_bounds` proves most drifts in bounds from
+    their byte code (``x[0]``, ``p[1]``, …), and those run as they are. The
+    others are compiled with the check and wrapped so that an index out of
+    bounds, or any exception, makes the value NaN: the loop stops there, and
+    :func:`mfsmc.simulate` finds the function, the exception and the time.
+    """
+    channels = isinstance(plant, MultiChannelPlant)
+    n_x = plant.state_size if channels else plant.order
+    functions = [(plant.drift, plant.takes_params)]
+    if channels and plant.gain_function is not None:
+        functions.append((plant.gain_function, plant.gain_takes_params))
+    return not all(_proven(fn, n_x, plant.param_array.shape[0] if takes else -1) for fn, takes in functions)
+
+
+@functools.lru_cache(maxsize=256)
+def _proven(fn: Callable[..., Any], n_x: int, n_p: int) -> bool:
+    return indices_in_bounds(fn, {1: n_x} if n_p < 0 else {1: n_x, 2: n_p})
+
+
 def _drift3(plant: Plant, inline: bool = True) -> Callable[..., float]:
     """The plant's drift as a compiled drift(t, x, p).
 
     Inlined by Numba into the loop (``inline``), or compiled as a function of
     its own that LLVM may inline: the loop calls the drift at five places,
     and a long drift (the arm's trigonometry) copied into each costs seconds
-    of compile for no speed.
+    of compile for no speed. A drift not proven in bounds (:func:`checked`)
+    is compiled with the bounds check and returns NaN (m NaNs) where it raises.
     """
+    if checked(plant):
+        return _guarded(plant.drift, plant.takes_params, plant.channels if isinstance(plant, MultiChannelPlant) else 0)
     jitted = jit_copy(plant.drift, error_model="numpy", inline="always" if inline else "never")  # with its helpers
     if plant.takes_params:
         return jitted
@@ -142,6 +169,63 @@ def _drift3(plant: Plant, inline: bool = True) -> Callable[..., float]:
         return jitted(t, x)
 
     return drift
+
+
+def _guarded(fn: Callable[..., Any], takes_params: bool, values: int, shape: tuple[int, ...] = ()) -> Callable[..., Any]:
+    """``fn`` compiled with the bounds check, as f(t, x, p), giving NaN where it raises.
+
+    ``values`` 0: f returns one number; m > 0: f returns m values (or, with
+    ``shape`` (m, m), m rows of m), given back as a new array. The call is
+    not inlined by Numba: an exception raised in a function inlined into a
+    ``try`` block would not be caught.
+    """
+    inner = jit_copy(python_function(fn), error_model="numpy", boundscheck=True, inline="never")
+    if not takes_params:
+        two = inner
+
+        @numba.njit(error_model="numpy", boundscheck=True)
+        def inner(t, x, p):  # type: ignore[no-untyped-def]
+            return two(t, x)
+
+    if values == 0:
+
+        @numba.njit(error_model="numpy", inline="always")
+        def one(t, x, p):  # type: ignore[no-untyped-def]
+            try:
+                return float(inner(t, x, p))
+            except Exception:  # noqa: BLE001 - any exception of the user's function stops the run there
+                return np.nan
+
+        return one  # type: ignore[no-any-return]
+    m = values
+    if shape:
+
+        @numba.njit(error_model="numpy", inline="always")
+        def matrix(t, x, p):  # type: ignore[no-untyped-def]
+            out = np.empty((m, m))
+            try:
+                B = inner(t, x, p)
+                for i in range(m):
+                    for j in range(m):
+                        out[i, j] = B[i][j]
+            except Exception:  # noqa: BLE001
+                out[:, :] = np.nan
+            return out
+
+        return matrix  # type: ignore[no-any-return]
+
+    @numba.njit(error_model="numpy", inline="always")
+    def many(t, x, p):  # type: ignore[no-untyped-def]
+        out = np.empty(m)
+        try:
+            f = inner(t, x, p)
+            for i in range(m):
+                out[i] = f[i]
+        except Exception:  # noqa: BLE001
+            out[:] = np.nan
+        return out
+
+    return many  # type: ignore[no-any-return]
 
 
 def _python_drift3(plant: Plant) -> Callable[..., float]:
@@ -249,7 +333,7 @@ def _record_one_more(previous: Callable[..., None], j: int, slot: int) -> Callab
 
 def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
     """The fingerprint of the loop specialised to this plant's drift, law and sensor/estimator/actuator steps."""
-    return _loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift))
+    return _loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift), checked(plant))
 
 
 def first_tier_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
@@ -298,9 +382,16 @@ def _load_copy(key: str, template: Path = _TEMPLATE, prefix: str = "mfsmc_loop")
         return module
 
 
-def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, reason: str | None = None) -> Kernel:
-    """The pure-Python twin of the loop: the same source, no compiled code."""
-    bindings = {"drift": _python_drift3(plant), "control": loop_step(controller, python=True), "ORDER": plant.order}
+def python_kernel(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL, reason: str | None = None,
+                  replay: bool = False) -> Kernel:  # fmt: skip
+    """The pure-Python twin of the loop: the same source, no compiled code.
+
+    Its drift is watched (:func:`~mfsmc.simulation.failure.watched`): an
+    exception of the drift's is a :class:`~mfsmc.UserFunctionError` naming it;
+    with ``replay``, a non-finite value it returns stops the loop too.
+    """
+    drift = watched(_python_drift3(plant), function_name(plant.drift), replay)
+    bindings = {"drift": drift, "control": loop_step(controller, python=True), "ORDER": plant.order}
     return _python_twin(_TEMPLATE, {**bindings, **law_constants(controller)}, pieces, reason)
 
 
@@ -522,19 +613,20 @@ def _drift_addresses(plant: Plant) -> tuple[int] | None:
 
         return by_address
 
-    address = _native(build, BY_ADDRESS, n, n_p, plant.takes_params, python_function(plant.drift))
+    address = _native(build, BY_ADDRESS, n, n_p, plant.takes_params, python_function(plant.drift), guarded=checked(plant))
     return None if address is None else (address,)
 
 
-def _native(build: Callable[[], Callable[..., float]], signature: Any, *identity: object) -> int | None:
+def _native(build: Callable[[], Callable[..., float]], signature: Any, *identity: object, guarded: bool = False) -> int | None:
     """The address of ``build()`` compiled alone for ``signature``, once per ``identity`` in a process.
 
     None when it can raise (:func:`~mfsmc._jit.may_raise`) or Numba cannot
     compile it: its loop is then the one specialised to the plant, which
     lets the exception through, or fails to compile and falls back to Python
-    with the reason.
+    with the reason. A ``guarded`` function (:func:`_guarded`) catches every
+    exception of the user's function, so it cannot raise whatever its code shows.
     """
-    key = fingerprint(_numerics_source_hash(), str(signature), *identity)
+    key = fingerprint(_numerics_source_hash(), str(signature), *identity, guarded)
     with _LOCK:
         if key not in _NATIVES:
             try:
@@ -542,7 +634,8 @@ def _native(build: Callable[[], Callable[..., float]], signature: Any, *identity
             except NumbaError:
                 _NATIVES[key] = (None, None)
             else:
-                _NATIVES[key] = (native, None if may_raise(native, signature) else address_of(native, signature))
+                raises = not guarded and may_raise(native, signature)
+                _NATIVES[key] = (native, None if raises else address_of(native, signature))
         return _NATIVES[key][1]
 
 
@@ -583,7 +676,10 @@ _CHANNELS_TEMPLATE = Path(__file__).with_name("_channels_loop.py")
 
 def _gain4(plant: MultiChannelPlant, python: bool = False) -> Callable[..., Any]:
     """The plant's input matrix as ``gain(t, X, p, bmat)``: the constant ``bmat``, or its function's value."""
-    compile_ = pure_python if python else (lambda fn: jit_copy(fn, error_model="numpy"))  # its own function, as the drift
+    if python:  # watched as the drift is: an exception of the user's function names it
+        compile_: Callable[..., Any] = lambda fn: watched(pure_python(fn), function_name(fn), False)  # noqa: E731
+    else:
+        compile_ = lambda fn: jit_copy(fn, error_model="numpy")  # noqa: E731 - its own function, as the drift
     wrap = (lambda fn: fn) if python else numba.njit(error_model="numpy", inline="always")
     if plant.gain_function is None:
 
@@ -591,6 +687,13 @@ def _gain4(plant: MultiChannelPlant, python: bool = False) -> Callable[..., Any]
             return bmat
 
         return wrap(constant)  # type: ignore[no-any-return]
+    if not python and checked(plant):
+        guarded = _guarded(plant.gain_function, plant.gain_takes_params, plant.channels, (plant.channels,) * 2)
+
+        def of_guarded(t, x, p, bmat):  # type: ignore[no-untyped-def]
+            return guarded(t, x, p)
+
+        return wrap(of_guarded)  # type: ignore[no-any-return]
     fn = compile_(plant.gain_function)
     if plant.gain_takes_params:
 
@@ -618,7 +721,7 @@ def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDE
     """The fingerprint of the many-channel loop specialised to this plant, law and pieces."""
     gain = "constant" if plant.gain_function is None else python_function(plant.gain_function)
     return _channels_loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift),
-                              plant.gain_takes_params, gain)  # fmt: skip
+                              plant.gain_takes_params, gain, checked(plant))  # fmt: skip
 
 
 def _channels_loop_key(controller: Any, pieces: Pieces, *plant: object) -> str:
@@ -635,7 +738,8 @@ def channels_kernel(plant: MultiChannelPlant, controller: Any, pieces: Pieces = 
     pieces and channel orders, then, once used enough, the loop specialised to them.
     """
     if not compiled:
-        bindings = {"drift": _python_drift3(plant), "gain": _gain4(plant, python=True),
+        drift = watched(_python_drift3(plant), function_name(plant.drift), False)
+        bindings = {"drift": drift, "gain": _gain4(plant, python=True),
                     "control": pure_python(controller.compiled_step), **channels_constants(plant, controller)}  # fmt: skip
         return _python_twin(_CHANNELS_TEMPLATE, bindings, pieces, None)
     key = channels_key(plant, controller, pieces)
@@ -719,8 +823,9 @@ def _channel_addresses(plant: MultiChannelPlant) -> tuple[int, ...] | None:
 
         return by_address
 
+    guarded = checked(plant)
     addresses = [_native(values, INTO_BY_ADDRESS, "values", nx, n_p, m, plant.takes_params,
-                         python_function(plant.drift))]  # fmt: skip
+                         python_function(plant.drift), guarded=guarded)]  # fmt: skip
     if plant.gain_function is not None:
 
         def matrix() -> Callable[..., float]:
@@ -738,7 +843,7 @@ def _channel_addresses(plant: MultiChannelPlant) -> tuple[int, ...] | None:
             return by_address
 
         addresses.append(_native(matrix, INTO_BY_ADDRESS, "matrix", nx, n_p, m, plant.gain_takes_params,
-                                 python_function(plant.gain_function)))  # fmt: skip
+                                 python_function(plant.gain_function), guarded=guarded))  # fmt: skip
     return None if None in addresses else tuple(addresses)  # type: ignore[arg-type]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -27,7 +28,60 @@ METRIC_KEYS = (
     "samples",
     "diverged",
     "t_diverged",
+    "tolerance",
+    "tracked",
+    "failed",
 )
+
+TOLERANCE_SHARE = 0.1  # the default tolerance of "tracked": this share of x_d's peak-to-peak range
+
+
+def check_tolerance(tolerance: float | None) -> float | None:
+    """A tolerance of "tracked" given by the user: None (the default) or a real number > 0."""
+    if tolerance is None:
+        return None
+    if isinstance(tolerance, bool) or not isinstance(tolerance, int | float | np.floating) or not tolerance > 0.0 \
+            or not math.isfinite(tolerance):  # fmt: skip
+        raise ValueError(f"tolerance must be a number > 0 (the largest max |x − x_d| after settling of a run that "
+                         f"tracks), or None for {TOLERANCE_SHARE:.0%} of x_d's range; got {tolerance!r}")  # fmt: skip
+    return float(tolerance)
+
+
+def default_tolerance(lo: float, hi: float, largest: float) -> float | None:
+    """10 % of x_d's peak-to-peak range ``hi − lo``; of max |x_d| = ``largest`` where x_d is constant; None where x_d ≡ 0.
+
+    Examples
+    --------
+    >>> default_tolerance(-0.5, 0.5, 0.5), default_tolerance(2.0, 2.0, 2.0), default_tolerance(0.0, 0.0, 0.0)
+    (0.1, 0.2, None)
+    """
+    scale = hi - lo if hi > lo else largest
+    return TOLERANCE_SHARE * scale if math.isfinite(scale) and scale > 0.0 else None
+
+
+def reference_tolerance(reference: Any, ts: float, samples: int, order: int, chunk: int = 1 << 16) -> float | None:
+    """The default tolerance of a reference over a whole run of ``samples`` samples (its tables taken in chunks)."""
+    lo, hi, largest = math.inf, -math.inf, 0.0
+    for k0 in range(0, samples, chunk):
+        xd = reference.table(ts, min(chunk, samples - k0), order, k0)[:, 0]
+        lo, hi, largest = min(lo, float(xd.min())), max(hi, float(xd.max())), max(largest, float(np.abs(xd).max()))
+    return default_tolerance(lo, hi, largest)
+
+
+def verdict(metrics: dict[str, Any], tolerance: float | None) -> dict[str, Any]:
+    """``metrics`` with ``tolerance``, ``tracked`` and ``failed`` set, from max |x̃| after settling and ``diverged``.
+
+    ``tracked`` is False for a run that diverged or has no sample after
+    settling, None where no tolerance is known (x_d ≡ 0 and none given);
+    ``failed`` is True for a run that diverged or did not track.
+    """
+    error = metrics["max_abs_error"][0]
+    if metrics["diverged"] or error is None:
+        tracked: bool | None = False
+    else:
+        tracked = None if tolerance is None else bool(error <= tolerance)
+    metrics.update(tolerance=tolerance, tracked=tracked, failed=bool(metrics["diverged"] or tracked is False))
+    return metrics
 
 
 class SignalTable:
@@ -142,6 +196,13 @@ class SimulationResult(SignalTable):
         turned non-finite; the arrays then hold only the samples before.
     t_diverged : float or None
         The time of the first sample that failed.
+    failure : Failure or None
+        Why the run stopped early (None when it did not): a value past the
+        bound, a non-finite value, or a function of the user's that returned
+        one (named, with the time, the state and the input), and the likely
+        causes mfsmc can tell (:class:`~mfsmc.simulation.failure.Failure`).
+    tolerance : float or None
+        The tolerance of ``metrics["tracked"]`` the run was given (None: the default).
     record_every : int
         1: every sample is recorded; k > 1: the arrays hold every k-th sample
         (t_0, t_k, t_2k, …); 0: none. :attr:`metrics` are always those of
@@ -164,6 +225,8 @@ class SimulationResult(SignalTable):
     info: dict[str, Any] = field(default_factory=dict)
     record_every: int = 1
     streamed_metrics: dict[str, Any] | None = field(default=None, repr=False)
+    failure: Any = None
+    tolerance: float | None = None
 
     @property
     def sliding(self) -> bool:
@@ -238,6 +301,16 @@ class SimulationResult(SignalTable):
             Samples recorded.
         diverged : bool, t_diverged : float or None
             Whether and when the run left the bound.
+        tolerance : float or None
+            The tolerance of ``tracked``: the one the run was given, else
+            10 % of x_d's peak-to-peak range over the run (of max |x_d| where
+            x_d is constant; None where x_d ≡ 0).
+        tracked : bool or None
+            Whether max |x̃| after settle is within the tolerance (False for a
+            run that diverged; None where no tolerance is known).
+        failed : bool
+            True when the run diverged or did not track: a run that fails is
+            never judged by its error.
 
         Values over t ≥ settle are None when the run holds no such sample.
         """
@@ -306,12 +379,19 @@ class MetricStream:
         self.u_last: float | None = None
         self.w_max = 0.0
         self.off_strict: list[np.ndarray] = []  # |s| where s·ṡ > −η|s|, while the band is not known
+        self.xd_lo, self.xd_hi, self.xd_abs = math.inf, -math.inf, 0.0  # x_d's range, for the default tolerance
 
-    def add(self, t: np.ndarray, error: np.ndarray, u: np.ndarray, terms: dict[str, np.ndarray]) -> None:
-        """Take the next samples: times, errors x̃^(j) (rows), input, and the law's terms (s, ṡ, φ, w if sliding)."""
+    def add(self, t: np.ndarray, error: np.ndarray, u: np.ndarray, terms: dict[str, np.ndarray],
+            reference: np.ndarray | None = None) -> None:  # fmt: skip
+        """Take the next samples: times, errors x̃^(j) (rows), input, the law's terms (s, ṡ, φ, w if sliding)
+        and the reference x_d (for the default tolerance of ``tracked``)."""
         if t.shape[0] == 0:
             return
         self.samples += t.shape[0]
+        if reference is not None:
+            self.xd_lo = min(self.xd_lo, float(reference.min()))
+            self.xd_hi = max(self.xd_hi, float(reference.max()))
+            self.xd_abs = max(self.xd_abs, float(np.abs(reference).max()))
         e = np.ascontiguousarray(error.T)  # one row per derivative order: reductions run along memory
         abs_e = np.abs(e)
         self.max_all = np.maximum(self.max_all, abs_e.max(axis=1))
@@ -345,7 +425,11 @@ class MetricStream:
         else:
             self.held += int(np.count_nonzero(np.abs(s) <= phi))
 
-    def metrics(self, diverged: bool, t_diverged: float | None) -> dict[str, Any]:
+    def tolerance(self, given: float | None = None) -> float | None:
+        """The tolerance of ``tracked``: ``given``, else the default from the reference taken so far."""
+        return given if given is not None else default_tolerance(self.xd_lo, self.xd_hi, self.xd_abs)
+
+    def metrics(self, diverged: bool, t_diverged: float | None, tolerance: float | None = None) -> dict[str, Any]:
         """The metrics of the samples taken so far, as :func:`compute_metrics` gives them."""
 
         def per(values: np.ndarray) -> list[float | None]:
@@ -375,18 +459,34 @@ class MetricStream:
         m["samples"] = self.samples
         m["diverged"] = bool(diverged)
         m["t_diverged"] = t_diverged
-        return m
+        return verdict(m, self.tolerance(tolerance))
 
 
 def compute_metrics(r: SimulationResult) -> dict[str, Any]:
     """The figures of merit of :attr:`SimulationResult.metrics`, from the recorded samples."""
     stream = MetricStream(r.order, r.ts, r.settle, r.eta, r.switching if r.sliding else None,
                           lambda w_max: r.quasi_sliding_gain)  # fmt: skip
-    stream.add(r.t, r.error, r.u, r.terms)
-    return stream.metrics(r.diverged, r.t_diverged)
+    stream.add(r.t, r.error, r.u, r.terms, r.x_d[:, 0])
+    return stream.metrics(r.diverged, r.t_diverged, r.tolerance)
 
 
 RUN_KEYS = ("samples", "diverged", "t_diverged")  # the metrics of the run as a whole, not of a channel
+
+
+def merge_channels(each: list[dict[str, Any]]) -> dict[str, Any]:
+    """The metrics of a run of many channels from each channel's: one entry per channel, the run's keys once.
+
+    ``tracked`` is the run's (every channel tracked; None where one has no
+    tolerance and none failed), ``tracked_channels`` each channel's, and
+    ``failed`` the run's (it diverged or a channel did not track).
+    """
+    merged: dict[str, Any] = {k: [m[k] for m in each] for k in each[0] if k not in RUN_KEYS}
+    merged.update({k: each[0][k] for k in RUN_KEYS})
+    channels = merged.pop("tracked")
+    merged["tracked_channels"] = channels
+    merged["tracked"] = False if False in channels else (None if None in channels else True)
+    merged["failed"] = any(merged["failed"])
+    return merged
 
 
 @dataclass(frozen=True, eq=False)
@@ -408,7 +508,7 @@ class MultiChannelResult(SignalTable):
     channels : tuple of SimulationResult
         Channel i alone, as a single-channel run (views of the arrays above):
         its signals, terms and metrics.
-    diverged, t_diverged, ts, settle, info, record_every
+    diverged, t_diverged, ts, settle, info, record_every, failure
         As :class:`SimulationResult`.
     """
 
@@ -425,6 +525,7 @@ class MultiChannelResult(SignalTable):
     t_diverged: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
     record_every: int = 1
+    failure: Any = None
 
     @property
     def order(self) -> tuple[int, ...]:
@@ -443,12 +544,10 @@ class MultiChannelResult(SignalTable):
         Every key of a single-channel run holds one entry per channel: the
         per-order lists (``max_abs_error``, ``rms_error``, …) become one list
         per channel, ``u_max`` and ``u_total_variation`` one value per channel;
-        ``samples``, ``diverged`` and ``t_diverged`` are the run's.
+        ``samples``, ``diverged`` and ``t_diverged`` are the run's, and so are
+        ``tracked`` and ``failed`` (:func:`merge_channels`).
         """
-        each = [c.metrics for c in self.channels]
-        merged: dict[str, Any] = {k: [m[k] for m in each] for k in each[0] if k not in RUN_KEYS}
-        merged.update({k: each[0][k] for k in RUN_KEYS})
-        return merged
+        return merge_channels([c.metrics for c in self.channels])
 
     def columns(self) -> dict[str, np.ndarray]:
         """The signals as named columns: t, then channel i's columns with the suffix ``_i`` (1-based): x0_1, u_1, s_1 …"""

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -11,6 +14,7 @@ from mfsmc._jit import python_function
 from mfsmc._resources import check_fits
 from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_real, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
+from mfsmc.actuators.steps import PA_HI, PA_LO
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.switching import BAND_CONDITION
@@ -22,8 +26,17 @@ from mfsmc.plants.simulator import SimulatorPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.channels import simulate_channels
-from mfsmc.simulation.kernels import Pieces, compiled_kernel, python_kernel, run_kernel
-from mfsmc.simulation.result import MetricStream, SimulationResult
+from mfsmc.simulation.failure import (
+    Failure,
+    NonFiniteValue,
+    UserFunctionError,
+    function_name,
+    likely_causes,
+    stop_reason,
+    watched,
+)
+from mfsmc.simulation.kernels import Kernel, Pieces, compiled_kernel, python_kernel, run_kernel
+from mfsmc.simulation.result import MetricStream, SimulationResult, check_tolerance, reference_tolerance
 from mfsmc.simulation.simulator import simulate_simulator
 
 
@@ -74,6 +87,7 @@ def simulate(
     disturbance: Disturbance | None = None,
     computation_delay: int = 0,
     record_every: int = 1,
+    tolerance: float | None = None,
 ) -> SimulationResult:
     """Simulate the sampled closed loop and record every signal.
 
@@ -119,6 +133,10 @@ def simulate(
         none. The metrics are those of every sample either way (streamed as the
         run goes), and the memory then does not grow with the horizon: a long
         run that would not fit recorded whole runs with ``record_every=0``.
+    tolerance : float, optional
+        The largest max |x − x_d| after ``settle`` of a run that tracks
+        (``metrics["tracked"]``); default 10 % of the peak-to-peak range of
+        x_d over the run (of |x_d| where x_d is constant).
 
     Returns
     -------
@@ -127,6 +145,12 @@ def simulate(
 
     Raises
     ------
+    UserFunctionError
+        When the plant's drift (or another function of the user's) raises,
+        at the first check or during the run; it names the function, the
+        exception and the time, and is chained to the original exception.
+        A drift that returns NaN or ±inf instead ends the run, diverged, with
+        :attr:`~SimulationResult.failure` saying so.
     ResourceLimitError
         A ValueError, before anything is allocated, when recording the run
         would take more than the memory limit (half this machine's memory, or
@@ -167,14 +191,15 @@ def simulate(
     bound = check_positive("bound", bound)
     delay = check_nonnegative_int("computation_delay", computation_delay)
     every = check_nonnegative_int("record_every", record_every)
+    tolerance = check_tolerance(tolerance)
     if simulator:
         if substeps != 1:
             raise ValueError(f"substeps must be 1 for a simulator plant, which integrates itself; got {substeps}")
         return simulate_simulator(plant, controller, reference, t_final, ts, x0, settle, bound, sensor, actuator,  # type: ignore[no-any-return]
-                                  disturbance, delay, every)  # fmt: skip
+                                  disturbance, delay, every, tolerance)  # fmt: skip
     if channels:  # sensors, actuators, disturbances and references one per channel
         return simulate_channels(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, compiled,  # type: ignore[return-value]
-                                 sensor, actuator, disturbance, delay, every)  # fmt: skip
+                                 sensor, actuator, disturbance, delay, every, tolerance)  # fmt: skip
     if plant.order != controller.order:
         raise ValueError(f"plant order {plant.order} and controller order {controller.order} differ")
     for name, obj, kind in (("sensor", sensor, Sensor), ("actuator", actuator, Actuator),
@@ -183,6 +208,81 @@ def simulate(
             raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
     if isinstance(controller, ModelFreeSMC):
         warn_if_unstable(plant.gain, controller.input_gain)
+    run = _prepare(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, sensor, actuator,
+                   disturbance, delay, every)  # fmt: skip
+    kernel = compiled_kernel(plant, controller, run.pieces) if compiled else python_kernel(plant, controller, run.pieces)
+    kind = controller.kind
+    names = (("s", "sdot") if kind.sliding else ()) + kind.terms
+    stream = None
+    if every != 1:
+        stream = MetricStream(plant.order, ts, settle, run.eta, _switching(controller),
+                              lambda w_max: controller.quasi_sliding_gain(np.array([w_max])),
+                              not controller.band_follows_w)  # fmt: skip
+    kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece: t, x, x_d, u, u_cmd, terms…
+
+    def take(k0: int, signals: tuple[np.ndarray, ...]) -> None:
+        if stream is not None:
+            stream.add(signals[0], signals[1] - signals[2], signals[3], dict(zip(names, signals[5:], strict=True)),
+                       signals[2][:, 0])  # fmt: skip
+            if every:
+                kept.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
+        else:
+            kept.append(signals)
+
+    done, kernel, stop = _execute(run, _fresh(run), kernel, 0, run.samples, take)
+    failure = None if done == run.samples else _failure(run, kernel, done, stop)
+    t_diverged = None if failure is None else done * ts
+    if failure is not None and tolerance is None:  # the reference's range over the whole run, not the samples run
+        tolerance = reference_tolerance(reference, ts, run.samples, plant.order)
+    t_, x_, xd_, u_, uc_, *term_arrays = join_pieces(kept, [(0,), (0, plant.order + 1), (0, plant.order + 1),
+                                                            *[(0,)] * (2 + len(names))])  # fmt: skip
+    terms = dict(zip(names, term_arrays, strict=True))
+    gain = None
+    if kind.sliding:
+        gain = controller.quasi_sliding_gain(terms["w"] if stream is None else np.array([stream.w_max]))
+    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": substeps,
+            "compiled": kernel.compiled, "specialised": kernel.compiled and kernel.specialised,
+            "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(disturbance),
+            "computation_delay": delay, "settle": settle, "t_end": (run.samples - 1) * ts}  # fmt: skip
+    return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, ts=ts, settle=settle, eta=run.eta,
+                            switching=_switching(controller), quasi_sliding_gain=gain, diverged=failure is not None,
+                            t_diverged=t_diverged, info=info, record_every=every, failure=failure, tolerance=tolerance,
+                            streamed_metrics=None if stream is None else stream.metrics(failure is not None, t_diverged,
+                                                                                        tolerance))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One single-channel run, resolved: everything the loop needs but the memories it changes (:func:`_fresh`)."""
+
+    plant: Plant
+    controller: SampledLaw
+    reference: Reference
+    ts: float
+    samples: int
+    substeps: int
+    bound: float
+    start: np.ndarray  # x(0) … x^(n-1)(0)
+    sensor: Sensor | None
+    sens: Any  # the resolved sensor (SensorSetup)
+    pieces: Pieces
+    pa: np.ndarray  # the actuator's parameters
+    sa: np.ndarray  # its memory at the start
+    disturbance: Disturbance | None
+    whole_dist: np.ndarray | None  # a disturbance shaped over the whole run, tabulated once
+    every: int
+    eta: float | None
+
+    @property
+    def span(self) -> int:
+        """Samples per call of the loop."""
+        return self.samples if self.every == 1 else min(SEGMENT, self.samples)
+
+
+def _prepare(plant: Plant, controller: SampledLaw, reference: Reference, t_final: float, ts: float, x0: object,
+             substeps: int, settle: float, bound: float, sensor: Sensor | None, actuator: Actuator | None,
+             disturbance: Disturbance | None, delay: int, every: int) -> _Run:  # fmt: skip
+    """Check that the run fits in memory, then resolve its initial state, sensor, actuator and disturbance."""
     n = plant.order
     samples = sample_count(t_final, ts)
     check_fits(f"simulate: {samples:,} samples of an order-{n} plant", _bytes_needed(samples, n, substeps, every, sensor,
@@ -191,102 +291,143 @@ def simulate(
     start = check_vector("x0", x0, n) if x0 is not None else reference.table(ts, 1, n)[0, :n].copy()
     meas0 = np.append(start, _check_drift(plant, start))  # x(0) … x^(n-1)(0) and f(0, x(0))
     sens = ideal_setup(n) if sensor is None else sensor.resolve(n, ts, meas0)
-    draw = None if sensor is None else sensor.noise_source(sens.sigma)
     if actuator is None:
         actuate, pa, sa = ideal_parameters(delay)
     else:
         actuate, pa, sa = actuator.step, actuator.parameters(delay), actuator.memory(delay)
-    whole_dist = None
+    whole = None
     if disturbance is not None and not disturbance.pointwise:  # shaped over the whole run: tabulated once
-        whole_dist = disturbance.table(ts, samples, substeps)
-    pieces = Pieces(sens.sense, sens.estimate, actuate)
-    kernel = compiled_kernel(plant, controller, pieces) if compiled else python_kernel(plant, controller, pieces)
+        whole = disturbance.table(ts, samples, substeps)
+    eta = controller.eta if controller.kind.sliding else None  # type: ignore[attr-defined]
+    return _Run(plant, controller, reference, ts, samples, substeps, bound, start, sensor, sens,
+                Pieces(sens.sense, sens.estimate, actuate), pa, sa, disturbance, whole, every, eta)  # fmt: skip
 
-    span = samples if every == 1 else min(SEGMENT, samples)  # samples per call of the loop
+
+@dataclass
+class _Memory:
+    """What a run changes as it goes: the law's memory, the state, the input acting, the pieces' memories, the noise."""
+
+    law: np.ndarray
+    x: np.ndarray
+    carry: np.ndarray
+    ss: np.ndarray
+    se: np.ndarray
+    sa: np.ndarray
+    draw: Any
+
+
+def _fresh(run: _Run) -> _Memory:
+    """The memories of a run at its start (a run replayed from them computes the same numbers)."""
+    draw = None if run.sensor is None else run.sensor.noise_source(run.sens.sigma)
+    return _Memory(run.controller.initial_state(), run.start.copy(), np.zeros(1), run.sens.ss.copy(), run.sens.se.copy(),
+                   run.sa.copy(), draw)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Buffers:
+    """The arrays a piece of the loop writes: t, x, u, u_cmd, the true s and ṡ, the law's terms."""
+
+    T: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    UC: np.ndarray
+    S: np.ndarray
+    SD: np.ndarray
+    TERMS: np.ndarray
+
+    @staticmethod
+    def of(run: _Run, span: int) -> _Buffers:
+        kind = run.controller.kind
+        # One block for the scalar signals: large enough for transparent huge pages, which spares most of the
+        # page faults of new arrays.
+        block = np.empty((3 + 2 * kind.sliding + len(kind.terms), span))
+        S, SD = block[3:5] if kind.sliding else np.empty((2, 0))
+        return _Buffers(block[0], np.empty((span, run.plant.order + 1)), block[1], block[2], S, SD,
+                        block[3 + 2 * kind.sliding :].T)  # fmt: skip
+
+
+def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
+             take: Callable[[int, tuple[np.ndarray, ...]], None] | None = None,
+             buffers: _Buffers | None = None) -> tuple[int, Kernel, tuple[float, ...]]:  # fmt: skip
+    """Run samples ``first`` … ``stop − 1`` from ``mem``, piece by piece, handing each piece's signals to ``take``.
+
+    Returns the samples run, the kernel (a compiled one that Numba could not
+    compile is replaced by its Python twin) and, when the loop stopped early,
+    the values it checked at the failing sample (t, x … x^(n−1), x^(n), u, u_cmd).
+    """
+    plant, controller, n, ts = run.plant, run.controller, run.plant.order, run.ts
     kind = controller.kind
-    eta = controller.eta if kind.sliding else None  # type: ignore[attr-defined]
-    names = (("s", "sdot") if kind.sliding else ()) + kind.terms
-    X = np.empty((span, n + 1))
-    # One block for the scalar signals (t, u, u_cmd, the true s and ṡ of a sliding law, the law's terms):
-    # large enough for transparent huge pages, which spares most of the page faults of new arrays.
-    block = np.empty((3 + 2 * kind.sliding + len(kind.terms), span))
-    T, U, UC = block[:3]
-    S, SD = block[3:5] if kind.sliding else np.empty((2, 0))
-    TERMS = block[3 + 2 * kind.sliding :].T  # (samples, terms)
-    state = controller.initial_state()
+    span = min(run.span, stop - first)
+    b = _Buffers.of(run, span) if buffers is None else buffers
     p_ctrl = controller.parameters.copy()
-    x, carry = start.copy(), np.zeros(1)  # the state and the input acting at each piece's first sample
-    stream = None
-    if every != 1:
-        stream = MetricStream(n, ts, settle, eta, _switching(controller),
-                              lambda w_max: controller.quasi_sliding_gain(np.array([w_max])),
-                              not controller.band_follows_w)  # fmt: skip
-    kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece: t, x, x_d, u, u_cmd, terms…
+    sens = run.sens
     done = 0
-    for k0 in range(0, samples, span):
-        m = min(span, samples - k0)
-        more = k0 + m < samples  # a next piece: the interval after this piece's last sample is integrated too
-        ref = reference.table(ts, m, n, k0)
-        noise = draw(m) if draw is not None else np.zeros((m, 0))
-        if whole_dist is not None:
-            dist = whole_dist[2 * substeps * k0 : 2 * substeps * (k0 + m) + 1]
+    for k0 in range(first, stop, span):
+        m = min(span, stop - k0)
+        more = k0 + m < run.samples  # a next piece: the interval after this piece's last sample is integrated too
+        ref = run.reference.table(ts, m, n, k0)
+        noise = mem.draw(m) if mem.draw is not None else np.zeros((m, 0))
+        if run.whole_dist is not None:
+            dist = run.whole_dist[2 * run.substeps * k0 : 2 * run.substeps * (k0 + m) + 1]
         else:
-            dist = np.zeros(0) if disturbance is None else disturbance.table(ts, m + more, substeps, k0)
-        args = (plant.param_array, plant.gain, p_ctrl, controller.variant, state, controller.coefficients, ref, x, ts, substeps, bound,
-                sens.ps, sens.ss, noise, sens.pe, sens.se, pa, sa, dist, k0, samples - 1, carry,
-                T[:m], X[:m], U[:m], UC[:m], S[:m], SD[:m], TERMS[:m])  # fmt: skip
-        count, kernel = run_kernel(kernel, plant, controller, args, pieces)
+            dist = np.zeros(0) if run.disturbance is None else run.disturbance.table(ts, m + more, run.substeps, k0)
+        args = (plant.param_array, plant.gain, p_ctrl, controller.variant, mem.law, controller.coefficients, ref, mem.x,
+                ts, run.substeps, run.bound, sens.ps, mem.ss, noise, sens.pe, mem.se, run.pa, mem.sa, dist, k0,
+                run.samples - 1, mem.carry, b.T[:m], b.X[:m], b.U[:m], b.UC[:m], b.S[:m], b.SD[:m], b.TERMS[:m])  # fmt: skip
+        count, kernel = run_kernel(kernel, plant, controller, args, run.pieces)
         done += count
-        columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, j] for j in range(len(kind.terms))]
-        signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], *columns)
-        if stream is not None:
-            stream.add(signals[0], signals[1] - signals[2], signals[3], dict(zip(names, columns, strict=True)))
-            if every:
-                kept.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
-        else:
-            kept.append(signals)
+        if take is not None:
+            columns = [b.S[:count], b.SD[:count]] if kind.sliding else []
+            columns += [b.TERMS[:count, j] for j in range(len(kind.terms))]
+            take(k0, (b.T[:count], b.X[:count], ref[:count], b.U[:count], b.UC[:count], *columns))
         if count < m:
-            break
+            return done, kernel, (float(b.T[count]), *map(float, b.X[count]), float(b.U[count]), float(b.UC[count]))
+    return done, kernel, ()
 
-    diverged = done < samples
-    t_diverged = done * ts if diverged else None
-    recorded = join_pieces(kept, [(0,), (0, n + 1), (0, n + 1), *[(0,)] * (2 + len(names))])
-    t_, x_, xd_, u_, uc_, *term_arrays = recorded
-    terms = dict(zip(names, term_arrays, strict=True))
-    gain = None
-    if kind.sliding:
-        gain = controller.quasi_sliding_gain(terms["w"] if stream is None else np.array([stream.w_max]))
-    return SimulationResult(
-        t=t_,
-        x=x_,
-        x_d=xd_,
-        u=u_,
-        u_commanded=uc_,
-        terms=terms,
-        ts=ts,
-        settle=settle,
-        eta=eta,
-        switching=_switching(controller),
-        quasi_sliding_gain=gain,
-        diverged=diverged,
-        t_diverged=t_diverged,
-        info={
-            "plant": plant.name,
-            "controller": repr(controller),
-            "law": kind.name,
-            "substeps": substeps,
-            "compiled": kernel.compiled,
-            "specialised": kernel.compiled and kernel.specialised,
-            "sensor": repr(sensor),
-            "actuator": repr(actuator),
-            "disturbance": repr(disturbance),
-            "computation_delay": delay,
-            "settle": settle,
-            "t_end": (samples - 1) * ts,
-        },
-        record_every=every,
-        streamed_metrics=None if stream is None else stream.metrics(diverged, t_diverged),
-    )
+
+def _failure(run: _Run, kernel: Kernel, k: int, stop: tuple[float, ...]) -> Failure:
+    """Why the run stopped at sample k: a value past the bound, or non-finite (then replayed to find whose)."""
+    n = run.plant.order
+    names = [f"x^({i})" if i else "x" for i in range(n + 1)] + ["u", "u_cmd"]
+    kind, message = stop_reason(k * run.ts, dict(zip(names, stop[1:], strict=True)), run.bound)
+    hints = likely_causes(run.plant.gain, run.controller, run.ts, _limited(run, stop))
+    if kind == "non-finite" and not isinstance(getattr(run.sensor, "seed", None), np.random.Generator):
+        found = _replay(run, kernel, k)  # a generator of the caller's cannot be replayed: its draws have moved on
+        if found is not None:
+            return replace(found, hints=hints)
+    return Failure(kind, k * run.ts, message, hints=hints)
+
+
+def _replay(run: _Run, kernel: Kernel, k: int) -> Failure | None:
+    """Run the first k − 1 samples again on the compiled loop, then the last two in Python, the drift watched.
+
+    Raises :class:`UserFunctionError` where the drift raises; returns the
+    failure where it returns a non-finite value; None where it does neither.
+    """
+    mem = _fresh(run)
+    first = max(k - 1, 0)
+    if first > 0:
+        _execute(run, mem, kernel, 0, first)
+    name = function_name(run.plant.drift)
+    stop = min(k + 1, run.samples)
+    buffers = _Buffers.of(run, stop - first)
+    acting = float(mem.carry[0])  # the input acting at the first replayed sample
+    try:
+        _execute(run, mem, python_kernel(run.plant, run.controller, run.pieces, replay=True), first, stop, None, buffers)
+    except NonFiniteValue as found:
+        j = math.ceil((found.t - first * run.ts) / run.ts - 1e-9) - 1  # the interval the call lies in (−1: before)
+        held = acting if j < 0 else float(buffers.U[j])
+        state = ", ".join(f"{v:.6g}" for v in found.state)
+        return Failure("function", found.t, f"{name} returned {found.value} at t = {found.t:.6g} s, x = [{state}], "
+                       f"u = {held:.6g}", name, found.state, found.value, held)  # fmt: skip
+    return None
+
+
+def _limited(run: _Run, stop: tuple[float, ...]) -> bool:
+    """Whether the applied input was at an actuator limit where the run stopped."""
+    lo, hi = run.pa[PA_LO], run.pa[PA_HI]
+    u = stop[-2] if stop else math.nan
+    return bool(math.isfinite(lo) or math.isfinite(hi)) and (u <= lo or u >= hi)
 
 
 def join_pieces(kept: list[tuple[np.ndarray, ...]], empty: list[tuple[int, ...]]) -> list[np.ndarray]:
@@ -316,5 +457,9 @@ def _check_drift(plant: Plant, x0: np.ndarray) -> float:
 def _raw_drift(plant: Plant, x0: np.ndarray) -> object:
     fn = python_function(plant.drift)
     x = x0.copy()
+    call = watched(fn, function_name(plant.drift))
     with np.errstate(all="ignore"):
-        return fn(0.0, x, plant.param_array) if plant.takes_params else fn(0.0, x)
+        try:
+            return call(0.0, x, plant.param_array) if plant.takes_params else call(0.0, x)
+        except NonFiniteValue as found:
+            return found.value  # the run stops at t = 0, and its failure says so

@@ -39,12 +39,13 @@ from mfsmc.simulation.channels import (
     _stream,
     many_channel_result,
 )
-from mfsmc.simulation.result import MetricStream, SimulationResult
+from mfsmc.simulation.failure import Failure, likely_causes, stop_reason
+from mfsmc.simulation.result import MetricStream, SimulationResult, default_tolerance
 
 
 def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913, PLR0915
                        x0: object, settle: float, bound: float, sensor: Any, actuator: Any, disturbance: Any,
-                       delay: int, every: int) -> Any:  # fmt: skip
+                       delay: int, every: int, tolerance: float | None = None) -> Any:  # fmt: skip
     """The run of :func:`mfsmc.simulate` for a :class:`~mfsmc.plants.simulator.SimulatorPlant`."""
     from mfsmc.simulation.simulate import _switching, sample_count
 
@@ -140,6 +141,16 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
 
     diverged = done < samples
     t_diverged = done * ts if diverged else None
+    failure = None
+    if diverged:
+        names = [f"x_{i + 1}^({j})" if j else f"x_{i + 1}" for i, n in enumerate(orders) for j in range(n)]
+        names += [f"x_{i + 1}^({n})" for i, n in enumerate(orders)] + [f"u_{i + 1}" for i in range(m)]
+        values = [*x, *hd_after, *u0, *u_cmd]
+        kind_, message = stop_reason(t_diverged, dict(zip([*names, *(f"u_cmd_{i + 1}" for i in range(m))], values,
+                                                          strict=True)), bound)  # fmt: skip
+        failure = Failure(kind_, t_diverged, message, hints=likely_causes(None, controller, ts, False))
+    xd = [ref[:, lo] for lo in lows]
+    tolerances = [tolerance if tolerance is not None else default_tolerance(c.min(), c.max(), np.abs(c).max()) for c in xd]
     _check_tde(plant, controller, [start, *X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, state_cols]])
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     columns = ([S[:done], SD[:done]] if kind.sliding else []) + [TERMS[:done, :, j] for j in range(n_terms)]
@@ -157,13 +168,14 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
                    for i, n in enumerate(orders)]  # fmt: skip
         for i, (n, lo) in enumerate(zip(orders, lows, strict=True)):
             cols = slice(lo, lo + n + 1)
-            streams[i].add(T[:done], X[:done, cols] - ref[:done, cols], U[:done, i], {k: v[:, i] for k, v in terms.items()})
+            streams[i].add(T[:done], X[:done, cols] - ref[:done, cols], U[:done, i], {k: v[:, i] for k, v in terms.items()},
+                           ref[:, lo])  # fmt: skip
         keep = slice(0, done, every) if every else slice(0, 0)
         signals = tuple(a[keep] for a in signals)
         terms = {k: v[keep] for k, v in terms.items()}
     if many:
         return many_channel_result(controller, orders, signals, terms, ts, settle, diverged, t_diverged,
-                                   {**info, "channels": m}, every, streams)  # fmt: skip
+                                   {**info, "channels": m}, every, streams, tolerances, failure)  # fmt: skip
     t_, x_, xd_, u_, uc_ = signals
     one = {k: v[:, 0] for k, v in terms.items()}
     gain = None
@@ -172,8 +184,9 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
     return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_[:, 0], u_commanded=uc_[:, 0], terms=one, ts=ts, settle=settle,
                             eta=getattr(controller, "eta", None) if kind.sliding else None,
                             switching=_switching(controller), quasi_sliding_gain=gain, diverged=diverged,
-                            t_diverged=t_diverged, info=info, record_every=every,
-                            streamed_metrics=None if streams is None else streams[0].metrics(diverged, t_diverged))  # fmt: skip
+                            t_diverged=t_diverged, info=info, record_every=every, failure=failure,
+                            tolerance=tolerances[0], streamed_metrics=None if streams is None else
+                            streams[0].metrics(diverged, t_diverged, tolerances[0]))  # fmt: skip
 
 
 def _check_tde(plant: SimulatorPlant, controller: Any, states: list[np.ndarray]) -> None:

@@ -69,14 +69,16 @@ def gain_study(quick: bool = False) -> StudyResult:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TDEStabilityWarning)  # the study crosses the limit on purpose
             r = simulate(mck_linear().with_gain(float(ratio)), _law(input_gain=1.0), Sine(), horizon, 1e-4)
-        rows.append({"ratio": float(ratio), "diverged": r.diverged, "t_diverged": r.t_diverged,
+        rows.append({"ratio": float(ratio), "diverged": r.diverged, "failed": r.metrics["failed"], "t_diverged": r.t_diverged,
                      "max_abs_error": _err(r), "u_total_variation": None if r.diverged else r.metrics["u_total_variation"]})  # fmt: skip
     stable = [row["ratio"] for row in rows if not row["diverged"]]
     unstable = [row["ratio"] for row in rows if row["diverged"]]
     last_stable = max(stable) if stable else None
     first_unstable = min(unstable) if unstable else None
+    failing = [row["ratio"] for row in rows if row["failed"] and not row["diverged"]]
     finding = (f"stable up to b/b̄ = {last_stable:g}, diverged from {first_unstable:g} on: the TDE limit "
-               f"0 < b/b̄ < 2 holds to the grid's {ratios[1] - ratios[0]:.2g}")  # fmt: skip
+               f"0 < b/b̄ < 2 holds to the grid's {ratios[1] - ratios[0]:.2g}"
+               + (f"; ran on but did not track at b/b̄ = {', '.join(f'{r:g}' for r in failing)}" if failing else ""))  # fmt: skip
     fig, ax = _figure()
     ok = [row for row in rows if not row["diverged"]]
     ax.semilogy([r_["ratio"] for r_ in ok], [r_["max_abs_error"] for r_ in ok], "o-", label="max |x − x_d|")
@@ -111,7 +113,7 @@ def noise_study(quick: bool = False) -> StudyResult:
     for name, make in ESTIMATORS.items():
         for sigma in sigmas:
             r = simulate(mck_linear(), _law("boundary_layer"), Sine(), horizon, 1e-4, sensor=make(sigma))
-            rows.append({"estimator": name, "sigma": sigma, "diverged": r.diverged, "max_abs_error": _err(r),
+            rows.append({"estimator": name, "sigma": sigma, "diverged": r.diverged, "failed": r.metrics["failed"], "max_abs_error": _err(r),
                          "u_total_variation": None if r.diverged else r.metrics["u_total_variation"]})  # fmt: skip
     at = sigmas[-1] if quick else 1e-5
     tv = {row["estimator"]: row["u_total_variation"] for row in rows if row["sigma"] == at}
@@ -143,7 +145,7 @@ def sampling_study(quick: bool = False) -> StudyResult:
     for switching in ("sign", "boundary_layer"):
         for ts in periods:
             r = simulate(mck_linear(), _law(switching), Sine(), horizon, ts)
-            rows.append({"switching": switching, "ts": ts, "diverged": r.diverged, "max_abs_error": _err(r)})
+            rows.append({"switching": switching, "ts": ts, "diverged": r.diverged, "failed": r.metrics["failed"], "max_abs_error": _err(r)})
     slopes = {}
     fig, ax = _figure()
     for switching in ("sign", "boundary_layer"):
@@ -171,7 +173,7 @@ def delay_study(quick: bool = False) -> StudyResult:
         for delay in (0, 1):
             r = simulate(mck_linear(), _law(switching), Sine(), horizon, 1e-4, computation_delay=delay)
             runs[(switching, delay)] = r
-            rows.append({"switching": switching, "computation_delay": delay, "diverged": r.diverged,
+            rows.append({"switching": switching, "computation_delay": delay, "diverged": r.diverged, "failed": r.metrics["failed"],
                          "max_abs_error": _err(r), "u_total_variation": None if r.diverged else r.metrics["u_total_variation"]})  # fmt: skip
     factor = {sw: (runs[(sw, 1)].metrics["max_abs_error"][0] / runs[(sw, 0)].metrics["max_abs_error"][0]
                    if not runs[(sw, 1)].diverged else math.inf) for sw in ("sign", "boundary_layer")}  # fmt: skip

@@ -32,7 +32,7 @@ from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.simulation.batch import fingerprint_of_drift, simulate_batch
 from mfsmc.sweeps.spec import Sweep, axis_dimension, load_sweep
 
-SCALARS = ("u_max", "u_total_variation", "sliding_condition", "sliding_violations", "t_diverged")
+SCALARS = ("u_max", "u_total_variation", "sliding_condition", "sliding_violations", "t_diverged", "tolerance")
 PER_ORDER = ("max_abs_error", "max_abs_error_all", "rms_error", "iae")
 
 
@@ -42,6 +42,7 @@ class SweepOutcome:
 
     cells: int
     diverged: int
+    failed: int  # diverged, or did not track
     wall_s: float
     throughput: float  # trajectory-steps per second over the chunks computed now
     computed_chunks: int
@@ -49,7 +50,8 @@ class SweepOutcome:
     dataset_path: Path
 
     def as_dict(self) -> dict[str, Any]:
-        return {"cells": self.cells, "diverged": self.diverged, "wall_s": self.wall_s, "throughput": self.throughput,
+        return {"cells": self.cells, "diverged": self.diverged, "failed": self.failed, "wall_s": self.wall_s,
+                "throughput": self.throughput,
                 "computed_chunks": self.computed_chunks, "already_done": self.already_done,
                 "dataset": str(self.dataset_path)}  # fmt: skip
 
@@ -109,7 +111,7 @@ def run_chunk(sweep: Sweep, out: str, index: int, threads: int | None = None) ->
             batch = simulate_batch([m[1].plant for m in members], [m[1].controller for m in members], sc.reference,
                                    sc.t_final, sc.ts, [m[1].x0 for m in members], sc.substeps, sc.settle,
                                    disturbance=sc.disturbance, actuators=[m[1].actuator for m in members],
-                                   threads=threads)  # fmt: skip
+                                   threads=threads, tolerance=sc.tolerance)  # fmt: skip
             for (cell, _), m in zip(members, batch, strict=True):
                 metrics[cell] = m
                 steps += max(m["samples"] - 1, 0)
@@ -126,7 +128,8 @@ def _batch_key(sc: Any) -> tuple[Any, ...] | None:
     disturbance = [None if d is None else fingerprint(type(d).__qualname__, tuple(sorted(vars(d).items()))) for d in each]
     gain = getattr(sc.plant, "gain_function", None)  # a plant of many channels: its input matrix's function
     return (fingerprint_of_drift(sc.plant), None if gain is None else fingerprint(gain), sc.plant.param_array.shape[0],
-            sc.controller.kernel_key(), repr(sc.reference), sc.t_final, sc.ts, sc.substeps, sc.settle, tuple(disturbance))  # fmt: skip
+            sc.controller.kernel_key(), repr(sc.reference), sc.t_final, sc.ts, sc.substeps, sc.settle, tuple(disturbance),
+            sc.tolerance)  # fmt: skip
 
 
 MANIFEST = Path("chunks") / "sweep.json"
@@ -246,7 +249,7 @@ def run_sweep(
     todo = [i for i in range(len(all_chunks)) if not _chunk_path(out, i).exists()]
     if not todo and dataset_path.exists():
         ds = _open(dataset_path)
-        return SweepOutcome(sweep.cells, int(ds["diverged"].sum()), 0.0, 0.0, 0, True, dataset_path)
+        return SweepOutcome(sweep.cells, int(ds["diverged"].sum()), int(ds["failed"].sum()), 0.0, 0.0, 0, True, dataset_path)
     start = time.perf_counter()
     steps = 0
     for index, chunk_steps in _execute(sweep, str(out), todo, jobs, pool):
@@ -259,7 +262,7 @@ def run_sweep(
     from mfsmc.sweeps.boundary import boundary_map
 
     boundary_map(ds, out / f"boundary_map.{figure_format}", figure_format)
-    return SweepOutcome(sweep.cells, int(ds["diverged"].sum()), wall, steps / wall if wall > 0 else 0.0,
+    return SweepOutcome(sweep.cells, int(ds["diverged"].sum()), int(ds["failed"].sum()), wall, steps / wall if wall > 0 else 0.0,
                         len(todo), False, dataset_path)  # fmt: skip
 
 
@@ -306,6 +309,9 @@ def assemble(sweep: Sweep, out: Path) -> Any:
     ordered = [rows[i] for i in range(sweep.cells)]
     data_vars["diverged"] = (dims, grid([m["diverged"] for m in ordered], np.int8),
                              {"description": "1 if the run left the bound or turned non-finite"})  # fmt: skip
+    data_vars["failed"] = (dims, grid([m["failed"] for m in ordered], np.int8),
+                           {"description": "1 if the run diverged or did not track (max |x − x_d| after settling "
+                                           "above the tolerance)"})  # fmt: skip
     many = isinstance(first["u_max"], list)  # a plant of many channels: a "channel" dimension
     channel_dims = ["channel"] if many else []
     for key in (k for k in SCALARS if k in first):  # a law without a sliding variable has no sliding metrics

@@ -96,6 +96,7 @@ class Sweep:
     axes: dict[str, np.ndarray]  # grid: the values of each axis; sampled: each point's value
     method: str
     chunk: int
+    folder: Path | None = None  # the base scenario file's folder, where its functions are looked for first
 
     @property
     def gridded(self) -> bool:
@@ -124,7 +125,7 @@ class Sweep:
         data = copy.deepcopy(self.base)
         for key, value in self.values(index).items():
             apply(data, key, value)
-        return parse_scenario(data, f"{self.source} (cell {index})", default_id=self.base_name)
+        return parse_scenario(data, f"{self.source} (cell {index})", default_id=self.base_name, folder=self.folder)
 
 
 def axis_dimension(key: str) -> str:
@@ -188,19 +189,20 @@ def apply(data: dict[str, Any], key: str, value: float) -> None:
     holder[slot] = value
 
 
-def _base(spec: SweepFile, path: Path) -> tuple[dict[str, Any], str]:
+def _base(spec: SweepFile, path: Path) -> tuple[dict[str, Any], str, Path]:
+    """The base scenario's data, its name, and the folder where its functions are looked for first."""
     target = path.parent / spec.scenario
     if spec.scenario in THESIS_CASES and not target.exists():
         text = resources.files("mfsmc.scenarios").joinpath("thesis", f"{spec.scenario}.toml").read_text("utf-8")
         data = tomllib.loads(text)
         data.pop("published", None)
-        return data, spec.scenario
+        return data, spec.scenario, path.parent
     if spec.scenario in EXAMPLES and not target.exists():
         text = resources.files("mfsmc.scenarios").joinpath("examples", f"{spec.scenario}.toml").read_text("utf-8")
-        return tomllib.loads(text), spec.scenario
+        return tomllib.loads(text), spec.scenario, path.parent
     if not target.exists():
         raise SweepError(str(path), "scenario", f"no scenario file {str(target)!r} and no thesis case or example of that id")
-    return read_toml(target, SweepError), target.stem
+    return read_toml(target, SweepError), target.stem, target.parent
 
 
 def _axis_values(name: str, axis: list[float] | Range, sampling: Sampling, source: str) -> np.ndarray:
@@ -254,12 +256,12 @@ def load_sweep(path: str | os.PathLike[str]) -> Sweep:
         raise SweepError(source, *explain(err, data)) from None
     if not spec.axes:
         raise SweepError(source, "axes", "give at least one axis")
-    base, base_name = _base(spec, path)
+    base, base_name, folder = _base(spec, path)
     if spec.sampling.method == "grid":
         axes = {k: _axis_values(k, a, spec.sampling, source) for k, a in spec.axes.items()}
     else:
         axes = _sampled(spec.axes, spec.sampling, source)
-    sweep = Sweep(source, base, base_name, axes, spec.sampling.method, spec.run.chunk)
+    sweep = Sweep(source, base, base_name, axes, spec.sampling.method, spec.run.chunk, folder)
     check_fits(f"{source}: a sweep of {sweep.cells:,} cells", sweep.cells * CELL_BYTES,
                "use fewer points on the axes (or fewer samples), or split the sweep into several")  # fmt: skip
     # Check each axis on the base scenario at its extremes: a wrong key or value fails now, not mid-run.
@@ -268,7 +270,7 @@ def load_sweep(path: str | os.PathLike[str]) -> Sweep:
             trial = copy.deepcopy(base)
             try:
                 apply(trial, name, value)
-                parse_scenario(trial, source)
+                parse_scenario(trial, source, folder=folder)
             except ScenarioError as err:
                 raise SweepError(source, f"axes.{name}", f"= {value:g} gives a bad scenario: {err.where}: {err.message}") from None
             except ValueError as err:

@@ -10,8 +10,11 @@ the input limits …). The result is compared with the scenario's own law, run t
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import os
+import sys
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -72,13 +75,21 @@ class TuneResult:
         one did not)."""
         return self.before.cost / self.after.cost if self.after.cost > 0 else math.inf
 
-    def tuned_toml(self) -> str:
+    def tuned_toml(self, folder: Path | None = None) -> str:
         """The scenario file with the tuned ``[controller]`` (its ``[published]`` values dropped: they are not
-        this law's)."""
+        this law's).
+
+        ``folder``: where the file will be. A function the scenario imported
+        from a module of its own folder or of the working directory is then
+        named by its file, relative to ``folder`` (``../plants.py:drift``), so
+        that the tuned file runs from any directory.
+        """
         import tomli_w
 
-        data = {k: v for k, v in self.source_data.items() if k != "published"}
+        data = copy.deepcopy({k: v for k, v in self.source_data.items() if k != "published"})
         data["controller"] = self.after.table
+        if folder is not None:
+            _name_functions_by_file(data, self.scenario, folder)
         head = (f"# {self.scenario.source}, its [controller] tuned by `mfsmc tune` ({self.law}, {self.evaluations} runs, "
                 f"seed {self.seed}):\n# cost {self.before.cost:.4g} -> {self.after.cost:.4g}"
                 f" (IAE of the position error + {self.weight:g}·TV(u)), {self.improvement:.3g}x lower.\n")  # fmt: skip
@@ -94,11 +105,11 @@ class TuneResult:
                 "before": outcome(self.before), "after": outcome(self.after),
                 "improvement": None if math.isinf(self.improvement) else self.improvement}  # fmt: skip
 
-    def write(self, stage: Path, figure_format: str = "png") -> list[Path]:
-        """``tuned.toml``, ``tune.json`` and the before-and-after figure, into ``stage``."""
+    def write(self, stage: Path, figure_format: str = "png", folder: Path | None = None) -> list[Path]:
+        """``tuned.toml``, ``tune.json`` and the before-and-after figure, into ``stage`` (to be moved to ``folder``)."""
         from mfsmc.reporting import style
 
-        (stage / "tuned.toml").write_text(self.tuned_toml(), encoding="utf-8")
+        (stage / "tuned.toml").write_text(self.tuned_toml(folder), encoding="utf-8")
         (stage / "tune.json").write_text(json.dumps(self.summary(), indent=1, allow_nan=False) + "\n", encoding="utf-8")
         figure = style.save(self.figure(), stage / f"before-after.{figure_format}", figure_format)
         return [stage / "tuned.toml", stage / "tune.json", figure]
@@ -128,6 +139,27 @@ class TuneResult:
         samples) or streamed."""
         return run_with(self.scenario, self.scenario.controller if table is None else build(table, self.scenario),
                         record)  # fmt: skip
+
+
+def _name_functions_by_file(data: dict[str, Any], scenario: Scenario, folder: Path) -> None:
+    """Rewrite the ``module:name`` of each function the scenario imported from a folder of the user's as
+    ``path/to/module.py:name``, the path relative to ``folder`` (installed modules keep their names)."""
+    roots = [Path(p).resolve() for p in ([Path(scenario.source).parent] if Path(scenario.source).is_file() else [])]
+    roots.append(Path.cwd().resolve())
+    for key, fn in scenario.functions().items():
+        table, _, field_ = key.rpartition(".")
+        name, index = (table.split("[")[0], int(table.split("[")[1].rstrip("]"))) if "[" in table else (table, None)
+        if name == "controller" or name not in data:
+            continue
+        holder = data[name] if index is None else data[name][index]
+        module = sys.modules.get(getattr(fn, "__module__", ""), None)
+        file = getattr(module, "__file__", None)
+        spec = holder.get(field_)
+        if file is None or not isinstance(spec, str) or ":" not in spec:
+            continue
+        path = Path(file).resolve()
+        if any(path.is_relative_to(r) for r in roots) and "site-packages" not in path.parts:
+            holder[field_] = f"{Path(os.path.relpath(path, folder.resolve())).as_posix()}:{spec.rpartition(':')[2]}"
 
 
 def run_with(scenario: Scenario, law: SampledLaw, record: bool = False) -> Any:

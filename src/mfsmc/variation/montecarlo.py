@@ -72,16 +72,26 @@ class MonteCarloResult:
         """How many runs diverged."""
         return sum(1 for m in self.metrics if m["diverged"])
 
+    @property
+    def failed(self) -> int:
+        """How many runs failed: diverged, or did not track (``metrics["failed"]``)."""
+        return sum(1 for m in self.metrics if m["failed"])
+
     def spread(self) -> dict[str, Any]:
         """Per metric (per entry for list metrics): mean, std, min, p5, median, p95, max over the runs
-        that hold a value, and how many diverged."""
-        out: dict[str, Any] = {"runs": len(self.metrics), "diverged": self.diverged}
+        that hold a value, and how many diverged and how many failed (diverged or did not track)."""
+        out: dict[str, Any] = {"runs": len(self.metrics), "diverged": self.diverged, "failed": self.failed}
         for key, first in self.metrics[0].items():
+            if key in VERDICT_KEYS:
+                continue
             if isinstance(first, list):  # per order; for many channels per channel (and order)
                 out[key] = _spread([m[key] for m in self.metrics], first)
             elif isinstance(first, float | int) and not isinstance(first, bool) and key != "samples":
                 out[key] = _stats([m[key] for m in self.metrics])
         return out
+
+
+VERDICT_KEYS = ("tolerance", "tracked", "tracked_channels", "failed")  # counted, not spread
 
 
 def _spread(values: list[Any], first: Any) -> Any:
