@@ -63,14 +63,15 @@ def test_the_first_run_benchmark_times_pairs_of_reproduce_runs_and_leaves_nothin
 
     real = mfsmc.bench.run_child
     monkeypatch.setattr(mfsmc.bench, "run_child", run_child)
-    before = set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*"))
+    shared = Path(tempfile.gettempdir())  # this test's own (conftest): another process's runs leave nothing here
     figures = first_run(["mf-lin1-sign", "--no-figures"], t_final=0.2, pairs=2)
+    assert all(Path(c[0]).is_relative_to(shared) for c in caches)  # the runs' caches were made in it
     (cold1, warm1, cold2, warm2) = caches
     assert cold1[:2] == warm1[:2] and cold2[:2] == warm2[:2] and cold1[:2] != cold2[:2]  # a pair shares its caches
     assert not cold1[2] and warm1[2] and not cold2[2] and warm2[2]  # each cold run starts from nothing
     assert set(figures) == {"reproduce_cold_s", "reproduce_warm_s", "cold_over_warm"}
     assert figures["cold_over_warm"] == pytest.approx(figures["reproduce_cold_s"] / figures["reproduce_warm_s"])
-    assert set(Path(tempfile.gettempdir()).glob("mfsmc-first-run-*")) == before
+    assert not list(shared.glob("mfsmc-first-run-*"))  # and removed
     with pytest.raises(RuntimeError, match="unknown case"):
         first_run(["no-such-case"], pairs=1)
     with pytest.raises(ValueError, match="pairs must be an integer >= 1"):

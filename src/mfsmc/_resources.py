@@ -1,8 +1,10 @@
 """How much memory a run may take, checked before anything is allocated.
 
-The limit is half of this machine's physical memory, or what the environment
-variable ``MFSMC_MEMORY_LIMIT`` says (bytes, or a number with a unit: ``500MB``,
-``8GiB``, ``2.5G``). A run that would need more is refused with a
+The limit is the smallest of the limits in force — half of this machine's
+physical memory, the address-space and data limits (``ulimit -v``, ``-d``) and
+the control group's memory limit, each less what is used already — or what the
+environment variable ``MFSMC_MEMORY_LIMIT`` says (bytes, or a number with a
+unit: ``500MB``, ``8GiB``, ``2.5G``). A run that would need more is refused with a
 :class:`ResourceLimitError` that says how much it would take and what to do.
 """
 
@@ -10,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+from pathlib import Path
 
 ENV = "MFSMC_MEMORY_LIMIT"
 _UNITS = {"": 1, "b": 1, "k": 1e3, "kb": 1e3, "kib": 2**10, "m": 1e6, "mb": 1e6, "mib": 2**20,
@@ -44,12 +47,89 @@ def physical_memory() -> int | None:
 
 
 def memory_limit() -> int:
-    """The bytes one run may allocate: ``$MFSMC_MEMORY_LIMIT``, else half the physical memory (else 4 GiB)."""
+    """The bytes one run may allocate: ``$MFSMC_MEMORY_LIMIT``, else the smallest of the limits in force (:func:`limits`)."""
+    return limit_and_source()[0]
+
+
+def limit_and_source() -> tuple[int, str]:
+    """The bytes one run may allocate, and what sets them (for the error message)."""
     given = os.environ.get(ENV)
     if given:
-        return parse_size(given)
+        return parse_size(given), f"${ENV}"
+    return min(limits(), key=lambda pair: pair[0])
+
+
+def limits() -> list[tuple[int, str]]:
+    """Every limit in force on what this process may still allocate, with what sets it.
+
+    Half the physical memory (4 GiB where it cannot be told); the address
+    space (``ulimit -v``, RLIMIT_AS) and data segment (RLIMIT_DATA) limits
+    less what the process maps already; the control group's memory limit
+    (cgroup v2 ``memory.max``, v1 ``memory.limit_in_bytes``) less what the
+    group uses already.
+    """
     total = physical_memory()
-    return total // 2 if total else 4 * 2**30
+    found = [(total // 2, "half this machine's memory") if total else (4 * 2**30, "4 GiB: the machine's memory is not known")]
+    mapped = _mapped_bytes()
+    try:
+        import resource
+
+        for which, what in ((resource.RLIMIT_AS, "the address-space limit (ulimit -v)"),
+                            (resource.RLIMIT_DATA, "the data-segment limit (ulimit -d)")):  # fmt: skip
+            soft = resource.getrlimit(which)[0]
+            if soft != resource.RLIM_INFINITY and soft > 0:
+                found.append((max(0, soft - mapped), f"{what} less what this process maps"))
+    except (ImportError, OSError, ValueError):
+        pass
+    group = _cgroup_room()
+    if group is not None:
+        found.append((group, "the control group's memory limit less its use"))
+    return found
+
+
+def _mapped_bytes() -> int:
+    """What this process maps already (its virtual size), 0 where it cannot be told."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as fh:
+            return int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0
+
+
+CGROUP = Path("/sys/fs/cgroup")
+
+
+def _cgroup_room(root: Path = CGROUP) -> int | None:
+    """The memory this process's control group may still take: its limit less its use (None without a limit)."""
+    group = _own_cgroup(root)
+    for limit_file, usage_file in (("memory.max", "memory.current"), ("memory.limit_in_bytes", "memory.usage_in_bytes")):
+        for folder in (group, root, root / "memory"):
+            if folder is None:
+                continue
+            limit, usage = _read_int(folder / limit_file), _read_int(folder / usage_file)
+            if limit is not None and limit < 2**60:  # v1 shows "no limit" as a huge number
+                return max(0, limit - (usage or 0))
+    return None
+
+
+def _own_cgroup(root: Path) -> Path | None:
+    """The cgroup v2 folder of this process (from /proc/self/cgroup), None where there is none."""
+    try:
+        for line in Path("/proc/self/cgroup").read_text(encoding="ascii").splitlines():
+            hierarchy, _, path = line.split(":", 2)
+            if hierarchy == "0":
+                return root / path.lstrip("/")
+    except (OSError, ValueError):
+        pass
+    return None
+
+
+def _read_int(path: Path) -> int | None:
+    try:
+        text = path.read_text(encoding="ascii").strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
 
 
 def human(nbytes: float) -> str:
@@ -71,8 +151,7 @@ def check_fits(what: str, nbytes: float, remedies: str) -> None:
 
     ``what`` says what would take the memory, ``remedies`` how to proceed.
     """
-    limit = memory_limit()
+    limit, source = limit_and_source()
     if nbytes > limit:
-        source = f"${ENV}" if os.environ.get(ENV) else "half this machine's memory"
         raise ResourceLimitError(f"{what} would take {human(nbytes)}, more than the limit of {human(limit)} "
                                  f"({source}); {remedies}, or raise the limit with {ENV}=SIZE")  # fmt: skip

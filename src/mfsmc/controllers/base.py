@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from mfsmc._frozen import readonly
 from mfsmc.controllers.registry import LawKind
 
 
@@ -129,7 +130,8 @@ class SampledLaw(ABC):
             if type(self) is cls:  # the outermost constructor: its arguments make replace()
                 bound = signature.bind(self, *args, **kw)
                 bound.apply_defaults()
-                object.__setattr__(self, "_arguments", dict(list(bound.arguments.items())[1:]))
+                arguments = {k: readonly(v) for k, v in list(bound.arguments.items())[1:]}  # the caller's arrays copied
+                object.__setattr__(self, "_arguments", arguments)
 
         cls.__init__ = recording_init  # type: ignore[method-assign]
 
@@ -143,6 +145,17 @@ class SampledLaw(ABC):
         self._p[:] = p
         self._state[:] = memory
         self._needs = self._needs_dt()
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Make the law immutable: its public arrays become read-only copies, and no attribute can be set or deleted.
+
+        An array edited in place would be shown by ``repr`` and carried by
+        :meth:`replace` while the compiled step kept the old values.
+        """
+        for name, value in list(self.__dict__.items()):
+            if not name.startswith("_") and isinstance(value, np.ndarray):
+                self.__dict__[name] = readonly(value)
         self._frozen = True
 
     def _split(self) -> None:
@@ -160,7 +173,8 @@ class SampledLaw(ABC):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         """A copy has buffers of its own (even a shallow one: two laws stepping one memory would corrupt both)."""
-        self.__dict__.update({k: v.copy() if isinstance(v, np.ndarray) else v for k, v in state.items()})
+        self.__dict__.update({k: (v.copy() if k.startswith("_") else readonly(v)) if isinstance(v, np.ndarray) else v
+                              for k, v in state.items()})  # fmt: skip
         if "_work" in state:
             self._split()
 
@@ -174,6 +188,12 @@ class SampledLaw(ABC):
             raise AttributeError(f"{type(self).__name__} is immutable (its parameters are compiled in): "
                                  f"ctrl.replace({name}=...) makes a changed copy")  # fmt: skip
         object.__setattr__(self, name, value)
+
+    def __delattr__(self, name: str) -> None:
+        if getattr(self, "_frozen", False):
+            raise AttributeError(f"{type(self).__name__} is immutable (its parameters are compiled in): "
+                                 f"{name} cannot be deleted")  # fmt: skip
+        object.__delattr__(self, name)
 
     def replace(self, **changes: Any) -> SampledLaw:
         """A copy with some constructor arguments changed, checked as the constructor checks them.

@@ -47,7 +47,7 @@ class MultiChannelLaw(SampledLaw):
         self._p = self._parameters()
         self._state = self.initial_state()
         self._needs = self._needs_dt()
-        self._frozen = True
+        self._freeze()
 
     @property
     def channels(self) -> int:

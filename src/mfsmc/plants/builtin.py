@@ -47,9 +47,12 @@ def slotine_drift(t: float, x: np.ndarray, p: np.ndarray) -> float:
     return -a * x[1] * x[1] * math.cos(3.0 * x[0])
 
 
-def _arm_inertia(c2: float, p: np.ndarray) -> tuple[float, float, float]:
-    """M(q) of the two-link arm, (M11, M12, M22), from c2 = cos q2; p = (m1, m2, l1, l2, g, friction)."""
-    m1, m2, l1, l2 = p[0], p[1], p[2], p[3]
+def _arm_inertia(c2: float, m1: float, m2: float, l1: float, l2: float) -> tuple[float, float, float]:
+    """M(q) of the two-link arm, (M11, M12, M22), from c2 = cos q2 and the masses and lengths.
+
+    The arm's functions pass the parameters one by one (``p[0]``, …), not the
+    array: their indices are then proven in bounds, and they run unchecked.
+    """
     m22 = m2 * l2 * l2
     m12 = m22 + m2 * l1 * l2 * c2
     m11 = (m1 + m2) * l1 * l1 + m22 + 2.0 * m2 * l1 * l2 * c2
@@ -68,7 +71,7 @@ def two_link_arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, f
     s1, c1 = math.sin(x[0]), math.cos(x[0])
     s2, c2 = math.sin(x[2]), math.cos(x[2])
     c12 = c1 * c2 - s1 * s2
-    m11, m12, m22 = _arm_inertia(c2, p)
+    m11, m12, m22 = _arm_inertia(c2, p[0], m2, l1, l2)
     h = m2 * l1 * l2 * s2
     r1 = h * (2.0 * x[1] * x[3] + x[3] * x[3]) - (p[0] + m2) * g * l1 * c1 - m2 * g * l2 * c12 - fr * x[1]
     r2 = -h * x[1] * x[1] - m2 * g * l2 * c12 - fr * x[3]
@@ -78,7 +81,7 @@ def two_link_arm_drift(t: float, x: np.ndarray, p: np.ndarray) -> tuple[float, f
 
 def two_link_arm_gain(t: float, x: np.ndarray, p: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
     """B = M(q)⁻¹, the inverse inertia: joint torques to joint accelerations."""
-    m11, m12, m22 = _arm_inertia(math.cos(x[2]), p)
+    m11, m12, m22 = _arm_inertia(math.cos(x[2]), p[0], p[1], p[2], p[3])
     inv = 1.0 / (m11 * m22 - m12 * m12)
     return (m22 * inv, -m12 * inv), (-m12 * inv, m11 * inv)
 

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from mfsmc._frozen import ReadOnlyDict, readonly
 from mfsmc._validation import check_gain_matrix, check_orders, check_real
 
 
@@ -60,7 +61,7 @@ class MultiChannelPlant:
         m = len(self.order)
         if not callable(drift):
             raise TypeError(f"drift must be a function drift(t, X) -> {m} values, got {drift!r}")
-        self.params = {str(k): check_real(f"params[{k!r}]", v) for k, v in (params or {}).items()}
+        self.params = ReadOnlyDict({str(k): check_real(f"params[{k!r}]", v) for k, v in (params or {}).items()})
         self.takes_params = _arity(drift, "drift", bool(self.params)) == 3
         self.drift = drift
         if callable(gain):
@@ -69,7 +70,7 @@ class MultiChannelPlant:
             self.gain: np.ndarray | None = None
         else:
             self.gain_function, self.gain_takes_params = None, False
-            self.gain = check_gain_matrix("gain", gain, m)
+            self.gain = readonly(check_gain_matrix("gain", gain, m))
         self.name = name if name is not None else getattr(drift, "__name__", "plant")
         self._p = np.array(list(self.params.values()), dtype=np.float64)
         self._rebuild: Callable[..., MultiChannelPlant] | None = None  # set by built-ins

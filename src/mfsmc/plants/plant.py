@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from mfsmc._frozen import ReadOnlyDict
 from mfsmc._validation import check_order, check_positive, check_real, is_channels
 
 Drift = Callable[..., float]
@@ -72,7 +73,7 @@ class Plant:
         if not callable(drift):
             raise TypeError(f"drift must be a function drift(t, x) -> float, got {drift!r}")
         self.gain = check_positive("gain", gain)
-        self.params = {str(k): check_real(f"params[{k!r}]", v) for k, v in (params or {}).items()}
+        self.params = ReadOnlyDict({str(k): check_real(f"params[{k!r}]", v) for k, v in (params or {}).items()})
         arity = _positional_arity(drift)
         if arity not in (2, 3):
             raise TypeError(f"drift must take (t, x) or (t, x, p), got a function of {arity} arguments")

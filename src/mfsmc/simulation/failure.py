@@ -110,8 +110,9 @@ class NonFiniteValue(Exception):  # noqa: N818 - a signal of the replay, not an 
         self.function, self.t, self.state, self.value = function, t, tuple(float(v) for v in state), value
 
 
-# Python raises these where compiled code (Numba's NumPy error model) gives inf or NaN instead.
-_ARITHMETIC = (ZeroDivisionError, OverflowError)
+# Python raises this where compiled code (Numba's NumPy error model) gives inf instead; a division by zero is
+# the user's to hear of (ZeroDivisionError), though compiled code gives inf there too.
+_ARITHMETIC = (OverflowError,)
 
 
 def watched(fn: Callable[..., Any], name: str, stop: bool = True) -> Callable[..., Any]:
@@ -119,16 +120,16 @@ def watched(fn: Callable[..., Any], name: str, stop: bool = True) -> Callable[..
     with ``stop``, :class:`NonFiniteValue` where it returns a non-finite value for a finite state.
 
     ``fn(t, x, *rest)``: the first argument is the time, the second the state.
-    An arithmetic error (division by zero, overflow, a math domain error),
-    which compiled code turns into inf or NaN, counts as a non-finite value
-    (returned as NaN without ``stop``, as compiled code would).
+    An overflow or a math domain error, which compiled code turns into inf
+    or NaN, counts as a non-finite value (returned as NaN without ``stop``,
+    as compiled code would); a division by zero raises, as it does in Python.
     """
 
     def call(t: float, x: Any, *rest: Any) -> Any:
         try:
             value = fn(t, x, *rest)
         except _ARITHMETIC:
-            value = math.nan
+            value = math.inf
         except ValueError as err:
             if "math domain error" not in str(err):
                 raise UserFunctionError(name, err, t, x) from err
