@@ -199,6 +199,9 @@ BAD = [
     ("no import", SCENARIO.replace('builtin = "mck-linear"', 'function = "no_such_module:f"\norder = 2').replace(
         "params = {m = 2.0, c = 0.8, k = 2.0}\n", ""), "plant.function: no module 'no_such_module' in the scenario file's folder"),
     ("unknown plant", SCENARIO.replace("mck-linear", "mck"), "plant.builtin: must be one of"),
+    ("reference kind", SCENARIO.replace('kind = "sine"', 'kind = "square"'),
+     "reference.kind: 'square' is not one of sine, polynomial, smooth_step"),  # no validator's own names
+    ("tolerance", SCENARIO.replace("settle = 0.5", "settle = 0.5\ntolerance = -1.0"), "simulation.tolerance: "),
     ("x0 length", SCENARIO.replace("settle = 0.5", "settle = 0.5\nx0 = [0.0]"), "simulation.x0: must hold 2 values"),
     ("infinite horizon", SCENARIO.replace("t_final = 2.0", "t_final = inf"), "simulation.t_final: must be a finite number, got inf"),
     ("NaN x0", SCENARIO.replace("settle = 0.5", "settle = 0.5\nx0 = [0.0, nan]"), "simulation.x0[1]: must be a finite number"),
@@ -329,3 +332,67 @@ def test_reproducing_one_case_says_which_claims_are_not_decided(tmp_path: Path) 
     proc = run_mfsmc("reproduce", "--cases", "mf-lin1-sign", "--t-final", "1", "--no-figures", "--out", "r", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert re.search(r"claims: \d hold(, \d does? not)?, \d not decided", proc.stdout), proc.stdout
+
+
+# -- what the command line must not do: empty files, corrupted JSON, modules it cannot find --------------------------------
+def test_record_every_zero_with_plot_or_a_trajectory_file_is_refused_and_writes_nothing(tmp_path: Path) -> None:
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(SCENARIO)
+    for extra, words in ((["--plot"], "nothing to plot"), (["--format", "csv"], "a trajectory file would be empty")):
+        code, out, err = invoke("run", str(scenario), "--record-every", "0", "--out", str(tmp_path / "o"), *extra)
+        assert code == 2 and words in err and err.count("\n") == 1 and not (tmp_path / "o").exists()
+    code, out, err = invoke("run", str(scenario), "--record-every", "0", "--out", str(tmp_path / "o"))
+    assert code == 0 and "wrote the metrics only" in err
+    assert sorted(p.name for p in (tmp_path / "o").iterdir() if not p.name.startswith(".")) == ["metrics.json"]
+
+
+NOISY_MODULE = '''
+print("loading my plant")
+
+def drift(t, x):
+    print("in the drift")
+    return -2.0 * x[0] - 0.5 * x[1]
+'''
+
+
+def test_json_goes_out_whole_whatever_the_users_module_prints_and_notes_stay_on_stderr(tmp_path: Path) -> None:
+    (tmp_path / "noisy.py").write_text(NOISY_MODULE)
+    text = SCENARIO.replace('builtin = "mck-linear"', 'function = "noisy:drift"\norder = 2').replace(
+        "params = {m = 2.0, c = 0.8, k = 2.0}\n", "")  # fmt: skip
+    (tmp_path / "s.toml").write_text(text)
+    done = run_mfsmc("run", "s.toml", "--json", "--t-final", "0.10005", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)  # one JSON object, nothing else
+    assert doc["metrics"]["samples"] > 0 and doc["failure"] is None
+    assert "loading my plant" in done.stderr and "note: the run ends at t = 0.1 s" in done.stderr
+
+
+def test_a_scenarios_module_is_found_beside_it_from_any_directory_and_a_tuned_file_runs_from_its_own(tmp_path: Path) -> None:
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "my_plant.py").write_text("def drift(t, x):\n    return -(0.8 * x[1] + 2.0 * x[0]) / 2.0\n")
+    text = SCENARIO.replace('builtin = "mck-linear"', 'function = "my_plant:drift"\norder = 2\ngain = 0.5').replace(
+        "params = {m = 2.0, c = 0.8, k = 2.0}\n", "")  # fmt: skip
+    (project / "s.toml").write_text(text)
+    done = run_mfsmc("run", "project/s.toml", "--json", cwd=tmp_path)  # from the parent of its folder
+    assert done.returncode == 0, done.stderr
+    tuned = run_mfsmc("tune", "project/s.toml", "--budget", "4", "--out", "tuned", cwd=tmp_path)
+    assert tuned.returncode == 0, tuned.stderr
+    assert 'function = "../project/my_plant.py:drift"' in (tmp_path / "tuned" / "tuned.toml").read_text()
+    again = run_mfsmc("run", "tuned.toml", "--json", cwd=tmp_path / "tuned")  # from its own folder
+    assert again.returncode == 0, again.stderr
+    (tmp_path / "s.toml").write_text(text.replace("my_plant:drift", "elsewhere:drift"))
+    gone = run_mfsmc("run", "s.toml", cwd=tmp_path)
+    assert gone.returncode == 2 and "no module 'elsewhere' in the scenario file's folder" in gone.stderr
+    assert "nor among the installed packages" in gone.stderr and "Traceback" not in gone.stderr
+
+
+def test_help_points_at_the_pages_that_document_the_keys_and_list_aligns_its_columns() -> None:
+    for command, page in (("run", "docs/guide/scenarios.md"), ("compare", "docs/guide/league.md")):
+        code, out, _ = invoke(command, "--help")
+        assert code == 0 and page in out and "README" not in out
+    code, out, _ = invoke("list")
+    laws = out.split("Laws (")[1].splitlines()[1:]
+    starts = {len(line) - len(line.lstrip()) + len(line.split()[0]) + 1 for line in laws}
+    descriptions = {line.index(line.split()[1], len(line.split()[0]) + 2) for line in laws}
+    assert len(descriptions) == 1 and len(starts) > 1  # names of different lengths, descriptions in one column

@@ -177,3 +177,47 @@ def test_the_fast_real_time_step_checks_as_the_slow_one_and_a_refused_sample_cha
             np.testing.assert_array_equal(law._state, before)  # a refused sample leaves the memory alone
         with pytest.raises(ValueError, match="dt must be a finite number > 0"):
             law.step((0.0,) * 3, (0.0,) * 3, dt=-1.0)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: mfsmc.ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, input_gain=np.array([[1.0, 0.2], [0.0, 2.0]])),
+    lambda: mfsmc.ModelFreeSMC(order=2, lam=20.0, eta=0.1),
+    lambda: mfsmc.TDC(order=2, lam=20.0, input_gain=2.0),
+])  # fmt: skip
+def test_no_array_of_a_law_can_be_edited_in_place_nor_an_attribute_deleted(make) -> None:  # type: ignore[no-untyped-def]
+    import copy
+    import pickle
+
+    law = make()
+    for twin in (law, copy.deepcopy(law), pickle.loads(pickle.dumps(law))):
+        arrays = {k: v for k, v in vars(twin).items() if not k.startswith("_") and isinstance(v, np.ndarray)}
+        for name, value in arrays.items():
+            with pytest.raises(ValueError, match="read-only"):
+                value.flat[0] = 5.0
+        with pytest.raises(ValueError, match="read-only"):
+            twin.parameters[0] = 5.0
+        with pytest.raises(AttributeError, match="immutable"):
+            del twin.lam
+
+
+def test_a_law_keeps_the_input_gain_it_was_given_when_the_callers_array_changes() -> None:
+    given = np.array([[1.0, 0.0], [0.0, 2.0]])
+    law = mfsmc.ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, input_gain=given)
+    given[0, 0] = 5.0
+    assert law.input_gain[0, 0] == 1.0 and law.replace(lam=10.0).input_gain[0, 0] == 1.0
+    assert "5.0" not in repr(law)
+
+
+def test_a_plants_parameters_and_input_matrix_cannot_be_edited_in_place() -> None:
+    import pickle
+
+    plant = mfsmc.mck_linear()
+    with pytest.raises(TypeError, match=r"with_params\(m=...\)"):
+        plant.params["m"] = 3.0
+    with pytest.raises(TypeError):
+        plant.params.update(m=3.0)
+    assert pickle.loads(pickle.dumps(plant)).params == {"m": 2.0, "c": 0.8, "k": 2.0}
+    assert plant.with_params(m=4.0).gain == 0.25
+    many = mfsmc.Plant(order=(1, 1), drift=lambda t, x: (-x[0], -x[1]), gain=[[1.0, 0.5], [0.0, 1.0]])
+    with pytest.raises(ValueError, match="read-only"):
+        many.gain[0, 1] = 0.0

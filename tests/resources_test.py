@@ -129,3 +129,31 @@ def test_a_diverging_run_streamed_stops_where_the_recorded_one_does(small_pieces
     assert full.diverged and thin.diverged and thin.t_diverged == full.t_diverged
     np.testing.assert_array_equal(thin.x, full.x[::10])
     _equal_metrics(full.metrics, thin.metrics)
+
+
+def test_an_address_space_limit_lowers_the_limit_and_is_named(tmp_path: Path) -> None:
+    code = ("import resource, mfsmc\n"
+            "from mfsmc._resources import limit_and_source, _mapped_bytes\n"
+            "cap = _mapped_bytes() + 3 * 2**30\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (cap, cap))\n"
+            "limit, source = limit_and_source()\n"
+            "print(limit <= 3 * 2**30, 'ulimit -v' in source)\n"
+            "try:\n"
+            "    mfsmc.simulate(mfsmc.mck_linear(), mfsmc.ModelFreeSMC(2, 20.0, 0.1), mfsmc.Sine(), 2000.0, 1e-4)\n"
+            "except mfsmc._resources.ResourceLimitError as err:\n"
+            "    print('refused', 'ulimit -v' in str(err))\n")  # fmt: skip
+    env = {k: v for k, v in __import__("os").environ.items() if k != "MFSMC_MEMORY_LIMIT"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=120)
+    # 20,000,001 samples of an order-2 plant take about 4 GB: under half this machine, over the 3 GiB the cap leaves
+    assert out.stdout.split() == ["True", "True", "refused", "True"], out.stderr
+
+
+def test_a_control_groups_memory_limit_less_its_use_is_a_limit(tmp_path: Path) -> None:
+    from mfsmc._resources import _cgroup_room
+
+    assert _cgroup_room(tmp_path) is None  # no files: no limit
+    (tmp_path / "memory.max").write_text("max\n")  # cgroup v2 without a limit
+    assert _cgroup_room(tmp_path) is None
+    (tmp_path / "memory.max").write_text(f"{8 * 2**30}\n")
+    (tmp_path / "memory.current").write_text(f"{2 * 2**30}\n")
+    assert _cgroup_room(tmp_path) == 6 * 2**30

@@ -196,3 +196,79 @@ def test_sample_count_handles_floating_point_ratios() -> None:
     assert sample_count(30.0, 1e-4) == 300_001
     assert sample_count(0.3, 0.1) == 4
     assert sample_count(0.35, 0.1) == 4
+
+
+# -- did the run track? ------------------------------------------------------------------------------------------------
+def test_a_run_tracks_when_its_error_after_settling_is_within_a_tenth_of_the_references_range() -> None:
+    law = ModelFreeSMC(2, lam=20.0, eta=0.1)
+    good = simulate(mfsmc.mck_linear(), law, Sine(amplitude=0.5), 4.0, 1e-3)  # x_d over a whole period: range 1
+    assert good.metrics["tolerance"] == pytest.approx(0.1) and good.metrics["tracked"] and not good.metrics["failed"]
+    limited = simulate(mfsmc.mck_linear(), law, Sine(amplitude=0.5), 4.0, 1e-3, actuator=mfsmc.Actuator(limits=(-0.1, 0.1)))
+    assert not limited.diverged and limited.metrics["max_abs_error"][0] > 0.1  # held back by the limits
+    assert limited.metrics["tracked"] is False and limited.metrics["failed"] is True
+    given = simulate(mfsmc.mck_linear(), law, Sine(amplitude=0.5), 2.0, 1e-3, tolerance=1e-9)
+    assert given.metrics["tolerance"] == 1e-9 and not given.metrics["tracked"]  # the user's tolerance, strict
+
+
+def test_a_constant_reference_takes_a_tenth_of_its_value_and_zero_takes_none() -> None:
+    from mfsmc.references import FunctionReference
+
+    law = ModelFreeSMC(2, lam=20.0, eta=0.1)
+    held = simulate(mfsmc.mck_linear(), law, mfsmc.Polynomial([2.0]), 2.0, 1e-3)
+    assert held.metrics["tolerance"] == pytest.approx(0.2) and held.metrics["tracked"]
+    zero = simulate(mfsmc.mck_linear(), law, mfsmc.Polynomial([0.0]), 2.0, 1e-3, x0=(0.5, 0.0))
+    assert zero.metrics["tolerance"] is None and zero.metrics["tracked"] is None and not zero.metrics["failed"]
+    assert FunctionReference is not None
+
+
+@pytest.mark.filterwarnings("ignore::mfsmc.TDEStabilityWarning")
+def test_a_run_that_diverged_has_not_tracked_and_its_tolerance_is_the_whole_references() -> None:
+    r = simulate(mfsmc.mck_linear().with_gain(3.0), ModelFreeSMC(2, 20.0, 0.1), Sine(), 4.0, 1e-3)
+    assert r.diverged and r.t_diverged < 1.0  # before x_d reached its range
+    assert r.metrics["tracked"] is False and r.metrics["failed"] and r.metrics["tolerance"] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("every", [0, 7])
+def test_the_streamed_verdict_is_the_recorded_ones(every: int) -> None:
+    law = ModelFreeSMC(2, lam=20.0, eta=0.1)
+    for actuator in (None, mfsmc.Actuator(limits=(-0.2, 0.2))):
+        whole = simulate(mfsmc.mck_linear(), law, Sine(), 2.0, 1e-3, actuator=actuator)
+        streamed = simulate(mfsmc.mck_linear(), law, Sine(), 2.0, 1e-3, actuator=actuator, record_every=every)
+        for key in ("tolerance", "tracked", "failed"):
+            assert streamed.metrics[key] == whole.metrics[key]
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, "0.1", True])
+def test_a_tolerance_that_is_not_a_positive_number_is_refused_by_name(bad: object) -> None:
+    with pytest.raises(ValueError, match="tolerance must be a number > 0"):
+        simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.1, 1e-3, tolerance=bad)  # type: ignore[arg-type]
+
+
+def test_the_batched_loop_judges_each_cell_as_simulate_does() -> None:
+    from mfsmc.simulation.batch import simulate_batch
+
+    law = ModelFreeSMC(2, lam=20.0, eta=0.1)
+    acts = [None, mfsmc.Actuator(limits=(-0.1, 0.1))]
+    for tolerance in (None, 0.05):
+        cells = simulate_batch([mfsmc.mck_linear()] * 2, [law] * 2, Sine(), 2.0, 1e-3, actuators=acts, tolerance=tolerance)
+        for m, act in zip(cells, acts, strict=True):
+            one = simulate(mfsmc.mck_linear(), law, Sine(), 2.0, 1e-3, actuator=act, tolerance=tolerance).metrics
+            assert (m["tolerance"], m["tracked"], m["failed"]) == (one["tolerance"], one["tracked"], one["failed"])
+        assert [m["failed"] for m in cells] == [False, True]
+
+
+def two_springs(t, X):  # type: ignore[no-untyped-def]
+    return (-(0.8 * X[1] + 2.0 * X[0]) / 2.0, -(0.8 * X[3] + 2.0 * X[2]) / 2.0)
+
+
+def test_many_channels_judge_each_channel_and_the_run() -> None:
+    plant = Plant(order=(2, 2), drift=two_springs, gain=[[0.5, 0.0], [0.0, 0.5]])
+    law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, input_gain=[[0.5, 0.0], [0.0, 0.5]])
+    refs = [Sine(), Sine(amplitude=0.2)]
+    r = simulate(plant, law, refs, 2.0, 1e-3)
+    m = r.metrics
+    assert m["tracked_channels"] == [True, True] and m["tracked"] and not m["failed"]
+    assert m["tolerance"] == [pytest.approx(0.1), pytest.approx(0.02)]  # sin(πt/2) over 2 s spans 0 … 1
+    held = simulate(plant, law, refs, 2.0, 1e-3, actuator=[None, mfsmc.Actuator(limits=(-0.05, 0.05))])
+    assert held.metrics["tracked_channels"] == [True, False] and held.metrics["failed"]
+    assert held.channels[1].metrics["failed"] and not held.channels[0].metrics["failed"]

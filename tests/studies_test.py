@@ -161,3 +161,26 @@ def test_a_batchable_variation_runs_batched_with_the_one_by_one_numbers() -> Non
     assert 0 < sum(m["diverged"] for m in one_by_one.metrics) < 12  # b/b̄ up to 3 crosses the TDE limit 2
     for b, s in zip(batched.metrics, one_by_one.metrics, strict=True):
         assert b["diverged"] == s["diverged"] and b["max_abs_error"] == s["max_abs_error"] and b["u_max"] == s["u_max"]
+
+
+def test_a_studys_rows_say_which_runs_failed() -> None:
+    from mfsmc.studies.studies import gain_study
+
+    rows = gain_study(quick=True).data["rows"]
+    assert all("failed" in row for row in rows)
+    assert all(row["failed"] for row in rows if row["diverged"])
+    assert not any(row["failed"] for row in rows if 0.5 <= row["ratio"] <= 1.5)
+
+
+def test_a_monte_carlo_summary_counts_the_runs_that_did_not_track() -> None:
+    ctrl = mfsmc.ModelFreeSMC(2, 20.0, 0.1)
+    limits = mfsmc.Actuator(limits=(-3.0, 3.0))  # x_d = sin(πt/2) needs |u| ≈ |k − m·(π/2)²|: the heavy draws cannot
+
+    def run(p: mfsmc.Plant) -> mfsmc.SimulationResult:
+        return mfsmc.simulate(p, ctrl, mfsmc.Sine(), 2.0, 1e-3, actuator=limits)
+
+    mc = monte_carlo(mfsmc.mck_linear(), run, {"m": Distribution("uniform", low=0.2, high=8.0)}, runs=8, seed=1)
+    spread = mc.spread()
+    failed = [m["failed"] for m in mc.metrics]
+    assert spread["failed"] == sum(failed) == mc.failed and 0 < spread["failed"] < 8 and spread["diverged"] == 0
+    assert "tracked" not in spread and "tolerance" not in spread  # counted, not spread

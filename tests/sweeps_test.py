@@ -311,3 +311,50 @@ def test_the_dataset_and_checkpoints_are_readable_by_others(tmp_path: Path) -> N
         os.umask(old)
     for path in [tmp_path / "o" / "sweep.nc", tmp_path / "o" / "boundary_map.png", *(tmp_path / "o" / "chunks").iterdir()]:
         assert stat.S_IMODE(path.stat().st_mode) == 0o644, path
+
+
+LIMITED = """
+[plant]
+builtin = "mck-linear"
+[controller]
+lam = 20.0
+eta = 0.1
+[actuator]
+limits = [-4.0, 4.0]
+[simulation]
+t_final = 2.0
+ts = 1e-3
+"""
+
+
+def test_a_sweep_counts_cells_that_run_on_but_do_not_track_as_failed_and_its_map_draws_them(tmp_path: Path) -> None:
+    (tmp_path / "base.toml").write_text(LIMITED)
+    (tmp_path / "sweep.toml").write_text('scenario = "base.toml"\n[axes]\n"controller.input_gain" = [0.1, 0.5, 1.0]\n'
+                                         '"plant.gain" = [0.5, 1.0]\n')  # b/b̄ up to 10, limits holding u
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+        outcome = run_sweep(tmp_path / "sweep.toml", tmp_path / "out")
+    ds = open_sweep(tmp_path / "out")
+    assert outcome.diverged == 0 < outcome.failed == int(ds["failed"].sum())  # "0 diverged" is not "all track"
+    for cell in ds["failed"].values.ravel().nonzero()[0]:
+        err = ds["max_abs_error"].isel(derivative=0).values.ravel()[cell]
+        assert err > ds["tolerance"].values.ravel()[cell] == pytest.approx(0.1)  # sin(πt/2) over 2 s spans 0 … 1
+    good = ds.sel(controller__input_gain=0.5, plant__gain=0.5)  # b/b̄ = 1
+    assert not int(good["failed"]) and float(good["max_abs_error"].isel(derivative=0)) < 1e-3
+    bad = ds.sel(controller__input_gain=0.1, plant__gain=1.0)  # b/b̄ = 10: held by the limits, off by 0.13
+    assert int(bad["failed"]) and not int(bad["diverged"]) and outcome.failed == 1
+    from mfsmc.sweeps.boundary import MISSED, draw_boundary_map
+
+    fig = draw_boundary_map(ds)
+    assert MISSED in [t.get_text() for legend in fig.legends for t in legend.get_texts()]
+
+
+def test_a_sweep_finds_its_scenarios_module_from_another_directory(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    folder = tmp_path / "study"
+    folder.mkdir()
+    (folder / "my_plant.py").write_text("def drift(t, x):\n    return -2.0 * x[0] - 0.5 * x[1]\n")
+    (folder / "base.toml").write_text(BASE.replace('builtin = "mck-linear"', 'function = "my_plant:drift"\norder = 2'))
+    (folder / "sweep.toml").write_text('scenario = "base.toml"\n[axes]\n"controller.lam" = [10.0, 20.0]\n')
+    monkeypatch.chdir(tmp_path)  # the parent of the sweep's folder
+    outcome = run_sweep(Path("study") / "sweep.toml", tmp_path / "out")
+    assert outcome.cells == 2 and outcome.failed == 0
