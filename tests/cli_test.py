@@ -392,7 +392,7 @@ def test_help_points_at_the_pages_that_document_the_keys_and_list_aligns_its_col
         code, out, _ = invoke(command, "--help")
         assert code == 0 and page in out and "README" not in out
     code, out, _ = invoke("list")
-    laws = out.split("Laws (")[1].splitlines()[1:]
-    starts = {len(line) - len(line.lstrip()) + len(line.split()[0]) + 1 for line in laws}
-    descriptions = {line.index(line.split()[1], len(line.split()[0]) + 2) for line in laws}
-    assert len(descriptions) == 1 and len(starts) > 1  # names of different lengths, descriptions in one column
+    laws = [line for line in out.split("Laws (")[1].splitlines()[1:] if line.strip()]
+    names = {len(line.split()[0]) for line in laws}
+    descriptions = {len(line) - len(line[2 + len(line.split()[0]) :].lstrip()) for line in laws}
+    assert len(descriptions) == 1 and len(names) > 1  # names of different lengths, descriptions in one column

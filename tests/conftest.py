@@ -21,11 +21,10 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "mfsmc"))
 
 
 @pytest.fixture(autouse=True)
-def own_temporary_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
-    """Each test's temporary files, its subprocesses' included, in a folder of its own: no test reads or counts
-    what another process leaves in the machine's shared temporary folder."""
-    folder = tmp_path / "tmp"
-    folder.mkdir()
+def own_temporary_folder(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """Each test's temporary files, its subprocesses' included, in a folder of its own (beside its ``tmp_path``,
+    not in it): no test reads or counts what another process leaves in the machine's shared temporary folder."""
+    folder = tmp_path_factory.mktemp("tmp")
     monkeypatch.setenv("TMPDIR", str(folder))
     monkeypatch.setattr(tempfile, "tempdir", str(folder))
     yield folder
