@@ -245,3 +245,34 @@ def test_the_command_line_says_which_function_failed_how_and_when(tmp_path: Path
     assert done.returncode == code and "Traceback" not in done.stderr
     text = done.stderr if code else done.stdout
     assert any(__import__("re").search(words, line) for line in text.splitlines()), text
+
+
+def coupled(t, X):  # type: ignore[no-untyped-def]
+    return ((0.5, 0.1 * math.cos(X[0])), (0.1, 1.0))
+
+
+def coupled_at_run_time(t, X):  # type: ignore[no-untyped-def]
+    i = 0  # the same input matrix, its index computed at run time: not proven, so checked
+    return [[0.5, 0.1 * math.cos(X[i])], [0.1, 1.0]]
+
+
+def springs(t, X):  # type: ignore[no-untyped-def]
+    return (-(0.8 * X[1] + 2.0 * X[0]) / 2.0, -(0.8 * X[3] + 2.0 * X[2]) / 2.0)
+
+
+def springs_as_array(t, X):  # type: ignore[no-untyped-def]
+    return np.array([-(0.8 * X[1] + 2.0 * X[0]) / 2.0, -(0.8 * X[3] + 2.0 * X[2]) / 2.0]) + 0.0 * np.sum(X)
+
+
+@pytest.mark.parametrize("tier", ["first", "specialised"])
+def test_a_checked_many_channel_plant_computes_what_the_proven_one_does_to_the_bit(tier: str) -> None:
+    law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=0.2, input_gain=[[0.5, 0.1], [0.1, 1.0]])
+    refs = [Sine(), Sine(0.3)]
+    proven = Plant(order=(2, 2), drift=springs, gain=coupled)
+    checked = Plant(order=(2, 2), drift=springs_as_array, gain=coupled_at_run_time)
+    assert not kernels.checked(proven) and kernels.checked(checked)
+    with kernels.tier(tier):
+        a, b = (simulate(p, law, refs, 0.2, TS) for p in (proven, checked))
+    assert a.info["specialised"] == b.info["specialised"] == (tier == "specialised")
+    for name in ("x", "u", "u_commanded"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)

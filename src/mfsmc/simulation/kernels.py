@@ -175,9 +175,9 @@ def _guarded(fn: Callable[..., Any], takes_params: bool, values: int, shape: tup
     """``fn`` compiled with the bounds check, as f(t, x, p), giving NaN where it raises.
 
     ``values`` 0: f returns one number; m > 0: f returns m values (or, with
-    ``shape`` (m, m), m rows of m), given back as a new array. The call is
-    not inlined by Numba: an exception raised in a function inlined into a
-    ``try`` block would not be caught.
+    ``shape`` (m, m), m rows of m), given back as a tuple (of tuples). The
+    call is not inlined by Numba: an exception raised in a function inlined
+    into a ``try`` block would not be caught.
     """
     inner = jit_copy(python_function(fn), error_model="numpy", boundscheck=True, inline="never")
     if not takes_params:
@@ -197,35 +197,52 @@ def _guarded(fn: Callable[..., Any], takes_params: bool, values: int, shape: tup
                 return np.nan
 
         return one  # type: ignore[no-any-return]
-    m = values
-    if shape:
-
-        @numba.njit(error_model="numpy", inline="always")
-        def matrix(t, x, p):  # type: ignore[no-untyped-def]
-            out = np.empty((m, m))
-            try:
-                B = inner(t, x, p)
-                for i in range(m):
-                    for j in range(m):
-                        out[i, j] = B[i][j]
-            except Exception:  # noqa: BLE001
-                out[:, :] = np.nan
-            return out
-
-        return matrix  # type: ignore[no-any-return]
+    as_values = _tuple_of(values, _tuple_of(values) if shape else None)
+    nans = tuple(tuple(math.nan for _ in range(values)) for _ in range(values)) if shape else (math.nan,) * values
 
     @numba.njit(error_model="numpy", inline="always")
     def many(t, x, p):  # type: ignore[no-untyped-def]
-        out = np.empty(m)
         try:
-            f = inner(t, x, p)
-            for i in range(m):
-                out[i] = f[i]
+            return as_values(inner(t, x, p))
         except Exception:  # noqa: BLE001
-            out[:] = np.nan
-        return out
+            return nans
 
     return many  # type: ignore[no-any-return]
+
+
+@functools.cache
+def _tuple_of(m: int, row: Callable[..., Any] | None = None) -> Callable[..., Any]:
+    """A compiled ``f → (float(f[0]), …, float(f[m−1]))`` (with ``row``: ``(row(f[0]), …)``, a matrix's rows).
+
+    A chain of closures, each adding one item to the tuple: the values of a
+    guarded function come back as a tuple, which costs no allocation, whatever
+    the user's function returns (a tuple, a list, an array).
+    """
+
+    @numba.njit(error_model="numpy", inline="always")
+    def none(f):  # type: ignore[no-untyped-def]
+        return ()
+
+    build = none
+    for j in range(m):
+        build = _one_item_more(build, j, row)
+    return build  # type: ignore[no-any-return]
+
+
+def _one_item_more(previous: Callable[..., Any], j: int, row: Callable[..., Any] | None) -> Callable[..., Any]:
+    if row is None:
+
+        @numba.njit(error_model="numpy", inline="always")
+        def more(f):  # type: ignore[no-untyped-def]
+            return previous(f) + (float(f[j]),)
+
+    else:
+
+        @numba.njit(error_model="numpy", inline="always")
+        def more(f):  # type: ignore[no-untyped-def]
+            return previous(f) + (row(f[j]),)
+
+    return more  # type: ignore[no-any-return]
 
 
 def _python_drift3(plant: Plant) -> Callable[..., float]:
