@@ -202,7 +202,9 @@ class SimulationResult(SignalTable):
         one (named, with the time, the state and the input), and the likely
         causes mfsmc can tell (:class:`~mfsmc.simulation.failure.Failure`).
     tolerance : float or None
-        The tolerance of ``metrics["tracked"]`` the run was given (None: the default).
+        The tolerance of ``metrics["tracked"]`` the run was given; for a run
+        that stopped early without one, the default taken over the whole
+        reference (None: the default, from the recorded x_d).
     record_every : int
         1: every sample is recorded; k > 1: the arrays hold every k-th sample
         (t_0, t_k, t_2k, …); 0: none. :attr:`metrics` are always those of

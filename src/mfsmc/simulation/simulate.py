@@ -153,8 +153,9 @@ def simulate(
         :attr:`~SimulationResult.failure` saying so.
     ResourceLimitError
         A ValueError, before anything is allocated, when recording the run
-        would take more than the memory limit (half this machine's memory, or
-        ``$MFSMC_MEMORY_LIMIT``); it says how much and what to do.
+        would take more than the memory limit (the smallest in force: half this
+        machine's memory, ``ulimit -v``, the control group's; or
+        ``$MFSMC_MEMORY_LIMIT``); it says how much, which limit and what to do.
 
     Notes
     -----
