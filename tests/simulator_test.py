@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mfsmc import (
+    UserFunctionError,
     PID,
     Actuator,
     ModelFreeSMC,
@@ -142,3 +143,17 @@ class Broken(RK4):
 def test_bad_input_is_named(plant: SimulatorPlant, kwargs: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         simulate(plant, LAW, Sine(), 0.1, 1e-3, **kwargs)
+
+
+class Faulty(RK4):
+    def advance(self, u, ts):  # type: ignore[no-untyped-def]
+        if self.t >= 0.05:
+            raise RuntimeError("the simulator lost its licence")
+        super().advance(u, ts)
+
+
+def test_a_simulator_that_raises_is_named_with_the_time() -> None:
+    with pytest.raises(UserFunctionError, match=r"Faulty.advance raised RuntimeError: the simulator lost its licence "
+                                                      r"at t = 0.05 s") as caught:  # fmt: skip
+        simulate(Faulty(mck_linear()), LAW, Sine(), 0.1, 1e-2)
+    assert isinstance(caught.value.__cause__, RuntimeError)

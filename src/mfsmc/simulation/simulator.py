@@ -39,7 +39,7 @@ from mfsmc.simulation.channels import (
     _stream,
     many_channel_result,
 )
-from mfsmc.simulation.failure import Failure, likely_causes, stop_reason
+from mfsmc.simulation.failure import Failure, UserFunctionError, function_name, likely_causes, stop_reason
 from mfsmc.simulation.result import MetricStream, SimulationResult, default_tolerance
 
 
@@ -74,12 +74,12 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
     if x0 is not None and not plant.can_set_state:
         raise ValueError(f"x0 cannot be given for plant {plant.name!r}: it starts at its own initial state")
     start = check_vector("x0", x0, nx) if x0 is not None else ref[0, state_cols].copy()
-    plant.reset(start.copy() if plant.can_set_state else None)
-    x = _measured(plant, nx)
-    given = plant.highest(np.zeros(m)) is not None  # whether the simulator gives the highest derivatives
+    _call(plant, "reset", 0.0, start.copy() if plant.can_set_state else None)
+    x = _measured(plant, nx, 0.0)
+    given = _call(plant, "highest", 0.0, np.zeros(m)) is not None  # whether the simulator gives the highest derivatives
     if not given:
         sensor = _estimating(sensor, orders, plant.name)
-    hd0 = _highest(plant, np.zeros(m), m) if given else np.zeros(m)
+    hd0 = _highest(plant, np.zeros(m), m, 0.0) if given else np.zeros(m)
     meas0 = [np.append(x[o : o + n], hd0[i]) for i, (o, n) in enumerate(zip(plant.offsets, orders, strict=True))]
     sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, orders, ts, meas0)
     noise = [np.zeros((samples, n + 1)) if d is None else d(samples) for d, n in zip(draws, orders, strict=True)]
@@ -106,8 +106,8 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
     for k in range(samples):
         t = k * ts
         if k > 0:
-            x = _measured(plant, nx)
-        hd = _highest(plant, u_out, m) if given else np.zeros(m)
+            x = _measured(plant, nx, t)
+        hd = _highest(plant, u_out, m, t) if given else np.zeros(m)
         for i, (o, n, lo) in chans:
             true_meas[i][:n] = x[o : o + n]
             true_meas[i][n] = hd[i]
@@ -121,7 +121,7 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
         else:
             u_cmd[0] = step(p_ctrl, state, meas, ref[k], t, ts)
         u0 = np.array([actuate(pa[i], sa[i], k, u_cmd[i], u_out[i], ts)[0] for i in range(m)])
-        hd_after = _highest(plant, u0, m) if given else np.array([meas_i[i][n] for i, n in enumerate(orders)])
+        hd_after = _highest(plant, u0, m, t) if given else np.array([meas_i[i][n] for i, n in enumerate(orders)])
         worst = max(np.abs(x).max(), np.abs(hd_after).max(), np.abs(u0).max(), np.abs(u_cmd).max())
         if not worst <= bound:  # beyond the bound, or not finite (NaN compares false)
             break
@@ -137,7 +137,7 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
         done = k + 1
         u_out = u0
         if k < samples - 1:
-            plant.advance(u_out.copy(), ts)
+            _call(plant, "advance", t, u_out.copy(), ts)
 
     diverged = done < samples
     t_diverged = done * ts if diverged else None
@@ -200,16 +200,25 @@ def _check_tde(plant: SimulatorPlant, controller: Any, states: list[np.ndarray])
         warn_if_unstable_matrix(Bs, np.atleast_2d(controller.input_gain), "at states of the run")
 
 
-def _measured(plant: SimulatorPlant, nx: int) -> np.ndarray:
-    x = np.asarray(plant.measure(), dtype=np.float64).ravel()
+def _call(plant: SimulatorPlant, method: str, t: float, *args: Any) -> Any:
+    """``plant.method(*args)``; an exception of the simulator's is a :class:`UserFunctionError` naming it and the time."""
+    fn = getattr(plant, method)
+    try:
+        return fn(*args)
+    except Exception as err:
+        raise UserFunctionError(function_name(fn), err, t) from err
+
+
+def _measured(plant: SimulatorPlant, nx: int, t: float) -> np.ndarray:
+    x = np.asarray(_call(plant, "measure", t), dtype=np.float64).ravel()
     if x.shape != (nx,):
         raise ValueError(f"plant {plant.name!r}: measure() must return X, {nx} values (x_i … x_i^(n_i−1) of each "
                          f"channel), got {x.shape[0]}")  # fmt: skip
     return x
 
 
-def _highest(plant: SimulatorPlant, u: np.ndarray, m: int) -> np.ndarray:
-    hd = plant.highest(u.copy())
+def _highest(plant: SimulatorPlant, u: np.ndarray, m: int, t: float) -> np.ndarray:
+    hd = _call(plant, "highest", t, u.copy())
     if hd is None:
         raise ValueError(f"plant {plant.name!r}: highest() gave the highest derivatives once, then None")
     hd = np.asarray(hd, dtype=np.float64).ravel()
