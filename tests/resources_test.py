@@ -151,9 +151,14 @@ def test_an_address_space_limit_lowers_the_limit_and_is_named(tmp_path: Path) ->
 def test_a_control_groups_memory_limit_less_its_use_is_a_limit(tmp_path: Path) -> None:
     from mfsmc._resources import _cgroup_room
 
-    assert _cgroup_room(tmp_path) is None  # no files: no limit
-    (tmp_path / "memory.max").write_text("max\n")  # cgroup v2 without a limit
-    assert _cgroup_room(tmp_path) is None
-    (tmp_path / "memory.max").write_text(f"{8 * 2**30}\n")
-    (tmp_path / "memory.current").write_text(f"{2 * 2**30}\n")
-    assert _cgroup_room(tmp_path) == 6 * 2**30
+    assert _cgroup_room(tmp_path / "none") is None  # no files: no limit
+    (tmp_path / "unlimited").mkdir()
+    (tmp_path / "unlimited" / "memory.max").write_text("max\n")  # cgroup v2 without a limit
+    assert _cgroup_room(tmp_path / "unlimited") is None
+    group = tmp_path / "limited"
+    group.mkdir()
+    (group / "memory.max").write_text(f"{8 * 2**30}\n")
+    (group / "memory.current").write_text(f"{2 * 2**30}\n")
+    assert _cgroup_room(group) == 6 * 2**30
+    (group / "memory.current").write_text(f"{5 * 2**30}\n")  # the use is read at every check
+    assert _cgroup_room(group) == 3 * 2**30

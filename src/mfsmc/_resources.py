@@ -10,6 +10,7 @@ unit: ``500MB``, ``8GiB``, ``2.5G``). A run that would need more is refused with
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 from pathlib import Path
@@ -38,6 +39,7 @@ def parse_size(text: str, name: str = ENV) -> int:
     return int(float(match.group(1)) * _UNITS[unit])
 
 
+@functools.cache
 def physical_memory() -> int | None:
     """This machine's physical memory in bytes (None where it cannot be told)."""
     try:
@@ -70,7 +72,6 @@ def limits() -> list[tuple[int, str]]:
     """
     total = physical_memory()
     found = [(total // 2, "half this machine's memory") if total else (4 * 2**30, "4 GiB: the machine's memory is not known")]
-    mapped = _mapped_bytes()
     try:
         import resource
 
@@ -78,7 +79,7 @@ def limits() -> list[tuple[int, str]]:
                             (resource.RLIMIT_DATA, "the data-segment limit (ulimit -d)")):  # fmt: skip
             soft = resource.getrlimit(which)[0]
             if soft != resource.RLIM_INFINITY and soft > 0:
-                found.append((max(0, soft - mapped), f"{what} less what this process maps"))
+                found.append((max(0, soft - _mapped_bytes()), f"{what} less what this process maps"))
     except (ImportError, OSError, ValueError):
         pass
     group = _cgroup_room()
@@ -101,14 +102,24 @@ CGROUP = Path("/sys/fs/cgroup")
 
 def _cgroup_room(root: Path = CGROUP) -> int | None:
     """The memory this process's control group may still take: its limit less its use (None without a limit)."""
+    files = _cgroup_files(root)
+    if files is None:
+        return None
+    limit, usage = _read_int(files[0]), _read_int(files[1])
+    return None if limit is None else max(0, limit - (usage or 0))
+
+
+@functools.lru_cache(maxsize=8)
+def _cgroup_files(root: Path) -> tuple[Path, Path] | None:
+    """The files of the limit and the use of this process's control group, found once (a run reads just them)."""
     group = _own_cgroup(root)
     for limit_file, usage_file in (("memory.max", "memory.current"), ("memory.limit_in_bytes", "memory.usage_in_bytes")):
         for folder in (group, root, root / "memory"):
             if folder is None:
                 continue
-            limit, usage = _read_int(folder / limit_file), _read_int(folder / usage_file)
+            limit = _read_int(folder / limit_file)
             if limit is not None and limit < 2**60:  # v1 shows "no limit" as a huge number
-                return max(0, limit - (usage or 0))
+                return folder / limit_file, folder / usage_file
     return None
 
 

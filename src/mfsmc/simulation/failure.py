@@ -136,7 +136,7 @@ def watched(fn: Callable[..., Any], name: str, stop: bool = True) -> Callable[..
             value = math.nan
         except Exception as err:
             raise UserFunctionError(name, err, t, x) from err
-        if not stop:
+        if not stop or (isinstance(value, float) and math.isfinite(value)):  # the common case, without NumPy
             return value
         values = np.ravel(np.asarray(value, dtype=np.float64))
         if np.all(np.isfinite(np.asarray(x, dtype=np.float64))) and not np.all(np.isfinite(values)):
