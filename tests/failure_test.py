@@ -120,10 +120,9 @@ def test_many_channels_a_drift_that_reads_past_its_state_stops_the_run() -> None
     plant = Plant(order=(2, 2), drift=arm_reader, gain=[[1.0, 0.0], [0.0, 1.0]])
     law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1)
     assert kernels.checked(plant)
-    r = simulate(plant, law, [Sine(), Sine()], 0.1, TS)
-    assert r.diverged and 0.02 < r.t_diverged <= 0.022 and r.failure.kind == "non-finite"
-    with pytest.raises(UserFunctionError, match=r"arm_reader raised IndexError.*at t = 0.020"):
-        simulate(plant, law, [Sine(), Sine()], 0.1, TS, compiled=False)
+    for compiled in (True, False):  # compiled: the loop stops, and the run up to there is replayed in Python
+        with pytest.raises(UserFunctionError, match=r"arm_reader raised IndexError.*at t = 0.020"):
+            simulate(plant, law, [Sine(), Sine()], 0.1, TS, compiled=compiled)
 
 
 # -- every exception of the user's ------------------------------------------------------------------------------------

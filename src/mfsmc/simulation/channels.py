@@ -34,6 +34,7 @@ from mfsmc.simulation.result import (
 )
 
 TDE_CHECKS = 64  # states of a run at which ρ(I − B·B̄⁻¹) is checked, when B depends on the state
+REPLAY_SAMPLES = 20_000  # a run that turned non-finite before this sample is replayed in Python to name the function
 
 
 def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
@@ -95,7 +96,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         streams = [_stream(controller, i, n, ts, settle) for i, n in enumerate(plant.order)]
     whole = [None if d is None or d.pointwise else d.table(ts, samples, substeps) for d in dists]
     kept_parts: list[tuple[np.ndarray, ...]] = []
-    checked: list[np.ndarray] = []  # states at which B is checked, when it depends on them
+    b_states: list[np.ndarray] = []  # states at which B is checked, when it depends on them
     done = 0
     for k0 in range(0, samples, span):
         rows = min(span, samples - k0)
@@ -107,7 +108,7 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
                 noise[:, i, : plant.order[i] + 1] = draw(rows)
         dist = _disturbance_rows(dists, whole, ts, rows + more, substeps, k0)
         if plant.gain_function is not None:
-            checked.append(x.copy())
+            b_states.append(x.copy())
         args = (plant.param_array, bmat, p_ctrl, state, coef, ref, x, ts, substeps, bound,
                 ps, ss, noise, pe, se, pa, sa, dist, k0, samples - 1, carry,
                 T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows])  # fmt: skip
@@ -136,12 +137,16 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
         if tolerance is None:  # each reference's range over the whole run, not over the samples run
             tolerances = [reference_tolerance(r, ts, samples, n) for r, n in zip(refs, plant.order, strict=True)]
         failure = _channels_failure(plant, controller, done * ts, ts, stop, bound)
+        if failure.kind == "non-finite" and compiled and checked(plant) and done < REPLAY_SAMPLES:
+            # A checked function may have raised: the pure-Python loop up to the failing sample names it.
+            simulate_channels(plant, controller, reference, (done + 1) * ts, ts, x0, substeps, min(settle, done * ts),
+                              bound, False, sensor, actuator, disturbance, delay, 0)  # fmt: skip
     recorded = join_pieces(kept_parts, [(0,), (0, width), (0, width), *[(0, m)] * (2 + len(names))])
     t_, x_, xd_, u_, uc_, *term_arrays = recorded
     if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
         rows = np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)
         states = list(x_[rows][:, _state_columns(plant)])
-        Bs = np.array([plant.B(0.0, s) for s in [*checked, *states] if np.all(np.isfinite(s))])
+        Bs = np.array([plant.B(0.0, s) for s in [*b_states, *states] if np.all(np.isfinite(s))])
         if len(Bs):
             warn_if_unstable_matrix(Bs, controller.input_gain, "at states of the run")
     terms = dict(zip(names, term_arrays, strict=True))
@@ -162,7 +167,7 @@ def _channels_failure(plant: MultiChannelPlant, controller: Any, t: float, ts: f
     names += [f"u_{i + 1}" for i in range(m)] + [f"u_cmd_{i + 1}" for i in range(m)]
     kind, message = stop_reason(t, dict(zip(names, stop[1:], strict=True)), bound)
     if kind == "non-finite" and checked(plant):
-        message += f" (a function of the plant's may have raised: run with compiled=False to see which)"
+        message += " (a function of the plant's may have raised: run with compiled=False to see which)"
     return Failure(kind, t, message, hints=likely_causes(None, controller, ts, False))
 
 

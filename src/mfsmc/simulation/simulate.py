@@ -29,7 +29,6 @@ from mfsmc.simulation.channels import simulate_channels
 from mfsmc.simulation.failure import (
     Failure,
     NonFiniteValue,
-    UserFunctionError,
     function_name,
     likely_causes,
     stop_reason,
