@@ -119,22 +119,16 @@ def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps
         ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
         for i in range(n):
             ok = ok and abs(x[i]) <= bound
-        if not ok:  # the failing sample's values in its row, for the caller to tell why (not a recorded sample)
-            T[k] = t
-            for i in range(n):
-                X[k, i] = x[i]
-            X[k, n] = hd
-            U[k] = u0
-            UC[k] = u_cmd
-            for i in range(MEMORY):
-                memory[i] = state[i]
-            return k
         T[k] = t
         for i in range(n):
             X[k, i] = x[i]
         X[k, n] = hd
         U[k] = u0
         UC[k] = u_cmd
+        if not ok:  # row k holds the failing sample's values, for the caller to tell why; it is not recorded
+            for i in range(MEMORY):
+                memory[i] = state[i]
+            return k
         if SLIDING:
             true_meas[n] = hd
             s, sd = surface(coef, 0, true_meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)

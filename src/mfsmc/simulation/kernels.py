@@ -136,12 +136,17 @@ def checked(plant: Plant) -> bool:
     bounds, or any exception, makes the value NaN: the loop stops there, and
     :func:`mfsmc.simulate` finds the function, the exception and the time.
     """
-    channels = isinstance(plant, MultiChannelPlant)
-    n_x = plant.state_size if channels else plant.order
-    functions = [(plant.drift, plant.takes_params)]
-    if channels and plant.gain_function is not None:
-        functions.append((plant.gain_function, plant.gain_takes_params))
-    return not all(_proven(fn, n_x, plant.param_array.shape[0] if takes else -1) for fn, takes in functions)
+    return any(checked_functions(plant))
+
+
+def checked_functions(plant: Plant) -> tuple[bool, bool]:
+    """Whether the drift, and the input matrix's function (False where there is none), run bounds-checked."""
+    n_x = plant.state_size if isinstance(plant, MultiChannelPlant) else plant.order
+    n_p = plant.param_array.shape[0]
+    drift = not _proven(plant.drift, n_x, n_p if plant.takes_params else -1)
+    gain_function = getattr(plant, "gain_function", None)
+    gain = gain_function is not None and not _proven(gain_function, n_x, n_p if plant.gain_takes_params else -1)
+    return drift, gain
 
 
 @functools.lru_cache(maxsize=256)
@@ -149,17 +154,20 @@ def _proven(fn: Callable[..., Any], n_x: int, n_p: int) -> bool:
     return indices_in_bounds(fn, {1: n_x} if n_p < 0 else {1: n_x, 2: n_p})
 
 
-def _drift3(plant: Plant, inline: bool = True) -> Callable[..., float]:
+def _drift3(plant: Plant, inline: bool = True, alone: bool = False) -> Callable[..., float]:
     """The plant's drift as a compiled drift(t, x, p).
 
     Inlined by Numba into the loop (``inline``), or compiled as a function of
     its own that LLVM may inline: the loop calls the drift at five places,
     and a long drift (the arm's trigonometry) copied into each costs seconds
     of compile for no speed. A drift not proven in bounds (:func:`checked`)
-    is compiled with the bounds check and returns NaN (m NaNs) where it raises.
+    is compiled with the bounds check and returns NaN (m NaNs) where it raises;
+    ``alone``: for a function compiled alone that calls it at one place (the
+    first tier's, by address).
     """
-    if checked(plant):
-        return _guarded(plant.drift, plant.takes_params, plant.channels if isinstance(plant, MultiChannelPlant) else 0)
+    if checked_functions(plant)[0]:
+        m = plant.channels if isinstance(plant, MultiChannelPlant) else 0
+        return _guarded(plant.drift, plant.takes_params, m, inline_one=alone)
     jitted = jit_copy(plant.drift, error_model="numpy", inline="always" if inline else "never")  # with its helpers
     if plant.takes_params:
         return jitted
@@ -171,13 +179,19 @@ def _drift3(plant: Plant, inline: bool = True) -> Callable[..., float]:
     return drift
 
 
-def _guarded(fn: Callable[..., Any], takes_params: bool, values: int, shape: tuple[int, ...] = ()) -> Callable[..., Any]:
+def _guarded(fn: Callable[..., Any], takes_params: bool, values: int, shape: tuple[int, ...] = (),
+             inline_one: bool = False) -> Callable[..., Any]:  # fmt: skip
     """``fn`` compiled with the bounds check, as f(t, x, p), giving NaN where it raises.
 
     ``values`` 0: f returns one number; m > 0: f returns m values (or, with
     ``shape`` (m, m), m rows of m), given back as a tuple (of tuples). The
-    call is not inlined by Numba: an exception raised in a function inlined
-    into a ``try`` block would not be caught.
+    call of ``fn`` is not inlined by Numba: an exception raised in a function
+    inlined into a ``try`` block would not be caught. The wrapper of one
+    value is not inlined either, unless ``inline_one`` (its ``try`` is then
+    compiled once, not at each of the loop's five calls: half the compile,
+    the same speed; called at one place, inlined, it spares a call); the
+    wrapper of many is (a tuple returned from a call costs a third of the
+    arm's step).
     """
     inner = jit_copy(python_function(fn), error_model="numpy", boundscheck=True, inline="never")
     if not takes_params:
@@ -189,7 +203,7 @@ def _guarded(fn: Callable[..., Any], takes_params: bool, values: int, shape: tup
 
     if values == 0:
 
-        @numba.njit(error_model="numpy", inline="always")
+        @numba.njit(error_model="numpy", inline="always" if inline_one else "never")
         def one(t, x, p):  # type: ignore[no-untyped-def]
             try:
                 return float(inner(t, x, p))
@@ -350,7 +364,8 @@ def _record_one_more(previous: Callable[..., None], j: int, slot: int) -> Callab
 
 def kernel_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
     """The fingerprint of the loop specialised to this plant's drift, law and sensor/estimator/actuator steps."""
-    return _loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift), checked(plant))
+    return _loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift),
+                     checked_functions(plant)[0])  # fmt: skip
 
 
 def first_tier_key(plant: Plant, controller: SampledLaw, pieces: Pieces = IDEAL) -> str:
@@ -623,14 +638,15 @@ def _drift_addresses(plant: Plant) -> tuple[int] | None:
     n, n_p = plant.order, plant.param_array.shape[0]
 
     def build() -> Callable[..., float]:
-        drift = _drift3(plant)
+        drift = _drift3(plant, alone=True)
 
         def by_address(t, x, p):  # type: ignore[no-untyped-def]
             return drift(t, numba.carray(x, n), numba.carray(p, n_p))
 
         return by_address
 
-    address = _native(build, BY_ADDRESS, n, n_p, plant.takes_params, python_function(plant.drift), guarded=checked(plant))
+    address = _native(build, BY_ADDRESS, n, n_p, plant.takes_params, python_function(plant.drift),
+                      guarded=checked_functions(plant)[0])  # fmt: skip
     return None if address is None else (address,)
 
 
@@ -704,7 +720,7 @@ def _gain4(plant: MultiChannelPlant, python: bool = False) -> Callable[..., Any]
             return bmat
 
         return wrap(constant)  # type: ignore[no-any-return]
-    if not python and checked(plant):
+    if not python and checked_functions(plant)[1]:
         guarded = _guarded(plant.gain_function, plant.gain_takes_params, plant.channels, (plant.channels,) * 2)
 
         def of_guarded(t, x, p, bmat):  # type: ignore[no-untyped-def]
@@ -738,7 +754,7 @@ def channels_key(plant: MultiChannelPlant, controller: Any, pieces: Pieces = IDE
     """The fingerprint of the many-channel loop specialised to this plant, law and pieces."""
     gain = "constant" if plant.gain_function is None else python_function(plant.gain_function)
     return _channels_loop_key(controller, pieces, plant.order, plant.takes_params, python_function(plant.drift),
-                              plant.gain_takes_params, gain, checked(plant))  # fmt: skip
+                              plant.gain_takes_params, gain, checked_functions(plant))  # fmt: skip
 
 
 def _channels_loop_key(controller: Any, pieces: Pieces, *plant: object) -> str:
@@ -840,9 +856,9 @@ def _channel_addresses(plant: MultiChannelPlant) -> tuple[int, ...] | None:
 
         return by_address
 
-    guarded = checked(plant)
+    drift_checked, gain_checked = checked_functions(plant)
     addresses = [_native(values, INTO_BY_ADDRESS, "values", nx, n_p, m, plant.takes_params,
-                         python_function(plant.drift), guarded=guarded)]  # fmt: skip
+                         python_function(plant.drift), guarded=drift_checked)]  # fmt: skip
     if plant.gain_function is not None:
 
         def matrix() -> Callable[..., float]:
@@ -860,7 +876,7 @@ def _channel_addresses(plant: MultiChannelPlant) -> tuple[int, ...] | None:
             return by_address
 
         addresses.append(_native(matrix, INTO_BY_ADDRESS, "matrix", nx, n_p, m, plant.gain_takes_params,
-                                 python_function(plant.gain_function), guarded=guarded))  # fmt: skip
+                                 python_function(plant.gain_function), guarded=gain_checked))  # fmt: skip
     return None if None in addresses else tuple(addresses)  # type: ignore[arg-type]
 
 
