@@ -391,7 +391,7 @@ def test_help_points_at_the_pages_that_document_the_keys_and_list_aligns_its_col
     for command, page in (("run", "docs/guide/scenarios.md"), ("compare", "docs/guide/league.md")):
         code, out, _ = invoke(command, "--help")
         assert code == 0 and page in out and "README" not in out
-    code, out, _ = invoke("list")
+    out = run_mfsmc("list", cwd=Path.cwd()).stdout  # a process of its own: no law another test registered
     laws = [line for line in out.split("Laws (")[1].splitlines()[1:] if line.strip()]
     names = {len(line.split()[0]) for line in laws}
     descriptions = {len(line) - len(line[2 + len(line.split()[0]) :].lstrip()) for line in laws}

@@ -203,6 +203,8 @@ def _check_tde(plant: SimulatorPlant, controller: Any, states: list[np.ndarray])
 def _call(plant: SimulatorPlant, method: str, t: float, *args: Any) -> Any:
     """``plant.method(*args)``; an exception of the simulator's is a :class:`UserFunctionError` naming it and the time."""
     fn = getattr(plant, method)
+    if type(plant).__module__.startswith("mfsmc."):  # mfsmc's own simulators (MuJoCo, FMU, …) say what is wrong
+        return fn(*args)
     try:
         return fn(*args)
     except Exception as err:
