@@ -263,7 +263,7 @@ def springs_as_array(t, X):  # type: ignore[no-untyped-def]
     return np.array([-(0.8 * X[1] + 2.0 * X[0]) / 2.0, -(0.8 * X[3] + 2.0 * X[2]) / 2.0]) + 0.0 * np.sum(X)
 
 
-@pytest.mark.parametrize("tier", ["first", "specialised"])
+@pytest.mark.parametrize("tier", ["first", pytest.param("specialised", marks=pytest.mark.slow)])  # 19 s of compile
 def test_a_checked_many_channel_plant_computes_what_the_proven_one_does_to_the_bit(tier: str) -> None:
     law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=0.2, input_gain=[[0.5, 0.1], [0.1, 1.0]])
     refs = [Sine(), Sine(0.3)]
