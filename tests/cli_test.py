@@ -396,3 +396,16 @@ def test_help_points_at_the_pages_that_document_the_keys_and_list_aligns_its_col
     names = {len(line.split()[0]) for line in laws}
     descriptions = {len(line) - len(line[2 + len(line.split()[0]) :].lstrip()) for line in laws}
     assert len(descriptions) == 1 and len(names) > 1  # names of different lengths, descriptions in one column
+
+
+def test_a_run_that_does_not_track_says_so_with_the_likely_cause(tmp_path: Path) -> None:
+    held = SCENARIO.replace("[simulation]", "[actuator]\nlimits = [-0.3, 0.3]\n\n[simulation]")
+    (tmp_path / "s.toml").write_text(held)
+    code, out, _ = invoke("run", str(tmp_path / "s.toml"))
+    assert code == 0
+    line = next(line for line in out.splitlines() if line.startswith("failed:"))
+    assert "did not track: max |x − x_d| after settling" in line and "> the tolerance 0.1 " in line  # sin(πt/2) over 2 s spans 0 … 1
+    assert "likely: the input sat at the actuator's limits" in line
+    code, out, _ = invoke("run", str(tmp_path / "s.toml"), "--json")
+    doc = json.loads(out)
+    assert doc["metrics"]["failed"] and not doc["metrics"]["diverged"] and doc["failure"] is None
