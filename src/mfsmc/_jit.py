@@ -143,10 +143,11 @@ def indices_in_bounds(fn: Callable[..., Any], sizes: dict[int, int]) -> bool:
     returns whatever lies in memory there. A function passes when each of its
     array arguments (positional index → size, in ``sizes``) is used only as
     ``a[c]`` with an integer literal ``-size ≤ c < size``, it indexes nothing
-    else, and the plain functions it reaches (its helpers) index nothing at
-    all; none of them raises an exception of its own. Anything this cannot read — an index computed at run time, an array
-    passed on or aliased, a slice, a table of the module's — fails the proof,
-    and the caller compiles ``fn`` with Numba's bounds check instead.
+    else, the plain functions it reaches (its helpers) index nothing at all,
+    and none of them raises an exception of its own. Anything this cannot
+    read — an index computed at run time, an array passed on or aliased, a
+    slice, a table of the module's, an opcode of another Python — fails the
+    proof, and the caller compiles ``fn`` with Numba's bounds check instead.
 
     Examples
     --------
