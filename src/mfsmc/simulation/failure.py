@@ -120,9 +120,9 @@ def watched(fn: Callable[..., Any], name: str, stop: bool = True) -> Callable[..
     with ``stop``, :class:`NonFiniteValue` where it returns a non-finite value for a finite state.
 
     ``fn(t, x, *rest)``: the first argument is the time, the second the state.
-    An overflow or a math domain error, which compiled code turns into inf
-    or NaN, counts as a non-finite value (returned as NaN without ``stop``,
-    as compiled code would); a division by zero raises, as it does in Python.
+    An overflow or a math domain error counts as the non-finite value
+    compiled code gives there (inf, NaN), returned as it is without ``stop``;
+    a division by zero raises, as it does in Python.
     """
 
     def call(t: float, x: Any, *rest: Any) -> Any:
