@@ -155,6 +155,43 @@ class SignalTable:
                                    title=f"mfsmc: {self.info.get('controller', '')} on {self.info.get('plant', '')}",
                                    sysname=str(self.info.get("plant", "")))  # fmt: skip
 
+    def plot(self) -> Any:
+        """A figure of the run: x against x_d, the error after settling (the tolerance dotted), u; one row per channel.
+
+        Returns the Matplotlib figure (a notebook shows it; ``fig.savefig(...)`` writes it).
+
+        Examples
+        --------
+        >>> from mfsmc import ModelFreeSMC, Sine, mck_linear, simulate
+        >>> r = simulate(mck_linear(), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine(), t_final=2.0, ts=1e-3)
+        >>> len(r.plot().axes)
+        3
+        """
+        from mfsmc.reporting.notebook import plot
+
+        return plot(self)
+
+    def _repr_html_(self) -> str:
+        """A compact HTML summary for notebooks: the plant, the law, the verdict and the headline metrics."""
+        from mfsmc.reporting.notebook import html_summary
+
+        return html_summary(self)
+
+    def to_xarray(self) -> Any:
+        """The signals as one ``xarray.Dataset``: time ``t`` (s) the coordinate, each column a variable,
+        the run's settings and metrics (as JSON) its attributes.
+
+        Examples
+        --------
+        >>> from mfsmc import ModelFreeSMC, Sine, mck_linear, simulate
+        >>> ds = simulate(mck_linear(), ModelFreeSMC(2, lam=20.0, eta=0.1), Sine(), t_final=0.01, ts=1e-3).to_xarray()
+        >>> ds.sizes["t"], ds["t"].attrs["units"], ds["xd1"].attrs["long_name"]
+        (11, 's', 'x_d^(1)')
+        """
+        from mfsmc.reporting.notebook import to_xarray
+
+        return to_xarray(self)
+
     def to_pandas(self) -> Any:
         """The signals as a pandas DataFrame indexed by t (needs pandas)."""
         try:
