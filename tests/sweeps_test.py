@@ -358,3 +358,13 @@ def test_a_sweep_finds_its_scenarios_module_from_another_directory(tmp_path: Pat
     monkeypatch.chdir(tmp_path)  # the parent of the sweep's folder
     outcome = run_sweep(Path("study") / "sweep.toml", tmp_path / "out")
     assert outcome.cells == 2 and outcome.failed == 0
+
+
+def test_a_sweeps_json_goes_out_whole_whatever_its_workers_print(tmp_path: Path) -> None:
+    (tmp_path / "loud.py").write_text("print('imported in a worker')\n\ndef drift(t, x):\n    return -x[0] - x[1]\n")
+    (tmp_path / "base.toml").write_text(BASE.replace('builtin = "mck-linear"', 'function = "loud:drift"\norder = 2'))
+    (tmp_path / "sweep.toml").write_text('scenario = "base.toml"\n[axes]\n"controller.lam" = [10.0, 20.0]\n[run]\nchunk = 1\n')
+    done = subprocess.run([sys.executable, "-m", "mfsmc", "sweep", "sweep.toml", "--out", "out", "--jobs", "2", "--json"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["cells"] == 2 and "imported in a worker" in done.stderr

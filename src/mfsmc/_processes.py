@@ -53,6 +53,16 @@ def die_with_parent(parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it tears the pool down
 
 
+def _worker(parent: int) -> None:
+    """A pool worker's start: it dies with ``parent``, and what the user's code prints goes to stderr.
+
+    stdout is the parent's, and it carries only mfsmc's own output (one
+    JSON object under ``--json``).
+    """
+    die_with_parent(parent)
+    sys.stdout = sys.stderr
+
+
 @contextmanager
 def worker_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
     """A pool of ``jobs`` spawned worker processes that die with this one.
@@ -62,7 +72,7 @@ def worker_pool(jobs: int) -> Iterator[ProcessPoolExecutor]:
     the exception travels on.
     """
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=die_with_parent, initargs=(os.getpid(),))  # fmt: skip
+                               initializer=_worker, initargs=(os.getpid(),))  # fmt: skip
     try:
         yield pool
     except BaseException:

@@ -489,10 +489,11 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
         sweep_file = shipped_sweep(str(sweep_file))  # type: ignore[assignment]
     if dask_local is not None and dask_address is not None:
         raise UserError("give --dask-local or --dask, not both")
-    spec = load_sweep(sweep_file)
+    with user_code():
+        spec = load_sweep(sweep_file)
     target = out if out is not None else Path(f"mfsmc-sweep-{sweep_file.stem}")
     prepare(spec, target, force, restart)  # a directory it may not use, or stale checkpoints: said before any work
-    with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar:
+    with click.progressbar(length=spec.cells, label="cells", file=sys.stderr, show_eta=True) as bar, user_code():
         if dask_local is not None or dask_address is not None:
             outcome = run_sweep_on_dask(spec, target, dask_address, dask_local, progress=bar.update, force=force,
                                         restart=restart, figure_format=figure_format)  # fmt: skip
