@@ -110,7 +110,8 @@ def to_xarray(result: Any) -> Any:
 
 def _long_name(column: str) -> str:
     """``x1_2`` → "x^(1), channel 2"; ``xd0`` → "x_d^(0)"; ``u_cmd`` → "u_cmd" …"""
-    base, _, channel = column.rpartition("_") if column.rpartition("_")[2].isdigit() and "_" in column else (column, "", "")
+    head, _, tail = column.rpartition("_")
+    base, channel = (head, tail) if head and tail.isdigit() else (column, "")
     for stem, name in (("xd", "x_d"), ("x", "x")):
         if base.startswith(stem) and base[len(stem) :].isdigit():
             base = f"{name}^({base[len(stem):]})"

@@ -27,7 +27,7 @@ from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.channels import simulate_channels_batch
 from mfsmc.simulation.kernels import batch_kernel
-from mfsmc.simulation.result import check_tolerance, default_tolerance, verdict
+from mfsmc.simulation.result import check_tolerance, column_tolerance, verdict
 from mfsmc.simulation.simulate import default_settle, sample_count, simulate
 
 VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
@@ -200,7 +200,7 @@ def simulate_batch(
                 return _one_by_one(plants, controllers, reference, t_final, ts, starts, substeps, settle, disturbance,
                                    acts, bound, compiled=True, tolerance=tolerance)  # fmt: skip
         OUT[rows] = part
-    tol = tolerance if tolerance is not None else default_tolerance(ref[:, 0].min(), ref[:, 0].max(), np.abs(ref[:, 0]).max())
+    tol = column_tolerance(ref[:, 0], tolerance)
     out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding, tol) for i in range(cells)]
     if sliding:
         for m, c, bw in zip(out, controllers, band, strict=True):

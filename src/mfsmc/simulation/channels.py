@@ -22,13 +22,13 @@ from mfsmc.disturbances.disturbance import Disturbance
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
-from mfsmc.simulation.failure import Failure, function_name, likely_causes, stop_reason, watched
+from mfsmc.simulation.failure import Failure, function_name, likely_causes, stop_reason, stop_values, watched
 from mfsmc.simulation.kernels import Pieces, channels_kernel, checked, run_kernel
 from mfsmc.simulation.result import (
     MetricStream,
     MultiChannelResult,
     SimulationResult,
-    default_tolerance,
+    column_tolerance,
     merge_channels,
     reference_tolerance,
 )
@@ -162,10 +162,10 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
 def _channels_failure(plant: MultiChannelPlant, controller: Any, t: float, ts: float, stop: tuple[float, ...],
                       bound: float) -> Failure:  # fmt: skip
     """Why a many-channel run stopped at t, from the values its loop checked there (t, X, U, U_cmd)."""
-    m = plant.channels
-    names = [f"x_{i + 1}^({j})" if j else f"x_{i + 1}" for i, n in enumerate(plant.order) for j in range(n + 1)]
-    names += [f"u_{i + 1}" for i in range(m)] + [f"u_cmd_{i + 1}" for i in range(m)]
-    kind, message = stop_reason(t, dict(zip(names, stop[1:], strict=True)), bound)
+    m, row = plant.channels, stop[1 : 1 + plant.state_size + plant.channels]
+    rows = [row[o + i : o + i + n + 1] for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
+    u, u_cmd = stop[-2 * m : -m], stop[-m:]
+    kind, message = stop_reason(t, stop_values(rows, u, u_cmd, True), bound)
     if kind == "non-finite" and checked(plant):
         message += " (a function of the plant's may have raised: run with compiled=False to see which)"
     return Failure(kind, t, message, hints=likely_causes(None, controller, ts, False))
@@ -417,7 +417,7 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
 
     _run_on_threads(run, cells, threads)
     xd = [ref[:, first.offsets[i] + i] for i in range(m)]
-    tolerances = [tolerance if tolerance is not None else default_tolerance(c.min(), c.max(), np.abs(c).max()) for c in xd]
+    tolerances = [column_tolerance(c, tolerance) for c in xd]
     out = []
     for c in range(cells):
         each = []

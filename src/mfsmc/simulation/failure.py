@@ -146,6 +146,25 @@ def watched(fn: Callable[..., Any], name: str, stop: bool = True) -> Callable[..
     return call
 
 
+def stop_values(rows: list[Any], u: Any, u_cmd: Any, many: bool) -> dict[str, float]:
+    """The values a loop checks at a sample, by name: each channel's x … x^(n) (``rows``), u and u_cmd.
+
+    One channel's are ``x``, ``x^(1)`` …, ``u``, ``u_cmd``; with ``many``, each name takes the channel's
+    number: ``x_2^(1)``, ``u_cmd_2``.
+    """
+
+    def name(stem: str, i: int) -> str:
+        return f"{stem}_{i + 1}" if many else stem
+
+    values = {}
+    for i, row in enumerate(rows):
+        for j, v in enumerate(row):
+            values[name("x", i) + (f"^({j})" if j else "")] = float(v)
+    for i, (a, c) in enumerate(zip(np.ravel(u), np.ravel(u_cmd), strict=True)):
+        values[name("u", i)], values[name("u_cmd", i)] = float(a), float(c)
+    return values
+
+
 def stop_reason(t: float, values: dict[str, float], bound: float) -> tuple[str, str]:
     """The kind and message of a stop at a sample, from the values the loop checked there."""
     bad = [name for name, v in values.items() if not math.isfinite(v)]

@@ -59,6 +59,13 @@ def default_tolerance(lo: float, hi: float, largest: float) -> float | None:
     return TOLERANCE_SHARE * scale if math.isfinite(scale) and scale > 0.0 else None
 
 
+def column_tolerance(xd: np.ndarray, given: float | None = None) -> float | None:
+    """``given``, else the default tolerance of the recorded reference positions ``xd``."""
+    if given is not None:
+        return given
+    return default_tolerance(float(xd.min()), float(xd.max()), float(np.abs(xd).max())) if xd.size else None
+
+
 def reference_tolerance(reference: Any, ts: float, samples: int, order: int, chunk: int = 1 << 16) -> float | None:
     """The default tolerance of a reference over a whole run of ``samples`` samples (its tables taken in chunks)."""
     lo, hi, largest = math.inf, -math.inf, 0.0

@@ -32,6 +32,7 @@ from mfsmc.simulation.failure import (
     function_name,
     likely_causes,
     stop_reason,
+    stop_values,
     watched,
 )
 from mfsmc.simulation.kernels import Kernel, Pieces, compiled_kernel, python_kernel, run_kernel
@@ -388,8 +389,7 @@ def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
 def _failure(run: _Run, kernel: Kernel, k: int, stop: tuple[float, ...]) -> Failure:
     """Why the run stopped at sample k: a value past the bound, or non-finite (then replayed to find whose)."""
     n = run.plant.order
-    names = [f"x^({i})" if i else "x" for i in range(n + 1)] + ["u", "u_cmd"]
-    kind, message = stop_reason(k * run.ts, dict(zip(names, stop[1:], strict=True)), run.bound)
+    kind, message = stop_reason(k * run.ts, stop_values([stop[1 : n + 2]], stop[-2], stop[-1], False), run.bound)
     hints = likely_causes(run.plant.gain, run.controller, run.ts, _limited(run, stop))
     if kind == "non-finite" and not isinstance(getattr(run.sensor, "seed", None), np.random.Generator):
         found = _replay(run, kernel, k)  # a generator of the caller's cannot be replayed: its draws have moved on

@@ -39,8 +39,8 @@ from mfsmc.simulation.channels import (
     _stream,
     many_channel_result,
 )
-from mfsmc.simulation.failure import Failure, UserFunctionError, function_name, likely_causes, stop_reason
-from mfsmc.simulation.result import MetricStream, SimulationResult, default_tolerance
+from mfsmc.simulation.failure import Failure, UserFunctionError, function_name, likely_causes, stop_reason, stop_values
+from mfsmc.simulation.result import MetricStream, SimulationResult, column_tolerance
 
 
 def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913, PLR0915
@@ -143,14 +143,11 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
     t_diverged = done * ts if diverged else None
     failure = None
     if diverged:
-        names = [f"x_{i + 1}^({j})" if j else f"x_{i + 1}" for i, n in enumerate(orders) for j in range(n)]
-        names += [f"x_{i + 1}^({n})" for i, n in enumerate(orders)] + [f"u_{i + 1}" for i in range(m)]
-        values = [*x, *hd_after, *u0, *u_cmd]
-        kind_, message = stop_reason(t_diverged, dict(zip([*names, *(f"u_cmd_{i + 1}" for i in range(m))], values,
-                                                          strict=True)), bound)  # fmt: skip
+        rows = [[*x[o : o + n], hd_after[i]] for i, (o, n, _) in chans]
+        kind_, message = stop_reason(t_diverged, stop_values(rows, u0, u_cmd, many), bound)
         failure = Failure(kind_, t_diverged, message, hints=likely_causes(None, controller, ts, False))
     xd = [ref[:, lo] for lo in lows]
-    tolerances = [tolerance if tolerance is not None else default_tolerance(c.min(), c.max(), np.abs(c).max()) for c in xd]
+    tolerances = [column_tolerance(c, tolerance) for c in xd]
     _check_tde(plant, controller, [start, *X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, state_cols]])
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     columns = ([S[:done], SD[:done]] if kind.sliding else []) + [TERMS[:done, :, j] for j in range(n_terms)]
