@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -243,7 +244,7 @@ def test_the_command_line_says_which_function_failed_how_and_when(tmp_path: Path
     done = subprocess.run([sys.executable, "-m", "mfsmc", "run", "s.toml"], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == code and "Traceback" not in done.stderr
     text = done.stderr if code else done.stdout
-    assert any(__import__("re").search(words, line) for line in text.splitlines()), text
+    assert any(re.search(words, line) for line in text.splitlines()), text
 
 
 def coupled(t, X):  # type: ignore[no-untyped-def]

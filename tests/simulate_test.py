@@ -211,14 +211,11 @@ def test_a_run_tracks_when_its_error_after_settling_is_within_a_tenth_of_the_ref
 
 
 def test_a_constant_reference_takes_a_tenth_of_its_value_and_zero_takes_none() -> None:
-    from mfsmc.references import FunctionReference
-
     law = ModelFreeSMC(2, lam=20.0, eta=0.1)
     held = simulate(mfsmc.mck_linear(), law, mfsmc.Polynomial([2.0]), 2.0, 1e-3)
     assert held.metrics["tolerance"] == pytest.approx(0.2) and held.metrics["tracked"]
     zero = simulate(mfsmc.mck_linear(), law, mfsmc.Polynomial([0.0]), 2.0, 1e-3, x0=(0.5, 0.0))
     assert zero.metrics["tolerance"] is None and zero.metrics["tracked"] is None and not zero.metrics["failed"]
-    assert FunctionReference is not None
 
 
 @pytest.mark.filterwarnings("ignore::mfsmc.TDEStabilityWarning")
