@@ -54,6 +54,7 @@ CASES = {
     "pid-difference-filter": lambda: (mck_linear(), PID(40.0, 20.0, 8.0, output_limits=(-4.0, 4.0), derivative="difference",
                                                  derivative_filter=30.0), Sine()),  # fmt: skip
     "pid-measured": lambda: (mck_linear(), PID(40.0, 5.0, 8.0), Sine()),
+    "pid-feedforward": lambda: (mck_linear(), PID(40.0, 5.0, 8.0, feedforward=0.8), Sine()),
     "ipid-order2": lambda: (mck_linear(), IntelligentPID(2, 0.5, 100.0, 10.0, 20.0, u_limits=(-3.0, 3.0)), Sine()),
     "ipid-order1": lambda: (Plant(1, lambda t, x: -x[0], gain=2.0), IntelligentPID(1, 2.0, 20.0, 5.0), Sine()),
     "constant": lambda: (mck_linear(), ConstantInput(2, 0.75), Sine()),

@@ -26,7 +26,7 @@ static inline mfsmc_real_t mfsmc_law_step(const mfsmc_real_t *p, mfsmc_real_t *m
             d = memory[M_d_filtered] + a * (d - memory[M_d_filtered]);
         }
     }
-    u = mfsmc_clamp(prop + integral + d, lo, hi);
+    u = mfsmc_clamp(prop + integral + d + p[P_feedforward] * ref[(int)p[P_order]], lo, hi);
     memory[M_integral] = integral;
     memory[M_x_last] = meas[0];
     memory[M_started] = MFSMC_R(1.0);
