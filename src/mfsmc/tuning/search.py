@@ -64,7 +64,8 @@ class SearchResult:
 
 
 def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: dict[str, tuple[float, float]],
-           evaluations: int, seed: int = 0, start: dict[str, float] | None = None) -> SearchResult:  # fmt: skip
+           evaluations: int, seed: int = 0, start: dict[str, float] | None = None,
+           latin: float = 0.5) -> SearchResult:  # fmt: skip
     """Minimise a cost over gains within ``ranges`` (log scale) with ``evaluations`` runs.
 
     Parameters
@@ -75,12 +76,16 @@ def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: d
     ranges : dict
         ``{name: (low, high)}``, 0 < low < high.
     evaluations : int
-        The budget: half a seeded Latin hypercube, half Nelder–Mead from its best point.
+        The budget: a share ``latin`` (half by default) a seeded Latin hypercube, the rest
+        Nelder–Mead from its best point.
     seed : int
         The Latin hypercube's seed.
     start : dict, optional
         Gains to try first, in the first batch (clipped into the ranges; one of the budget's
         runs): the search then never ends worse than that point.
+    latin : float
+        The Latin hypercube's share of the budget; 0 with ``start`` goes on from ``start`` by
+        Nelder–Mead alone.
 
     Examples
     --------
@@ -98,8 +103,9 @@ def search(costs: Callable[[list[dict[str, float]]], Sequence[float]], ranges: d
     def gains_of(z: np.ndarray) -> dict[str, float]:
         return {k: float(v) for k, v in zip(names, np.exp(np.clip(z, lo, hi)), strict=True)}
 
-    first = evaluations // 2
-    sample = qmc.LatinHypercube(d=len(names), seed=seed).random(first - (start is not None))
+    first = max(int(evaluations * latin), int(start is not None))
+    count = first - (start is not None)
+    sample = qmc.LatinHypercube(d=len(names), seed=seed).random(count) if count > 0 else np.zeros((0, len(names)))
     points = [lo + u * (hi - lo) for u in sample]
     if start is not None:
         points.insert(0, np.clip(np.log(np.maximum([float(start[k]) for k in names], 1e-300)), lo, hi))  # 0: the low end
