@@ -380,6 +380,9 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format
         click.echo(f"wrote {target}/")
 
 
+DASK_TIMEOUT_S = 10  # how long `--dask ADDRESS` waits for the scheduler to answer
+
+
 @cli.command()
 @click.argument("suite_file", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-league"), show_default=True,
@@ -390,41 +393,55 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format
               help="Worker processes (default: one per core, at most 2).")
 @click.option("--dask-local", type=click.IntRange(1, 256), default=None, metavar="N",
               help="Run the plant × law pairs on a distributed.LocalCluster of N worker processes on loopback.")  # fmt: skip
+@click.option("--dask", "dask_address", default=None, metavar="ADDRESS",
+              help="Run the plant × law pairs on a running Dask scheduler (e.g. tcp://host:8786).")
 @FORCE
 @user_errors
 def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs: int | None, dask_local: int | None,
-            force: bool) -> None:  # fmt: skip
+            dask_address: str | None, force: bool) -> None:  # fmt: skip
     """Rank the model-free law against the laws you would otherwise pick, tuned alike.
 
     \b
-    Every law (model-free SMC with sign, saturation or super-twisting switching, TDC,
-    the intelligent PID, PID, computed torque) is tuned on each nominal plant with the
-    same budget and cost, then run on what it was not tuned on: parameter variation,
-    noise with estimated derivatives, step and sine disturbances, tight actuator limits.
-    SUITE_FILE adds plants, laws and conditions to the default suite (its keys: docs/guide/league.md).
+    Every law family (the model-free SMC, its switching chosen per plant; TDC; the
+    intelligent PID; PID and PID with feed-forward, gains from poles; computed torque)
+    is tuned on each nominal plant with the same budget and cost, over ranges relative
+    to the plant's scales, under realistic sensing; then run on what it was not tuned on:
+    parameter and input-gain variation, disturbances, binding limits, an actuator lag,
+    another reference, and ideal sensing. SUITE_FILE adds plants, laws and conditions to
+    the default suite, or with include_default = false is the whole suite (its keys:
+    docs/guide/league.md).
     """
     from mfsmc.league import compare as run_league
     from mfsmc.league import load_suite
+    from mfsmc.league.report import tasks
 
-    if dask_local is not None and jobs is not None:
-        raise UserError("give --jobs or --dask-local, not both")
+    if sum(v is not None for v in (jobs, dask_local, dask_address)) > 1:
+        raise UserError("give one of --jobs, --dask-local or --dask")
     suite = load_suite(suite_file, quick_run=quick)
-    pairs = len(suite.plants) * len(suite.laws)
+    pairs = len(tasks(suite))
     with click.progressbar(length=pairs, label="plant × law", file=sys.stderr, show_eta=True,
                            item_show_func=lambda c: c or "") as bar:  # fmt: skip
         def progress(what: str) -> None:
             bar.update(1, what)
 
-        if dask_local is not None:
+        if dask_local is not None or dask_address is not None:
             try:
                 from distributed import Client, LocalCluster
             except ImportError:
-                raise UserError('--dask-local needs Dask: pip install "mfsmc[dask]"') from None
+                raise UserError(f'{"--dask" if dask_address else "--dask-local"} needs Dask: pip install "mfsmc[dask]"') from None
             from mfsmc._output import preflight
 
             preflight(out, force)
-            with LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True, host="127.0.0.1",
-                              dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+            with contextlib.ExitStack() as stack:
+                if dask_address is not None:
+                    try:
+                        client = stack.enter_context(Client(dask_address, timeout=DASK_TIMEOUT_S))
+                    except (OSError, TimeoutError) as err:
+                        raise UserError(f"--dask: no Dask scheduler answered at {dask_address!r} ({err})") from None
+                else:
+                    cluster = stack.enter_context(LocalCluster(n_workers=dask_local, threads_per_worker=1, processes=True,
+                                                               host="127.0.0.1", dashboard_address=None))  # fmt: skip
+                    client = stack.enter_context(Client(cluster))
                 doc = run_league(suite, out, pool=client.get_executor(), force=force, progress=progress)
         else:
             from mfsmc._processes import default_jobs
@@ -435,9 +452,11 @@ def compare(suite_file: Path | None, out: Path, as_json: bool, quick: bool, jobs
         click.echo(json.dumps({"ranking": doc["ranking"]["overall"], "tuned": tuned, "wall_s": doc["wall_s"]},
                               allow_nan=False))  # fmt: skip
         return
-    click.echo(f"league: {len(suite.laws)} laws on {len(suite.plants)} plants in {doc['wall_s']:.0f} s")
+    click.echo(f"league: {len(suite.families)} law families on {len(suite.plants)} plants in {doc['wall_s']:.0f} s")
     for i, e in enumerate(doc["ranking"]["overall"], start=1):
-        click.echo(f"  {i}. {e['law']:<18} mean place {e['mean_place']:.2f} over {e['ran_in']} tables")
+        ratio = "–" if e["mean_log_ratio"] is None else f"{e['mean_log_ratio']:.2f} ± {e['spread']:.2f}"
+        click.echo(f"  {i}. {e['law']:<18} log10 ratio to best {ratio}, mean place {e['mean_place']:.2f} "
+                   f"over {e['ran_in']} tables")  # fmt: skip
     click.echo(f"wrote {out}/")
 
 

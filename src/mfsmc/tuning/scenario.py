@@ -31,7 +31,8 @@ from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.scenarios.loader import Scenario, ScenarioError, explain
 from mfsmc.tuning.search import REFUSED_COST, score, search
 
-# The gains searched per law, and their ranges: the league's (``mfsmc/league/default.toml``).
+# The gains searched per law, and their absolute ranges (the league's own ranges are relative to each plant's
+# scales, :mod:`mfsmc.league.design`; a scenario's law is tuned in its own units).
 SMC_RANGES = {"lam": (1.0, 100.0), "K": (0.1, 10.0), "reaching_gain": (0.1, 100.0), "input_gain": (0.1, 10.0)}
 RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "model_free": SMC_RANGES,
