@@ -47,7 +47,7 @@ def chatter(u: np.ndarray, ts: float, window: float) -> float:
     Examples
     --------
     >>> t = np.arange(0.0, 1.0, 1e-3)
-    >>> round(chatter(np.sin(2 * np.pi * t), 1e-3, 0.05), 3)        # a slow input: 0.1 of its own TV of 4 per s
+    >>> round(chatter(np.sin(2 * np.pi * t), 1e-3, 0.05), 3)        # a slow input: 2 % of its TV (4 per s) is left
     0.097
     >>> chatter(0.5 * (-1.0) ** np.arange(1000), 1e-3, 0.05) > 900   # ±0.5 every sample: ~1000 per second
     True
