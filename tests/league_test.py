@@ -14,7 +14,7 @@ import mfsmc
 from mfsmc.cli.main import cli
 from mfsmc.league import design, run
 from mfsmc.league.report import league
-from mfsmc.league.run import Run, build_law, build_plant, references, samples_per_pair, setup, tune
+from mfsmc.league.run import Run, build_law, references, samples_per_pair, setup, tune
 from mfsmc.league.scores import FAILED_COST, overall, rank_table, record, summarise
 from mfsmc.league.suite import parse_suite
 
@@ -264,6 +264,7 @@ def test_compare_with_only_the_users_suite_writes_the_league(tmp_path: Path) -> 
     assert all(r["tuned"]["at_edge"] == [] for r in saved["results"])
     report = (out / "report.md").read_text()
     assert report.startswith("# The league") and "mean log₁₀ ratio" in report and "ideal sensing" in report
+    assert "| its order (1 or 2), b̄ (for its poles) |" in report  # what each law knows, beside its place
     assert "data:image/png;base64" in (out / "report.html").read_text()
     assert (out / "figures" / "pareto-mck.png").stat().st_size > 1000
 

@@ -233,10 +233,21 @@ CONDITION_TITLES = {
 }
 
 
+KNOWS = {"model_free": "its order, a guess b̄ of the input gain", "tdc": "its order, b̄",
+         "ipid": "its order (1 or 2), α = b̄", "pid": "its order (1 or 2), b̄ (for its poles)",
+         "computed_torque": "the nominal model, exactly"}  # fmt: skip
+
+
+def knows(doc: dict[str, Any], family: str) -> str:
+    """What a law family knows of the plant, by its law (a user's law: its fixed keys)."""
+    law = next(e for e in doc["suite"]["law"] if (e.get("family") or e["name"]) == family)
+    return KNOWS.get(law["law"], "what its entry's fixed keys give it")
+
+
 def overall_rows(doc: dict[str, Any]) -> list[list[str]]:
-    """The overall ranking's rows: place, family, mean log10 ratio ± spread, mean place, tables."""
+    """The overall ranking's rows: place, family, mean log10 ratio ± spread, mean place, tables, what it knows."""
     return [[str(i), e["law"], _cell(e["mean_log_ratio"], "{:.2f}") + " ± " + _cell(e["spread"], "{:.2f}"),
-             f"{e['mean_place']:.2f}", str(e["smallest_error_in"]), str(e["ran_in"])]
+             f"{e['mean_place']:.2f}", str(e["smallest_error_in"]), str(e["ran_in"]), knows(doc, e["law"])]
             for i, e in enumerate(doc["ranking"]["overall"], start=1)]  # fmt: skip
 
 
@@ -292,7 +303,7 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 OVERALL_HEADER = ["place", "law family", "mean log₁₀ ratio to best ± spread", "mean place", "smallest error in",
-                  "tables"]  # fmt: skip
+                  "tables", "knows of the plant"]  # fmt: skip
 VARIANT_HEADER = ["plant", "entry", "tuned cost", "chosen", "nominal cost", "variation p95 cost", "variation failed"]
 GAIN_HEADER = ["plant", "law", "tuned values (relative)", "cost", "evaluations", "widened", "still on an edge"]
 
