@@ -244,6 +244,26 @@ def test_help_is_complete(command: str) -> None:
     assert code == 0 and "Usage: " in out and "--help" in out
 
 
+def test_bench_json_reports_every_figure(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The bench's JSON, every figure in it, with the compiles of new drifts stubbed (their real timing: the slow
+    test below; each compiles a drift never seen before, some 50 s in all)."""
+    import mfsmc.bench
+
+    monkeypatch.setattr(mfsmc.bench, "new_drift_compile", lambda specialised=False, channels=False: (
+        (2.0 if specialised else 0.1) * (3.0 if channels else 1.0)))
+    code, out, _ = invoke("bench", "--repeats", "1", "--python-steps", "200", "--no-c", "--no-first-run", "--json")
+    assert code == 0
+    report = json.loads(out)
+    assert report["steps"] == 300_000 and report["compiled_ns_per_step"] > 0 and report["c_fresh_ns_per_step"] is None
+    assert report["new_drift_compile_s"] == 0.1 and report["new_drift_specialised_compile_s"] == 2.0
+    assert report["new_arm_drift_compile_s"] == pytest.approx(0.3) and report["first_run"] is None
+    assert report["first_tier_ns_per_step"] > 0 and report["arm_first_tier_ns_per_step"] > 0
+    assert report["parameters_ns_per_step"] > 0 and report["parameters_ratio_to_c_reuse_parameters"] is None
+    assert set(report["step_us"]) >= {"simple_pid.PID", "model_free", "tdc", "ipid", "pid"}
+    assert report["exported_c_step_ns"] is None  # --no-c: no compiler is used
+
+
+@pytest.mark.slow
 def test_bench_json_runs(tmp_path: Path) -> None:
     code, out, _ = invoke("bench", "--repeats", "1", "--python-steps", "200", "--no-c", "--no-first-run", "--json")
     assert code == 0
