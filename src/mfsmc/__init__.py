@@ -14,15 +14,14 @@ Examples
 True
 """
 
-__version__ = "0.1.0"
-
 from mfsmc._jit import PerformanceWarning
+from mfsmc._version import __version__
 from mfsmc.actuators import Actuator
 from mfsmc.controllers import (
-    BoundaryLayer,
     LAWS,
     PID,
     TDC,
+    BoundaryLayer,
     ComputedTorque,
     ConstantInput,
     IntelligentPID,
@@ -56,10 +55,10 @@ from mfsmc.plants import (
     slotine,
     two_link_arm,
 )
-from mfsmc.simulation.failure import Failure, UserFunctionError
 from mfsmc.references import FunctionReference, Polynomial, Reference, Sine, SmoothStep
 from mfsmc.sensors import BackwardDifference, FilteredDifference, Levant, Sensor, levant_differentiate
 from mfsmc.simulation import METRIC_KEYS, SimulationResult, simulate
+from mfsmc.simulation.failure import Failure, UserFunctionError
 from mfsmc.simulation.result import MultiChannelResult
 from mfsmc.tuning import InputGainEstimate, estimate_input_gain
 

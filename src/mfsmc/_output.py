@@ -31,7 +31,7 @@ try:
 except ImportError:  # pragma: no cover - not POSIX: no locks, the rest holds
     fcntl = None  # type: ignore[assignment]
 
-from mfsmc import __version__
+from mfsmc._version import __version__
 
 MANIFEST = ".mfsmc-manifest.json"
 STAGING_PREFIX = ".mfsmc-staging-"

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 import click
 
-from mfsmc import __version__
+from mfsmc._version import __version__
 
 F = TypeVar("F", bound=Callable[..., Any])
 

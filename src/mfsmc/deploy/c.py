@@ -30,11 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mfsmc import __version__
 from mfsmc._output import output_directory
+from mfsmc._version import __version__
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC, PerChannel
+from mfsmc.controllers.channels import MultiChannelLaw, PerChannel
+from mfsmc.controllers.model_free import MultiChannelModelFreeSMC
 from mfsmc.controllers.registry import c_source
 
 REALS = ("double", "float")

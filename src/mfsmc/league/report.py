@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from mfsmc import __version__
+from mfsmc._version import __version__
 from mfsmc._output import output_directory, preflight
 from mfsmc._processes import worker_pool
 from mfsmc.league.run import CONDITIONS, compiles, run_pair

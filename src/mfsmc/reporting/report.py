@@ -21,7 +21,7 @@ from typing import Any
 
 import jinja2
 
-from mfsmc import __version__
+from mfsmc._version import __version__
 from mfsmc._output import output_directory
 from mfsmc._processes import default_jobs, worker_pool
 from mfsmc._validation import check_count
