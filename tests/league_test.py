@@ -159,9 +159,9 @@ def test_tight_binds_in_every_pair_of_the_default_suite_quick() -> None:
 
 
 def parse_suite_data_quick() -> dict:
-    from mfsmc.league.suite import load_suite
+    from mfsmc.league.suite import read_suite
 
-    data = load_suite(quick_run=True).as_data()
+    data = read_suite(quick_run=True).as_data()
     return {k: v for k, v in data.items() if k != "source"}
 
 

@@ -12,11 +12,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numba import types as nbtypes
-from numba.core import cgutils
-from numba.core.errors import NumbaError
-from numba.core.registry import CPUDispatcher
-from numba.extending import intrinsic
+
+from mfsmc._internals import PYTHON_TWINS, CPUDispatcher, NumbaError, typing_context
 
 
 class PerformanceWarning(UserWarning):
@@ -100,7 +97,6 @@ def jit_copy(fn: Callable[..., Any], _memo: dict[int, Any] | None = None, **opti
     -3.0
     """
     import numba
-    from numba.core.registry import cpu_target
 
     if isinstance(fn, CPUDispatcher) or not isinstance(fn, types.FunctionType):
         return fn
@@ -112,7 +108,7 @@ def jit_copy(fn: Callable[..., Any], _memo: dict[int, Any] | None = None, **opti
         if not isinstance(value, types.FunctionType):
             return False
         try:
-            cpu_target.typing_context.resolve_value_type(value)
+            typing_context().resolve_value_type(value)
         except (ValueError, TypeError, NumbaError):
             return True
         return False
@@ -337,117 +333,18 @@ def _feed_code(digest: Any, code: types.CodeType) -> None:
             digest.update(repr(const).encode())
 
 
-@intrinsic
-def stack_empty(typingctx: Any, size: Any, extra: Any) -> Any:
-    """An uninitialised float64 array of ``size + extra`` items on the stack.
+def inline_step(step: Callable[..., float]) -> Callable[..., float]:
+    """The law's step compiled to be inlined into a loop, as the drift is.
 
-    Both arguments must be compile-time integer constants. Unlike
-    ``np.empty``, the array lives in the caller's frame, so LLVM keeps its
-    items in registers: the closed loop's state vectors cost no memory
-    traffic. The array must not outlive the function that made it.
+    A loop that calls a step of a module Python cannot import again (a
+    notebook, code run with exec) would otherwise keep a reference to that
+    module in its cached machine code, and a later process could not load it.
+    The copy is made once per fingerprint of the step: a step whose code or
+    globals changed gets a copy of its own, as its loop gets a key of its own.
     """
-    if not isinstance(size, nbtypes.IntegerLiteral) or not isinstance(extra, nbtypes.IntegerLiteral):
-        return None
-    count = size.literal_value + extra.literal_value
-    array_type = nbtypes.Array(nbtypes.float64, 1, "C")
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        data = cgutils.alloca_once(builder, context.get_value_type(nbtypes.float64), size=count)
-        array = context.make_array(array_type)(context, builder)
-        itemsize = context.get_constant(nbtypes.intp, 8)
-        context.populate_array(
-            array,
-            data=data,
-            shape=cgutils.pack_array(builder, [context.get_constant(nbtypes.intp, count)]),
-            strides=cgutils.pack_array(builder, [itemsize]),
-            itemsize=itemsize,
-            meminfo=None,
-        )
-        return array._getvalue()
-
-    return array_type(size, extra), codegen
+    return _inline_copy(step, fingerprint(step))
 
 
-# A plant's function compiled alone, called through its address: f(t, x, p) on the data of x and p, or, for
-# many channels, f(t, x, p, out) writing its values into out (the value returned is not used).
-_F64P = nbtypes.CPointer(nbtypes.float64)
-BY_ADDRESS = nbtypes.float64(nbtypes.float64, _F64P, _F64P)
-INTO_BY_ADDRESS = nbtypes.float64(nbtypes.float64, _F64P, _F64P, _F64P)
-
-
-@intrinsic
-def call_by_address(typingctx: Any, t: Any, x: Any, p: Any) -> Any:
-    """f(t, x, p) for the compiled function f whose address is the bits of p's last item.
-
-    f has the signature :data:`BY_ADDRESS` and Numba's calling convention, and
-    must be unable to raise (:func:`may_raise`): its status is not read, so
-    that the call leaves the caller's loop without an exit. It is given the
-    data of ``x`` and ``p``, the address slot included (f's view of p ends
-    before it). One loop compiled with this call serves every such f.
-    """
-    if not isinstance(x, nbtypes.Array) or not isinstance(p, nbtypes.Array):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return _call_at(context, builder, signature, args, 1, BY_ADDRESS)
-
-    return nbtypes.float64(t, x, p), codegen
-
-
-@intrinsic
-def call_into_by_address(typingctx: Any, t: Any, x: Any, p: Any, out: Any, back: Any) -> Any:
-    """f(t, x, p, out), as :func:`call_by_address`, for f of signature :data:`INTO_BY_ADDRESS`.
-
-    f's address is the bits of p's item ``len(p) - back`` (``back`` a
-    compile-time constant ≥ 1: a loop carries one address per function at
-    the end of p); f writes its values into ``out``.
-    """
-    arrays = (x, p, out)
-    if not all(isinstance(a, nbtypes.Array) for a in arrays) or not isinstance(back, nbtypes.IntegerLiteral):
-        return None
-
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return _call_at(context, builder, signature, args[:4], back.literal_value, INTO_BY_ADDRESS)
-
-    return nbtypes.float64(t, x, p, out, back), codegen
-
-
-def _call_at(context: Any, builder: Any, signature: Any, args: Any, back: int, callee: Any) -> Any:
-    """Call the function of signature ``callee`` whose address is p[len(p) - back]: t, then the arrays' data."""
-    t_value, *array_values = args
-    arrays = [context.make_array(ty)(context, builder, v) for ty, v in zip(signature.args[1:], array_values, strict=False)]
-    p_array = arrays[1]
-    at = builder.sub(builder.extract_value(p_array.shape, 0), context.get_constant(nbtypes.intp, back))
-    slot = builder.bitcast(builder.gep(p_array.data, [at]), context.get_value_type(nbtypes.int64).as_pointer())
-    function_type = context.call_conv.get_function_type(callee.return_type, callee.args)
-    function = builder.inttoptr(builder.load(slot), function_type.as_pointer())
-    _, value = context.call_conv.call_function(
-        builder, function, callee.return_type, callee.args, [t_value, *(a.data for a in arrays)]
-    )
-    return value
-
-
-def address_of(dispatcher: Any, signature: Any = BY_ADDRESS) -> int:
-    """The address of ``dispatcher``'s machine code for ``signature`` (Numba's calling convention)."""
-    overload = dispatcher.overloads[signature.args]
-    return int(overload.library.get_pointer_to_function(overload.fndesc.llvm_func_name))
-
-
-def may_raise(dispatcher: Any, signature: Any = BY_ADDRESS) -> bool:
-    """Whether ``dispatcher``'s machine code for ``signature`` can return an exception.
-
-    Numba's calling convention hands a function a slot for the exception it
-    raises; a function whose code never touches the slot cannot raise. Any use
-    of it, or a code listing this cannot read, counts as "can raise".
-    """
-    overload = dispatcher.overloads[signature.args]
-    code = str(overload.library.get_function(overload.fndesc.llvm_func_name))
-    return code.count("%excinfo") != 1
-
-
-def _stack_empty_python(size: int, extra: int) -> np.ndarray:
-    return np.empty(size + extra)
-
-
-# Pure-Python stand-ins for compiled intrinsics, used by pure_python().
-PYTHON_TWINS: dict[int, Callable[..., Any]] = {id(stack_empty): _stack_empty_python}
+@functools.cache
+def _inline_copy(step: Callable[..., float], key: str) -> Callable[..., float]:
+    return jit_copy(python_function(step), error_model="numpy", inline="always")  # type: ignore[no-any-return]

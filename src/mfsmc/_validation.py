@@ -7,9 +7,11 @@ allowed.
 
 from __future__ import annotations
 
+import inspect
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -146,3 +148,15 @@ def check_gain_matrix(name: str, value: object, m: int, invertible: bool = False
     if invertible and (not np.any(arr) or np.linalg.cond(arr) > 1e12):
         raise ValueError(f"{name} must be invertible, got the singular {arr.tolist()}")
     return np.ascontiguousarray(arr)
+
+
+def positional_arity(fn: Callable[..., Any]) -> int:
+    """How many positional arguments without a default ``fn`` (or a Numba dispatcher's Python function) takes; 2
+    when its signature cannot be read."""
+    fn = getattr(fn, "py_func", fn)
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return 2
+    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    return sum(1 for p in sig.parameters.values() if p.kind in kinds and p.default is inspect.Parameter.empty)

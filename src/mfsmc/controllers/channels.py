@@ -5,7 +5,9 @@ step ``step(p, memory, meas, ref, t, dt, u)`` that writes the m inputs. Its
 ``meas`` and ``ref`` hold each channel's (x_i, ẋ_i, …, x_i^(n_i)) one after
 the other, as the plant's state X holds (x_i, …, x_i^(n_i−1)).
 
-The model-free law over m channels (docs/method.md §5) is
+The model-free law over m channels (docs/method.md §5; its class,
+:class:`~mfsmc.controllers.model_free.MultiChannelModelFreeSMC`, lives beside
+the single-channel law) is
 
     u_k = u_{k−1} − B̄⁻¹·[ṡ + K_s·s + w(s)]
 
@@ -18,16 +20,13 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Sequence
-from typing import Any
 
 import numba
 import numpy as np
 
-from mfsmc._validation import check_gain_matrix, check_orders, per_channel
-from mfsmc.controllers import law
+from mfsmc._jit import inline_step
+from mfsmc._validation import per_channel
 from mfsmc.controllers.base import SampledLaw, Terms
-from mfsmc.controllers.model_free import ModelFreeSMC
-from mfsmc.controllers.switching import SuperTwisting, Switching
 
 
 class MultiChannelLaw(SampledLaw):
@@ -129,112 +128,6 @@ def _pairs(name: str, value: object, m: int) -> list[object]:
     return per_channel(name, value, m)
 
 
-class MultiChannelModelFreeSMC(MultiChannelLaw):
-    """The model-free law over m channels; made by ``ModelFreeSMC(order=(n_1, …, n_m), …)``.
-
-    Every parameter but ``input_gain`` is a value for all channels or a list
-    of one per channel; ``input_gain`` is B̄: a scalar (b̄·I), a list (a
-    diagonal) or an invertible m×m matrix. Each channel is checked as
-    :class:`ModelFreeSMC` checks one.
-
-    Examples
-    --------
-    >>> ctrl = ModelFreeSMC(order=(1, 1), lam=20.0, eta=0.1, reaching_gain=20.0, input_gain=[[2.0, 1.0], [0.0, 1.0]])
-    >>> ctrl.step(meas=(0.1, 0.0, 0.0, 0.0), ref=(0.0, 0.0, 0.0, 0.0)).tolist()  # brackets (2.1, 0); B̄⁻¹ mixes them
-    [-1.05, 0.0]
-    >>> ctrl.channels, ctrl.lam
-    (2, (20.0, 20.0))
-    """
-
-    kind = ModelFreeSMC.kind
-
-    def __init__(
-        self,
-        order: Sequence[int],
-        lam: float | Sequence[float],
-        eta: float | Sequence[float],
-        K: float | Sequence[float] | None = None,
-        switching: str | Switching | Sequence[str | Switching] = "sign",
-        phi: float | Sequence[float] | None = None,
-        reaching_gain: float | Sequence[float] = 0.0,
-        input_gain: Any = 1.0,
-        u_limits: Any = None,
-        k1: float | Sequence[float] | None = None,
-        k2: float | Sequence[float] | None = None,
-    ) -> None:
-        self.order = check_orders(order)
-        m = len(self.order)
-        args = {"lam": lam, "eta": eta, "K": K, "switching": switching, "phi": phi, "reaching_gain": reaching_gain,
-                "k1": k1, "k2": k2}  # fmt: skip
-        per = {name: per_channel(name, value, m) for name, value in args.items() if name != "switching"}
-        per["switching"] = [switching] * m if isinstance(switching, str | Switching) else per_channel("switching", switching, m)
-        per["u_limits"] = _pairs("u_limits", u_limits, m)
-        laws = []
-        for c, n in enumerate(self.order):
-            try:
-                laws.append(ModelFreeSMC(n, **{name: values[c] for name, values in per.items()}))
-            except (TypeError, ValueError) as err:
-                raise type(err)(f"channel {c + 1}: {err}") from None
-        self.channel_laws: tuple[ModelFreeSMC, ...] = tuple(laws)
-        self.input_gain = check_gain_matrix("input_gain", input_gain, m, invertible=True)
-        self.lam = tuple(c.lam for c in laws)
-        self.eta = tuple(c.eta for c in laws)
-        self.K = tuple(c.K for c in laws)
-        self.switching = tuple(c.switching for c in laws)
-        self.reaching_gain = tuple(c.reaching_gain for c in laws)
-        self.u_limits = tuple(c.u_limits for c in laws)  # type: ignore[assignment]
-        super().__init__()
-
-    def _parameters(self) -> np.ndarray:
-        blocks = [c.parameters for c in self.channel_laws]  # each with b̄ = 1: B̄⁻¹ follows them
-        return law.pack_vector_parameters(blocks, np.linalg.inv(self.input_gain))
-
-    @property
-    def compiled_step(self) -> Callable[..., None]:
-        return law.model_free_vector_step
-
-    def kernel_key(self) -> tuple[object, ...]:
-        return ("model_free_vector", law.model_free_vector_step, self.order, int(self._p[law.V_STRIDE]))
-
-    @property
-    def loop_step(self) -> Callable[..., None]:
-        return _sized_step(self.channels, int(self._p[law.V_STRIDE]), self.order)
-
-    def _initial_channel(self, c: int, memory: np.ndarray) -> None:
-        memory[:] = self.channel_laws[c].initial_state()
-
-    @property
-    def coefficients(self) -> np.ndarray:
-        width = max(self.order)
-        return np.array([np.pad(c.coefficients, (0, width - c.order)) for c in self.channel_laws])
-
-    def _needs_dt(self) -> str:
-        return next((c._needs_dt() for c in self.channel_laws if c._needs_dt()), "")
-
-    def quasi_sliding_gain(self, w: np.ndarray) -> float:
-        raise TypeError("a many-channel law has one band per channel: channel_laws[i].quasi_sliding_gain")
-
-    def __repr__(self) -> str:
-        names = tuple(sw.name for sw in self.switching)
-        sw = names[0] if len(set(names)) == 1 else names
-        ks = self.K if not any(isinstance(s, SuperTwisting) for s in self.switching) else "super_twisting"
-        return (f"ModelFreeSMC(order={self.order}, lam={self.lam}, eta={self.eta}, K={ks}, switching={sw!r}, "
-                f"reaching_gain={self.reaching_gain}, input_gain={self.input_gain.tolist()}, "
-                f"u_limits={self.u_limits})")  # fmt: skip
-
-
-@functools.cache
-def _sized_step(m: int, stride: int, orders: tuple[int, ...]) -> Callable[..., None]:
-    """:func:`~mfsmc.controllers.law.model_free_vector_step` with m, the block stride and the orders compiled in."""
-    body = law.model_free_vector_law
-
-    @numba.njit(error_model="numpy", inline="always")
-    def step(p, state, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
-        body(p, state, meas, ref, dt, u, m, stride, orders)
-
-    return step  # type: ignore[no-any-return]
-
-
 class PerChannel(MultiChannelLaw):
     """Single-channel laws of one kind, one on each channel, each reading only its own channel.
 
@@ -304,8 +197,6 @@ class PerChannel(MultiChannelLaw):
 
 def _channelwise(step: Callable[..., float], m: int, stride: int, size: int, orders: tuple[int, ...]) -> Callable[..., None]:
     """A many-channel step that runs the single-channel ``step`` on each channel's block."""
-    from mfsmc.simulation.kernels import inline_step
-
     return _channelwise_of(inline_step(step), m, stride, size, orders)
 
 

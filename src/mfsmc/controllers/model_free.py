@@ -2,19 +2,31 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
+from collections.abc import Callable, Sequence
 from typing import Annotated, Any, Literal
 
+import numba
 import numpy as np
 from pydantic import Field
 
-from mfsmc._validation import check_limits, check_nonnegative, check_order, check_positive, check_real, is_channels
+from mfsmc._validation import (
+    check_gain_matrix,
+    check_limits,
+    check_nonnegative,
+    check_order,
+    check_orders,
+    check_positive,
+    check_real,
+    is_channels,
+    per_channel,
+)
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SlidingModeLaw
+from mfsmc.controllers.channels import MultiChannelLaw, _pairs
 from mfsmc.controllers.registry import c_source, register
 from mfsmc.controllers.switching import SuperTwisting, Switching, make_switching
 from mfsmc.tables import Pair, Positive, Table
-
 
 SwitchingName = Literal["sign", "sat", "boundary_layer", "super_twisting"]
 NonNegative = Annotated[float, Field(ge=0)]
@@ -123,8 +135,6 @@ class ModelFreeSMC(SlidingModeLaw):
     def __new__(cls, order: Any = 1, *args: Any, **kwargs: Any) -> Any:
         """A tuple ``order`` (one order per channel) makes the many-channel law."""
         if cls is ModelFreeSMC and is_channels(order):
-            from mfsmc.controllers.channels import MultiChannelModelFreeSMC
-
             return MultiChannelModelFreeSMC(order, *args, **kwargs)
         return super().__new__(cls)
 
@@ -185,3 +195,109 @@ class ModelFreeSMC(SlidingModeLaw):
             f"switching={sw.name!r}, phi={phi}, reaching_gain={self.reaching_gain}, "
             f"input_gain={self.input_gain}, u_limits={self.u_limits})"
         )
+
+
+class MultiChannelModelFreeSMC(MultiChannelLaw):
+    """The model-free law over m channels; made by ``ModelFreeSMC(order=(n_1, …, n_m), …)``.
+
+    Every parameter but ``input_gain`` is a value for all channels or a list
+    of one per channel; ``input_gain`` is B̄: a scalar (b̄·I), a list (a
+    diagonal) or an invertible m×m matrix. Each channel is checked as
+    :class:`ModelFreeSMC` checks one.
+
+    Examples
+    --------
+    >>> ctrl = ModelFreeSMC(order=(1, 1), lam=20.0, eta=0.1, reaching_gain=20.0, input_gain=[[2.0, 1.0], [0.0, 1.0]])
+    >>> ctrl.step(meas=(0.1, 0.0, 0.0, 0.0), ref=(0.0, 0.0, 0.0, 0.0)).tolist()  # brackets (2.1, 0); B̄⁻¹ mixes them
+    [-1.05, 0.0]
+    >>> ctrl.channels, ctrl.lam
+    (2, (20.0, 20.0))
+    """
+
+    kind = ModelFreeSMC.kind
+
+    def __init__(
+        self,
+        order: Sequence[int],
+        lam: float | Sequence[float],
+        eta: float | Sequence[float],
+        K: float | Sequence[float] | None = None,
+        switching: str | Switching | Sequence[str | Switching] = "sign",
+        phi: float | Sequence[float] | None = None,
+        reaching_gain: float | Sequence[float] = 0.0,
+        input_gain: Any = 1.0,
+        u_limits: Any = None,
+        k1: float | Sequence[float] | None = None,
+        k2: float | Sequence[float] | None = None,
+    ) -> None:
+        self.order = check_orders(order)
+        m = len(self.order)
+        args = {"lam": lam, "eta": eta, "K": K, "switching": switching, "phi": phi, "reaching_gain": reaching_gain,
+                "k1": k1, "k2": k2}  # fmt: skip
+        per = {name: per_channel(name, value, m) for name, value in args.items() if name != "switching"}
+        per["switching"] = [switching] * m if isinstance(switching, str | Switching) else per_channel("switching", switching, m)
+        per["u_limits"] = _pairs("u_limits", u_limits, m)
+        laws = []
+        for c, n in enumerate(self.order):
+            try:
+                laws.append(ModelFreeSMC(n, **{name: values[c] for name, values in per.items()}))
+            except (TypeError, ValueError) as err:
+                raise type(err)(f"channel {c + 1}: {err}") from None
+        self.channel_laws: tuple[ModelFreeSMC, ...] = tuple(laws)
+        self.input_gain = check_gain_matrix("input_gain", input_gain, m, invertible=True)
+        self.lam = tuple(c.lam for c in laws)
+        self.eta = tuple(c.eta for c in laws)
+        self.K = tuple(c.K for c in laws)
+        self.switching = tuple(c.switching for c in laws)
+        self.reaching_gain = tuple(c.reaching_gain for c in laws)
+        self.u_limits = tuple(c.u_limits for c in laws)  # type: ignore[assignment]
+        super().__init__()
+
+    def _parameters(self) -> np.ndarray:
+        blocks = [c.parameters for c in self.channel_laws]  # each with b̄ = 1: B̄⁻¹ follows them
+        return law.pack_vector_parameters(blocks, np.linalg.inv(self.input_gain))
+
+    @property
+    def compiled_step(self) -> Callable[..., None]:
+        return law.model_free_vector_step
+
+    def kernel_key(self) -> tuple[object, ...]:
+        return ("model_free_vector", law.model_free_vector_step, self.order, int(self._p[law.V_STRIDE]))
+
+    @property
+    def loop_step(self) -> Callable[..., None]:
+        return _sized_step(self.channels, int(self._p[law.V_STRIDE]), self.order)
+
+    def _initial_channel(self, c: int, memory: np.ndarray) -> None:
+        memory[:] = self.channel_laws[c].initial_state()
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        width = max(self.order)
+        return np.array([np.pad(c.coefficients, (0, width - c.order)) for c in self.channel_laws])
+
+    def _needs_dt(self) -> str:
+        return next((c._needs_dt() for c in self.channel_laws if c._needs_dt()), "")
+
+    def quasi_sliding_gain(self, w: np.ndarray) -> float:
+        raise TypeError("a many-channel law has one band per channel: channel_laws[i].quasi_sliding_gain")
+
+    def __repr__(self) -> str:
+        names = tuple(sw.name for sw in self.switching)
+        sw = names[0] if len(set(names)) == 1 else names
+        ks = self.K if not any(isinstance(s, SuperTwisting) for s in self.switching) else "super_twisting"
+        return (f"ModelFreeSMC(order={self.order}, lam={self.lam}, eta={self.eta}, K={ks}, switching={sw!r}, "
+                f"reaching_gain={self.reaching_gain}, input_gain={self.input_gain.tolist()}, "
+                f"u_limits={self.u_limits})")  # fmt: skip
+
+
+@functools.cache
+def _sized_step(m: int, stride: int, orders: tuple[int, ...]) -> Callable[..., None]:
+    """:func:`~mfsmc.controllers.law.model_free_vector_step` with m, the block stride and the orders compiled in."""
+    body = law.model_free_vector_law
+
+    @numba.njit(error_model="numpy", inline="always")
+    def step(p, state, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
+        body(p, state, meas, ref, dt, u, m, stride, orders)
+
+    return step  # type: ignore[no-any-return]

@@ -39,6 +39,7 @@ the numbers agree with the compiled ones to rounding.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -53,7 +54,7 @@ from mfsmc.controllers.tde import TDEStabilityWarning
 from mfsmc.disturbances.disturbance import SineDisturbance, StepDisturbance
 from mfsmc.league import design
 from mfsmc.league.scores import record, summarise
-from mfsmc.league.suite import LawEntry, PlantEntry, Suite
+from mfsmc.league.suite import LawEntry, PlantEntry, Suite, SuiteError, parse_suite, read_suite
 from mfsmc.plants.builtin import builtin_plant
 from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.plants.plant import Plant
@@ -76,6 +77,38 @@ def runs_per_pair(suite: Suite) -> int:
     return 1 + suite.conditions.noise_seeds + suite.conditions.draws + 5
 
 
+def load_suite(path: str | os.PathLike[str] | None = None, quick_run: bool = False) -> Suite:
+    """The default suite, with a user's suite file merged in when given (:mod:`mfsmc.league.suite`), checked: its
+    keys and ranges, and every plant × law pair built once, so that a bad key fails now, not in a worker.
+
+    Examples
+    --------
+    >>> suite = load_suite(quick_run=True)
+    >>> suite.families
+    ['model-free', 'tdc', 'ipid', 'pid', 'pid-ff', 'computed-torque']
+    """
+    return check_pairs(read_suite(path, quick_run))
+
+
+def check_pairs(suite: Suite) -> Suite:
+    """Build every plant × law pair of the suite once (a :class:`SuiteError` naming the first that fails)."""
+    for i, p in enumerate(suite.plants):
+        try:
+            plant = build_plant(p)
+        except (ValueError, TypeError) as err:
+            raise SuiteError(suite.source, f"plant[{i}]", str(err)) from None
+        for j, law in enumerate(suite.laws):
+            where = f"law[{j}] ({law.name}) on plant {p.name!r}"
+            try:
+                if applicable(law, plant) is None:
+                    build_law(law, plant, p, midpoint(law, plant))
+            except ScenarioError as err:
+                raise SuiteError(suite.source, where, f"{err.where}: {err.message}") from None
+            except (ValueError, TypeError) as err:
+                raise SuiteError(suite.source, where, str(err)) from None
+    return suite
+
+
 def samples_per_pair(suite: Suite) -> int:
     """The samples one plant × law pair runs: its tuning budget, then every condition's runs."""
     lg, t = suite.league, suite.tuning
@@ -90,8 +123,8 @@ def compiles(suite: Suite) -> bool:
 
     Examples
     --------
-    >>> from mfsmc.league.suite import load_suite
-    >>> compiles(load_suite()), compiles(load_suite(quick_run=True))
+    >>> from mfsmc.league.suite import read_suite
+    >>> compiles(read_suite()), compiles(read_suite(quick_run=True))
     (True, False)
     """
     return samples_per_pair(suite) * PYTHON_S_PER_SAMPLE > COMPILE_S_PER_PAIR
@@ -400,8 +433,6 @@ def offset_start(s: Setup, refs: Any, offset: float) -> np.ndarray:
 
 def run_pair(suite_data: dict[str, Any], plant_name: str, law_name: str, evaluations: int | None = None) -> dict[str, Any]:
     """Tune and evaluate one law on one plant (a worker's task: the suite comes as plain data)."""
-    from mfsmc.league.suite import parse_suite
-
     suite = parse_suite({k: v for k, v in suite_data.items() if k != "source"}, suite_data["source"])
     entry = next(p for p in suite.plants if p.name == plant_name)
     law = next(a for a in suite.laws if a.name == law_name)

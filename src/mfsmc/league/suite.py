@@ -173,8 +173,9 @@ def default_data() -> dict[str, Any]:
     return tomllib.loads(resources.files("mfsmc.league").joinpath(DEFAULT).read_text("utf-8"))
 
 
-def load_suite(path: str | os.PathLike[str] | None = None, quick_run: bool = False) -> Suite:
-    """The default suite, with a user's suite file merged in when given (see the module docstring)."""
+def read_suite(path: str | os.PathLike[str] | None = None, quick_run: bool = False) -> Suite:
+    """The default suite, with a user's suite file merged in when given (see the module docstring); its keys and
+    ranges checked (:func:`mfsmc.league.load_suite` also builds every plant × law pair)."""
     data = default_data()
     source = "the default suite"
     if path is not None:
@@ -203,7 +204,7 @@ def merge(base: dict[str, Any], user: dict[str, Any]) -> dict[str, Any]:
 
 
 def parse_suite(data: dict[str, Any], source: str) -> Suite:
-    """Check a suite given as data and build it; every plant × law pair is built once, so a bad key fails now."""
+    """Check a suite given as data (its keys, names and ranges) and make it."""
     try:
         spec = SuiteFile.model_validate(data)
     except ValidationError as err:
@@ -222,22 +223,6 @@ def parse_suite(data: dict[str, Any], source: str) -> Suite:
         raise SuiteError(source, "budget.plant", f"must name one of the plants {names_of(suite.plants)} (or be \"\" for none)")
     for j, law in enumerate(suite.laws):
         check_ranges(source, j, law)
-    from mfsmc.league.run import applicable, build_law, build_plant, midpoint
-
-    for i, p in enumerate(suite.plants):
-        try:
-            plant = build_plant(p)
-        except (ValueError, TypeError) as err:
-            raise SuiteError(source, f"plant[{i}]", str(err)) from None
-        for j, law in enumerate(suite.laws):
-            try:
-                if applicable(law, plant) is not None:
-                    continue
-                build_law(law, plant, p, midpoint(law, plant))
-            except ScenarioError as err:
-                raise SuiteError(source, f"law[{j}] ({law.name}) on plant {p.name!r}", f"{err.where}: {err.message}") from None
-            except (ValueError, TypeError) as err:
-                raise SuiteError(source, f"law[{j}] ({law.name}) on plant {p.name!r}", str(err)) from None
     return suite
 
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from mfsmc._frozen import ReadOnlyDict, readonly
-from mfsmc._validation import check_gain_matrix, check_orders, check_real
+from mfsmc._validation import check_gain_matrix, check_orders, check_real, positional_arity
 
 
 class MultiChannelPlant:
@@ -130,9 +130,7 @@ class MultiChannelPlant:
 
 
 def _arity(fn: Callable[..., Any], what: str, has_params: bool) -> int:
-    from mfsmc.plants.plant import _positional_arity
-
-    arity = _positional_arity(fn)
+    arity = positional_arity(fn)
     if arity not in (2, 3):
         raise TypeError(f"{what} must take (t, X) or (t, X, p), got a function of {arity} arguments")
     if arity == 3 and not has_params:

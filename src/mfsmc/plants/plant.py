@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from mfsmc._frozen import ReadOnlyDict
-from mfsmc._validation import check_order, check_positive, check_real, is_channels
+from mfsmc._validation import check_order, check_positive, check_real, is_channels, positional_arity
 
 Drift = Callable[..., float]
 
@@ -74,7 +74,7 @@ class Plant:
             raise TypeError(f"drift must be a function drift(t, x) -> float, got {drift!r}")
         self.gain = check_positive("gain", gain)
         self.params = ReadOnlyDict({str(k): check_real(f"params[{k!r}]", v) for k, v in (params or {}).items()})
-        arity = _positional_arity(drift)
+        arity = positional_arity(drift)
         if arity not in (2, 3):
             raise TypeError(f"drift must take (t, x) or (t, x, p), got a function of {arity} arguments")
         if arity == 2 and self.params:
@@ -149,14 +149,3 @@ def _third_name(fn: Callable[..., Any]) -> str | None:
     except (TypeError, ValueError):
         return None
     return names[2] if len(names) > 2 else None
-
-
-def _positional_arity(fn: Callable[..., Any]) -> int:
-    fn = getattr(fn, "py_func", fn)
-    try:
-        sig = inspect.signature(fn)
-    except (TypeError, ValueError):
-        return 2
-    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
-    return sum(1 for p in sig.parameters.values() if p.kind in kinds and p.default is inspect.Parameter.empty)
-

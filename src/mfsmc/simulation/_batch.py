@@ -44,7 +44,7 @@ import math
 
 import numba
 
-from mfsmc._jit import stack_empty
+from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, SA_LAST, SA_RING, actuate_with_delay
 from mfsmc.controllers.law import surface
 from mfsmc.simulation._rk4 import rk4_step

@@ -31,7 +31,7 @@ import math
 import numba
 import numpy as np
 
-from mfsmc._jit import stack_empty
+from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
 from mfsmc.controllers.law import surface
 from mfsmc.simulation._rk4 import rk4_channels

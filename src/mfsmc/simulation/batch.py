@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import math
-import os
 import warnings
-from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba.core.errors import NumbaError
 
+from mfsmc._internals import NumbaError
 from mfsmc._jit import fingerprint, python_function
 from mfsmc._resources import check_fits
 from mfsmc._validation import check_count, check_positive, check_real, check_vector
@@ -26,11 +24,10 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.channels import simulate_channels_batch
+from mfsmc.simulation.grid import available_cpus, batch_metrics, default_settle, run_on_threads, sample_count
 from mfsmc.simulation.kernels import batch_kernel
-from mfsmc.simulation.result import check_tolerance, column_tolerance, verdict
-from mfsmc.simulation.simulate import default_settle, sample_count, simulate
-
-VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
+from mfsmc.simulation.result import check_tolerance, column_tolerance
+from mfsmc.simulation.simulate import simulate
 
 
 def fingerprint_of_drift(plant: Plant) -> str:
@@ -193,7 +190,7 @@ def simulate_batch(
                  bw[lo:hi], et[lo:hi], dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
 
         try:
-            _run_on_threads(run, len(rows), threads)
+            run_on_threads(run, len(rows), threads)
         except NumbaError:  # a drift Numba cannot compile: simulate runs it in Python, and says so
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
@@ -201,7 +198,7 @@ def simulate_batch(
                                    acts, bound, compiled=True, tolerance=tolerance)  # fmt: skip
         OUT[rows] = part
     tol = column_tolerance(ref[:, 0], tolerance)
-    out = [_metrics(OUT[i], n, ts, samples, k_settle, sliding, tol) for i in range(cells)]
+    out = [batch_metrics(OUT[i], n, ts, samples, k_settle, sliding, tol) for i in range(cells)]
     if sliding:
         for m, c, bw in zip(out, controllers, band, strict=True):
             m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
@@ -244,60 +241,3 @@ def _warn_if_unstable(plants: Sequence[Plant], controllers: Sequence[SampledLaw]
             TDEStabilityWarning,
             stacklevel=3,
         )
-
-
-def available_cpus() -> int:
-    """The CPUs this process may run on."""
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def _run_on_threads(run: Callable[[int, int], None], cells: int, threads: int) -> None:
-    """Call ``run(lo, hi)`` on spans covering ``range(cells)``, on up to ``threads`` threads.
-
-    The loop releases the GIL, so the spans run in parallel. Spans start at
-    whole vectors of cells; a few spans per thread even out blocks that stop
-    early because all their cells diverged.
-    """
-    vectors = -(-cells // VECTOR)
-    spans = min(vectors, 4 * threads) if threads > 1 else 1
-    edges = [VECTOR * (vectors * i // spans) for i in range(spans)] + [cells]
-    if spans == 1:
-        run(0, cells)
-        return
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        for _ in pool.map(run, edges[:-1], edges[1:]):  # re-raises a span's error
-            pass
-
-
-def _metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int, sliding: bool,
-             tolerance: float | None) -> dict[str, Any]:  # fmt: skip
-    """A cell's metrics from its output columns (layout: ``_batch.py``), as ``compute_metrics`` gives them."""
-    count = int(row[0])
-    after = max(0, count - k_settle)
-    tail = 1 + 5 * (n + 1)
-
-    def col(j: int, i: int) -> float:
-        return float(row[1 + 5 * j + i])
-
-    def per(fn: Any) -> list[float | None]:
-        return [None if after == 0 else float(fn(j)) for j in range(n + 1)]
-
-    max_after = per(lambda j: max(-col(j, 3), col(j, 4)))  # max |x̃| = max(−min x̃, max x̃)
-    m: dict[str, Any] = {
-        "max_abs_error": max_after,
-        "max_abs_error_all": [max(col(j, 0), max_after[j] or 0.0) if count else None for j in range(n + 1)],
-        "error_min": per(lambda j: col(j, 3)),
-        "error_max": per(lambda j: col(j, 4)),
-        "rms_error": per(lambda j: np.sqrt(col(j, 1) / after)),
-        "iae": per(lambda j: col(j, 2) * ts),
-        "u_max": float(row[tail]) if count else None,
-        "u_total_variation": float(row[tail + 1]),
-    }
-    if sliding:
-        m["sliding_condition"] = float(row[tail + 2] / count) if count else None
-        m["sliding_violations"] = int(count - row[tail + 2])
-    diverged = count < samples
-    m["samples"] = count
-    m["diverged"] = diverged
-    m["t_diverged"] = count * ts if diverged else None
-    return verdict(m, tolerance)

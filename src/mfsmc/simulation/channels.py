@@ -15,7 +15,8 @@ from mfsmc._resources import check_fits
 from mfsmc._validation import check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.actuators.steps import actuator_actuate
-from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC
+from mfsmc.controllers.channels import MultiChannelLaw
+from mfsmc.controllers.model_free import MultiChannelModelFreeSMC
 from mfsmc.controllers.switching import BAND_CONDITION
 from mfsmc.controllers.tde import TDEStabilityWarning, tde_margin, warn_if_unstable_matrix
 from mfsmc.disturbances.disturbance import Disturbance
@@ -23,6 +24,7 @@ from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.failure import Failure, function_name, likely_causes, stop_reason, stop_values, watched
+from mfsmc.simulation.grid import SEGMENT, batch_metrics, join_pieces, run_on_threads, sample_count
 from mfsmc.simulation.kernels import Pieces, channels_kernel, checked, run_kernel
 from mfsmc.simulation.result import (
     MetricStream,
@@ -42,7 +44,6 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
                       actuator: Any, disturbance: Any, delay: int, every: int,
                       tolerance: float | None = None) -> MultiChannelResult:  # fmt: skip
     """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared."""
-    from mfsmc.simulation.simulate import SEGMENT, join_pieces, sample_count
 
     if not isinstance(controller, MultiChannelLaw):
         raise TypeError(f"a plant of {plant.channels} channels needs a law over channels, e.g. "
@@ -353,9 +354,7 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
     scratch records whose metrics it streams (the cells one after another,
     spans on threads): each cell's metrics are those ``simulate`` gives it.
     """
-    from mfsmc.simulation.batch import _metrics, _run_on_threads
     from mfsmc.simulation.kernels import channels_module
-    from mfsmc.simulation.simulate import sample_count
 
     first, law0 = plants[0], controllers[0]
     cells, m = len(plants), first.channels
@@ -415,14 +414,14 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
         module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
                            band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
 
-    _run_on_threads(run, cells, threads)
+    run_on_threads(run, cells, threads)
     xd = [ref[:, first.offsets[i] + i] for i in range(m)]
     tolerances = [column_tolerance(c, tolerance) for c in xd]
     out = []
     for c in range(cells):
         each = []
         for i, n in enumerate(first.order):
-            metric = _metrics(OUT[c, i], n, ts, samples, k_settle, sliding, tolerances[i])
+            metric = batch_metrics(OUT[c, i], n, ts, samples, k_settle, sliding, tolerances[i])
             if sliding:
                 metric["quasi_sliding_band"] = float(band[c, i]) if sign[c, i] else None
             each.append(metric)

@@ -31,7 +31,6 @@ import importlib.util
 import inspect
 import math
 import os
-import pickle
 import sys
 import tempfile
 import threading
@@ -45,26 +44,30 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba.core.errors import NumbaError
-from numba.core.registry import CPUDispatcher
 
-from mfsmc import __version__
-from mfsmc._jit import (
+from mfsmc._internals import (
     BY_ADDRESS,
     INTO_BY_ADDRESS,
     PYTHON_TWINS,
-    PerformanceWarning,
+    CPUDispatcher,
+    NumbaError,
     address_of,
     call_by_address,
     call_into_by_address,
-    fingerprint,
-    indices_in_bounds,
-    jit_copy,
+    has_machine_code,
     may_raise,
-    pure_python,
-    python_function,
     stack_empty,
 )
+from mfsmc._jit import (
+    PerformanceWarning,
+    fingerprint,
+    indices_in_bounds,
+    inline_step,
+    jit_copy,
+    pure_python,
+    python_function,
+)
+from mfsmc._version import __version__
 from mfsmc.actuators.steps import ideal_actuate
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.switching import BAND_CONDITION
@@ -679,13 +682,7 @@ def _specialised_on_disk(key: str, prefix: str) -> bool:
         if not _copy_path(key, prefix).exists():
             return False
         module = _load_copy(key, _CHANNELS_TEMPLATE if prefix == "mfsmc_channels" else _TEMPLATE, prefix)
-    loop = module.closed_loop
-    if loop.signatures:
-        return True
-    try:
-        return bool(loop._cache._cache_file._load_index())
-    except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
-        return False
+    return has_machine_code(module.closed_loop)
 
 
 def _bound_copy(key: str, drift: Callable[[], Callable[..., float]], order: int, controller: SampledLaw,
@@ -927,23 +924,6 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
         module.law_step = batched_step(controller)
         module.drift = _drift3(plant)
     return module.batch_loop  # type: ignore[no-any-return]
-
-
-def inline_step(step: Callable[..., float]) -> Callable[..., float]:
-    """The law's step compiled to be inlined into a loop, as the drift is.
-
-    A loop that calls a step of a module Python cannot import again (a
-    notebook, code run with exec) would otherwise keep a reference to that
-    module in its cached machine code, and a later process could not load it.
-    The copy is made once per fingerprint of the step: a step whose code or
-    globals changed gets a copy of its own, as its loop gets a key of its own.
-    """
-    return _inline_copy(step, fingerprint(step))
-
-
-@functools.cache
-def _inline_copy(step: Callable[..., float], key: str) -> Callable[..., float]:
-    return jit_copy(python_function(step), error_model="numpy", inline="always")  # type: ignore[no-any-return]
 
 
 def _batch_step(step: Callable[..., float]) -> Callable[..., float]:

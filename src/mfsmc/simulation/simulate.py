@@ -35,24 +35,10 @@ from mfsmc.simulation.failure import (
     stop_values,
     watched,
 )
+from mfsmc.simulation.grid import SEGMENT, default_settle, join_pieces, sample_count, switching_name
 from mfsmc.simulation.kernels import Kernel, Pieces, compiled_kernel, python_kernel, run_kernel
 from mfsmc.simulation.result import MetricStream, SimulationResult, check_tolerance, reference_tolerance
 from mfsmc.simulation.simulator import simulate_simulator
-
-
-def sample_count(t_final: float, ts: float) -> int:
-    """Samples t_k = k·Ts for k = 0 … ⌊t_final/Ts⌋ (a ratio within 1e-9 of an integer rounds to it)."""
-    ratio = t_final / ts
-    steps = round(ratio) if abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio) else math.floor(ratio)
-    return int(steps) + 1
-
-
-SEGMENT = 1 << 16  # samples per call of the loop when not every sample is kept (a multiple of 64)
-
-
-def default_settle(t_final: float) -> float:
-    """The default start of the steady-state metrics: 1 s, or half a horizon of 2 s or less."""
-    return min(1.0, t_final / 2.0)
 
 
 def _bytes_needed(samples: int, n: int, substeps: int, every: int, sensor: Sensor | None,
@@ -65,7 +51,7 @@ def _bytes_needed(samples: int, n: int, substeps: int, every: int, sensor: Senso
     total = row * kept + per_span * span
     if disturbance is not None and not disturbance.pointwise and every != 1:
         total += 16.0 * substeps * samples
-    if every != 1 and controller.band_follows_w and _switching(controller) in BAND_CONDITION:
+    if every != 1 and controller.band_follows_w and switching_name(controller) in BAND_CONDITION:
         total += 8.0 * samples  # |s| off the strict condition, until the band is known
     return total
 
@@ -216,7 +202,7 @@ def simulate(
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     stream = None
     if every != 1:
-        stream = MetricStream(plant.order, ts, settle, run.eta, _switching(controller),
+        stream = MetricStream(plant.order, ts, settle, run.eta, switching_name(controller),
                               lambda w_max: controller.quasi_sliding_gain(np.array([w_max])),
                               not controller.band_follows_w)  # fmt: skip
     kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece: t, x, x_d, u, u_cmd, terms…
@@ -246,7 +232,7 @@ def simulate(
             "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(disturbance),
             "computation_delay": delay, "settle": settle, "t_end": (run.samples - 1) * ts}  # fmt: skip
     return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, ts=ts, settle=settle, eta=run.eta,
-                            switching=_switching(controller), quasi_sliding_gain=gain, diverged=failure is not None,
+                            switching=switching_name(controller), quasi_sliding_gain=gain, diverged=failure is not None,
                             t_diverged=t_diverged, info=info, record_every=every, failure=failure, tolerance=tolerance,
                             streamed_metrics=None if stream is None else stream.metrics(failure is not None, t_diverged,
                                                                                         tolerance))  # fmt: skip
@@ -428,20 +414,6 @@ def _limited(run: _Run, stop: tuple[float, ...]) -> bool:
     lo, hi = run.pa[PA_LO], run.pa[PA_HI]
     u = stop[-2] if stop else math.nan
     return bool(math.isfinite(lo) or math.isfinite(hi)) and (u <= lo or u >= hi)
-
-
-def join_pieces(kept: list[tuple[np.ndarray, ...]], empty: list[tuple[int, ...]]) -> list[np.ndarray]:
-    """The signals of a run recorded piece by piece, joined; arrays of the ``empty`` shapes when none was kept."""
-    if len(kept) == 1:
-        return list(kept[0])
-    if kept:
-        return [np.concatenate(parts) for parts in zip(*kept, strict=True)]
-    return [np.zeros(shape) for shape in empty]  # record_every = 0
-
-
-def _switching(controller: SampledLaw) -> str | None:
-    """The switching function's name of a law with a sliding variable, else None."""
-    return controller.switching.name if controller.kind.sliding else None  # type: ignore[attr-defined]
 
 
 def _check_drift(plant: Plant, x0: np.ndarray) -> float:

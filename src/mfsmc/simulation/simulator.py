@@ -24,9 +24,9 @@ import numpy as np
 from mfsmc._resources import check_fits
 from mfsmc._validation import check_vector
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
-from mfsmc.controllers.channels import MultiChannelLaw, MultiChannelModelFreeSMC
+from mfsmc.controllers.channels import MultiChannelLaw
 from mfsmc.controllers.law import surface
-from mfsmc.controllers.model_free import ModelFreeSMC
+from mfsmc.controllers.model_free import ModelFreeSMC, MultiChannelModelFreeSMC
 from mfsmc.controllers.tde import warn_if_unstable_matrix
 from mfsmc.plants.simulator import SimulatorPlant
 from mfsmc.references.reference import Reference
@@ -40,6 +40,7 @@ from mfsmc.simulation.channels import (
     many_channel_result,
 )
 from mfsmc.simulation.failure import Failure, UserFunctionError, function_name, likely_causes, stop_reason, stop_values
+from mfsmc.simulation.grid import sample_count, switching_name
 from mfsmc.simulation.result import MetricStream, SimulationResult, column_tolerance
 
 
@@ -47,7 +48,6 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
                        x0: object, settle: float, bound: float, sensor: Any, actuator: Any, disturbance: Any,
                        delay: int, every: int, tolerance: float | None = None) -> Any:  # fmt: skip
     """The run of :func:`mfsmc.simulate` for a :class:`~mfsmc.plants.simulator.SimulatorPlant`."""
-    from mfsmc.simulation.simulate import _switching, sample_count
 
     orders, m, nx = plant.orders, plant.channels, plant.state_size
     many = isinstance(controller, MultiChannelLaw)
@@ -160,7 +160,7 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
     streams = None
     if every != 1:  # the metrics of every sample; then only every k-th is kept
         streams = [_stream(controller, i, n, ts, settle) if many else
-                   MetricStream(n, ts, settle, getattr(controller, "eta", None), _switching(controller),
+                   MetricStream(n, ts, settle, getattr(controller, "eta", None), switching_name(controller),
                                 lambda w_max: controller.quasi_sliding_gain(np.array([w_max])), True)
                    for i, n in enumerate(orders)]  # fmt: skip
         for i, (n, lo) in enumerate(zip(orders, lows, strict=True)):
@@ -180,7 +180,7 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t
         gain = controller.quasi_sliding_gain(one["w"] if streams is None else np.array([streams[0].w_max]))
     return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_[:, 0], u_commanded=uc_[:, 0], terms=one, ts=ts, settle=settle,
                             eta=getattr(controller, "eta", None) if kind.sliding else None,
-                            switching=_switching(controller), quasi_sliding_gain=gain, diverged=diverged,
+                            switching=switching_name(controller), quasi_sliding_gain=gain, diverged=diverged,
                             t_diverged=t_diverged, info=info, record_every=every, failure=failure,
                             tolerance=tolerances[0], streamed_metrics=None if streams is None else
                             streams[0].metrics(diverged, t_diverged, tolerances[0]))  # fmt: skip

@@ -1,0 +1,107 @@
+"""The sampled grid and what every loop of a run shares: sample counts, the default settling time,
+segments, joining recorded pieces, spans of cells on threads, and the batched loop's metrics.
+
+The lowest module of :mod:`mfsmc.simulation` after the kernels and results: the entry points
+(``simulate.py``, ``channels.py``, ``simulator.py``, ``batch.py``) import it, it imports none of them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from mfsmc.controllers.base import SampledLaw
+from mfsmc.simulation.result import verdict
+
+VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
+
+
+def sample_count(t_final: float, ts: float) -> int:
+    """Samples t_k = k·Ts for k = 0 … ⌊t_final/Ts⌋ (a ratio within 1e-9 of an integer rounds to it)."""
+    ratio = t_final / ts
+    steps = round(ratio) if abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio) else math.floor(ratio)
+    return int(steps) + 1
+
+
+SEGMENT = 1 << 16  # samples per call of the loop when not every sample is kept (a multiple of 64)
+
+
+def default_settle(t_final: float) -> float:
+    """The default start of the steady-state metrics: 1 s, or half a horizon of 2 s or less."""
+    return min(1.0, t_final / 2.0)
+
+
+def join_pieces(kept: list[tuple[np.ndarray, ...]], empty: list[tuple[int, ...]]) -> list[np.ndarray]:
+    """The signals of a run recorded piece by piece, joined; arrays of the ``empty`` shapes when none was kept."""
+    if len(kept) == 1:
+        return list(kept[0])
+    if kept:
+        return [np.concatenate(parts) for parts in zip(*kept, strict=True)]
+    return [np.zeros(shape) for shape in empty]  # record_every = 0
+
+
+def switching_name(controller: SampledLaw) -> str | None:
+    """The switching function's name of a law with a sliding variable, else None."""
+    return controller.switching.name if controller.kind.sliding else None  # type: ignore[attr-defined]
+
+
+def available_cpus() -> int:
+    """The CPUs this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def run_on_threads(run: Callable[[int, int], None], cells: int, threads: int) -> None:
+    """Call ``run(lo, hi)`` on spans covering ``range(cells)``, on up to ``threads`` threads.
+
+    The loop releases the GIL, so the spans run in parallel. Spans start at
+    whole vectors of cells; a few spans per thread even out blocks that stop
+    early because all their cells diverged.
+    """
+    vectors = -(-cells // VECTOR)
+    spans = min(vectors, 4 * threads) if threads > 1 else 1
+    edges = [VECTOR * (vectors * i // spans) for i in range(spans)] + [cells]
+    if spans == 1:
+        run(0, cells)
+        return
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for _ in pool.map(run, edges[:-1], edges[1:]):  # re-raises a span's error
+            pass
+
+
+def batch_metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: int, sliding: bool,
+             tolerance: float | None) -> dict[str, Any]:  # fmt: skip
+    """A cell's metrics from its output columns (layout: ``_batch.py``), as ``compute_metrics`` gives them."""
+    count = int(row[0])
+    after = max(0, count - k_settle)
+    tail = 1 + 5 * (n + 1)
+
+    def col(j: int, i: int) -> float:
+        return float(row[1 + 5 * j + i])
+
+    def per(fn: Any) -> list[float | None]:
+        return [None if after == 0 else float(fn(j)) for j in range(n + 1)]
+
+    max_after = per(lambda j: max(-col(j, 3), col(j, 4)))  # max |x̃| = max(−min x̃, max x̃)
+    m: dict[str, Any] = {
+        "max_abs_error": max_after,
+        "max_abs_error_all": [max(col(j, 0), max_after[j] or 0.0) if count else None for j in range(n + 1)],
+        "error_min": per(lambda j: col(j, 3)),
+        "error_max": per(lambda j: col(j, 4)),
+        "rms_error": per(lambda j: np.sqrt(col(j, 1) / after)),
+        "iae": per(lambda j: col(j, 2) * ts),
+        "u_max": float(row[tail]) if count else None,
+        "u_total_variation": float(row[tail + 1]),
+    }
+    if sliding:
+        m["sliding_condition"] = float(row[tail + 2] / count) if count else None
+        m["sliding_violations"] = int(count - row[tail + 2])
+    diverged = count < samples
+    m["samples"] = count
+    m["diverged"] = diverged
+    m["t_diverged"] = count * ts if diverged else None
+    return verdict(m, tolerance)
