@@ -159,8 +159,43 @@ def simulate(
     >>> len(thin.t), thin.metrics["max_abs_error"] == r.metrics["max_abs_error"]
     (201, True)
     """
-    channels = isinstance(plant, MultiChannelPlant)
-    simulator = isinstance(plant, SimulatorPlant)
+    grid = _checked_grid(plant, controller, reference, t_final, ts, substeps, settle, bound, computation_delay,
+                         record_every, tolerance)  # fmt: skip
+    if isinstance(plant, SimulatorPlant):  # the simulator integrates itself, in Python
+        if grid.substeps != 1:
+            raise ValueError(f"substeps must be 1 for a simulator plant, which integrates itself; got {grid.substeps}")
+        return simulate_simulator(plant, controller, reference, grid.t_final, grid.ts, x0, grid.settle, grid.bound,  # type: ignore[no-any-return]
+                                  sensor, actuator, disturbance, grid.delay, grid.every, grid.tolerance)  # fmt: skip
+    if isinstance(plant, MultiChannelPlant):  # sensors, actuators, disturbances and references one per channel
+        return simulate_channels(plant, controller, reference, grid.t_final, grid.ts, x0, grid.substeps,  # type: ignore[return-value]
+                                 grid.settle, grid.bound, compiled, sensor, actuator, disturbance, grid.delay,
+                                 grid.every, grid.tolerance)  # fmt: skip
+    _check_pieces(plant, controller, sensor, actuator, disturbance)
+    run = _prepare(plant, controller, reference, grid.t_final, grid.ts, x0, grid.substeps, grid.settle, grid.bound,
+                   sensor, actuator, disturbance, grid.delay, grid.every)  # fmt: skip
+    kernel = compiled_kernel(plant, controller, run.pieces) if compiled else python_kernel(plant, controller, run.pieces)
+    return _recorded(run, kernel, grid, (sensor, actuator, disturbance))
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The checked time grid and run settings of :func:`simulate`."""
+
+    t_final: float
+    ts: float
+    substeps: int
+    settle: float
+    bound: float
+    delay: int
+    every: int
+    tolerance: float | None
+
+
+def _checked_grid(plant: Any, controller: Any, reference: Any, t_final: float, ts: float, substeps: int,
+                  settle: float | None, bound: float, delay: int, every: int, tolerance: float | None) -> _Grid:  # fmt: skip
+    """The kinds of the plant, law and reference, and the grid's numbers, checked (a TypeError or ValueError
+    naming the argument)."""
+    channels, simulator = isinstance(plant, MultiChannelPlant), isinstance(plant, SimulatorPlant)
     if not isinstance(plant, Plant) and not channels and not simulator:
         raise TypeError(f"plant must be an mfsmc.Plant or a SimulatorPlant, got {type(plant).__name__}")
     if not isinstance(controller, SampledLaw):
@@ -171,22 +206,17 @@ def simulate(
     t_final = check_positive("t_final", t_final)
     if t_final < ts:
         raise ValueError(f"t_final must be >= ts = {ts}, got {t_final}")
-    substeps = check_count("substeps", substeps)
     settle = default_settle(t_final) if settle is None else check_real("settle", settle)
     if not 0.0 <= settle < t_final:
         raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
-    bound = check_positive("bound", bound)
-    delay = check_nonnegative_int("computation_delay", computation_delay)
-    every = check_nonnegative_int("record_every", record_every)
-    tolerance = check_tolerance(tolerance)
-    if simulator:
-        if substeps != 1:
-            raise ValueError(f"substeps must be 1 for a simulator plant, which integrates itself; got {substeps}")
-        return simulate_simulator(plant, controller, reference, t_final, ts, x0, settle, bound, sensor, actuator,  # type: ignore[no-any-return]
-                                  disturbance, delay, every, tolerance)  # fmt: skip
-    if channels:  # sensors, actuators, disturbances and references one per channel
-        return simulate_channels(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, compiled,  # type: ignore[return-value]
-                                 sensor, actuator, disturbance, delay, every, tolerance)  # fmt: skip
+    return _Grid(t_final, ts, check_count("substeps", substeps), settle, check_positive("bound", bound),
+                 check_nonnegative_int("computation_delay", delay), check_nonnegative_int("record_every", every),
+                 check_tolerance(tolerance))  # fmt: skip
+
+
+def _check_pieces(plant: Plant, controller: SampledLaw, sensor: Any, actuator: Any, disturbance: Any) -> None:
+    """A single-channel run's law matches its plant's order and its pieces are mfsmc's; warns when the time-delay
+    estimate is unstable for the model-free law's b̄."""
     if plant.order != controller.order:
         raise ValueError(f"plant order {plant.order} and controller order {controller.order} differ")
     for name, obj, kind in (("sensor", sensor, Sensor), ("actuator", actuator, Actuator),
@@ -195,14 +225,17 @@ def simulate(
             raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
     if isinstance(controller, ModelFreeSMC):
         warn_if_unstable(plant.gain, controller.input_gain)
-    run = _prepare(plant, controller, reference, t_final, ts, x0, substeps, settle, bound, sensor, actuator,
-                   disturbance, delay, every)  # fmt: skip
-    kernel = compiled_kernel(plant, controller, run.pieces) if compiled else python_kernel(plant, controller, run.pieces)
+
+
+def _recorded(run: _Run, kernel: Kernel, grid: _Grid, pieces: tuple[Any, Any, Any]) -> SimulationResult:
+    """Run the loop over the whole grid, keeping every ``every``-th sample and streaming the metrics when not every
+    one is kept, then build the result (with why the run stopped, if it did)."""
+    plant, controller, ts, every = run.plant, run.controller, run.ts, run.every
     kind = controller.kind
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     stream = None
     if every != 1:
-        stream = MetricStream(plant.order, ts, settle, run.eta, switching_name(controller),
+        stream = MetricStream(plant.order, ts, grid.settle, run.eta, switching_name(controller),
                               lambda w_max: controller.quasi_sliding_gain(np.array([w_max])),
                               not controller.band_follows_w)  # fmt: skip
     kept: list[tuple[np.ndarray, ...]] = []  # the recorded samples of each piece: t, x, x_d, u, u_cmd, terms…
@@ -219,21 +252,24 @@ def simulate(
     done, kernel, stop = _execute(run, _fresh(run), kernel, 0, run.samples, take)
     failure = None if done == run.samples else _failure(run, kernel, done, stop)
     t_diverged = None if failure is None else done * ts
+    tolerance = grid.tolerance
     if failure is not None and tolerance is None:  # the reference's range over the whole run, not the samples run
-        tolerance = reference_tolerance(reference, ts, run.samples, plant.order)
+        tolerance = reference_tolerance(run.reference, ts, run.samples, plant.order)
     t_, x_, xd_, u_, uc_, *term_arrays = join_pieces(kept, [(0,), (0, plant.order + 1), (0, plant.order + 1),
                                                             *[(0,)] * (2 + len(names))])  # fmt: skip
     terms = dict(zip(names, term_arrays, strict=True))
     gain = None
     if kind.sliding:
         gain = controller.quasi_sliding_gain(terms["w"] if stream is None else np.array([stream.w_max]))
-    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": substeps,
+    sensor, actuator, disturbance = pieces
+    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": run.substeps,
             "compiled": kernel.compiled, "specialised": kernel.compiled and kernel.specialised,
             "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(disturbance),
-            "computation_delay": delay, "settle": settle, "t_end": (run.samples - 1) * ts}  # fmt: skip
-    return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, ts=ts, settle=settle, eta=run.eta,
-                            switching=switching_name(controller), quasi_sliding_gain=gain, diverged=failure is not None,
-                            t_diverged=t_diverged, info=info, record_every=every, failure=failure, tolerance=tolerance,
+            "computation_delay": grid.delay, "settle": grid.settle, "t_end": (run.samples - 1) * ts}  # fmt: skip
+    return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, ts=ts, settle=grid.settle,
+                            eta=run.eta, switching=switching_name(controller), quasi_sliding_gain=gain,
+                            diverged=failure is not None, t_diverged=t_diverged, info=info, record_every=every,
+                            failure=failure, tolerance=tolerance,
                             streamed_metrics=None if stream is None else stream.metrics(failure is not None, t_diverged,
                                                                                         tolerance))  # fmt: skip
 
