@@ -548,5 +548,7 @@ def test_a_many_channel_plant_whose_own_loop_is_on_disk_runs_there_at_once(monke
         assert mfsmc.simulate(plant, law, refs, 0.01, TS).info["specialised"]  # compiled, or loaded, and saved
     key = kernels.channels_key(plant, law)
     monkeypatch.delitem(kernels._MODULES, key)
+    for record in (kernels.first_tier._FIRST_TIER, kernels.first_tier._SECONDS):  # what this process knew of it:
+        monkeypatch.delitem(record, key, raising=False)  # an earlier test here may have run it on the first tier
     assert kernels._specialised_on_disk(key, "mfsmc_channels")  # as a new process sees it
     assert mfsmc.simulate(plant, law, refs, 0.01, TS).info["specialised"]

@@ -306,7 +306,7 @@ def test_a_new_drift_runs_on_the_first_tier_and_on_its_own_loop_once_it_has_run_
         return -(0.8123 * x[1] + 2.0 * x[0]) / 2.0
 
     plant, ctrl = Plant(2, drift, gain=0.5), ModelFreeSMC(2, 20.0, 0.1)
-    monkeypatch.setattr(kernels, "_specialised_on_disk", lambda key, prefix: False)
+    monkeypatch.setattr(kernels.first_tier, "_specialised_on_disk", lambda key, prefix: False)
     monkeypatch.setitem(kernels._SECONDS, kernels.kernel_key(plant, ctrl), 0.0)
     monkeypatch.setenv("MFSMC_OWN_LOOP_AFTER", "inf")
     runs = [simulate(plant, ctrl, Sine(), 0.1, 1e-4, settle=0.0) for _ in range(2)]
