@@ -244,23 +244,27 @@ def test_help_is_complete(command: str) -> None:
     assert code == 0 and "Usage: " in out and "--help" in out
 
 
-def test_bench_json_reports_every_figure(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The bench's JSON, every figure in it, with the compiles of new drifts stubbed (their real timing: the slow
-    test below; each compiles a drift never seen before, some 50 s in all)."""
+def test_bench_prints_its_report_as_json_and_as_a_table(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command's two outputs of one report, with its derived ratios computed (the measurement itself is the
+    slow test below: it compiles a dozen loops and drifts never seen before, about a minute)."""
+    import dataclasses
+
     import mfsmc.bench
 
-    monkeypatch.setattr(mfsmc.bench, "new_drift_compile", lambda specialised=False, channels=False: (
-        (2.0 if specialised else 0.1) * (3.0 if channels else 1.0)))
-    code, out, _ = invoke("bench", "--repeats", "1", "--python-steps", "200", "--no-c", "--no-first-run", "--json")
-    assert code == 0
-    report = json.loads(out)
-    assert report["steps"] == 300_000 and report["compiled_ns_per_step"] > 0 and report["c_fresh_ns_per_step"] is None
-    assert report["new_drift_compile_s"] == 0.1 and report["new_drift_specialised_compile_s"] == 2.0
-    assert report["new_arm_drift_compile_s"] == pytest.approx(0.3) and report["first_run"] is None
-    assert report["first_tier_ns_per_step"] > 0 and report["arm_first_tier_ns_per_step"] > 0
-    assert report["parameters_ns_per_step"] > 0 and report["parameters_ratio_to_c_reuse_parameters"] is None
-    assert set(report["step_us"]) >= {"simple_pid.PID", "model_free", "tdc", "ipid", "pid"}
-    assert report["exported_c_step_ns"] is None  # --no-c: no compiler is used
+    figures = {f.name: float(i + 2) for i, f in enumerate(dataclasses.fields(mfsmc.bench.BenchReport))}
+    figures |= {"steps": 300_000, "repeats": 1, "python_steps": 200, "c_compiler": "gcc -O2", "first_run": None,
+                "step_us": {"simple_pid.PID": 0.7, "model_free": 0.5}, "exported_c_step_ns": None}  # fmt: skip
+    report = mfsmc.bench.BenchReport(**figures)
+    asked = []
+    monkeypatch.setattr(mfsmc.bench, "benchmark", lambda **kw: asked.append(kw) or report)
+    code, out, _ = invoke("bench", "--repeats", "1", "--python-steps", "200", "--no-first-run", "--json")
+    assert code == 0 and asked == [{"repeats": 1, "python_steps": 200, "c": True, "compiler": None, "reproduce": False}]
+    printed = json.loads(out)
+    assert printed["compiled_ns_per_step"] == figures["compiled_ns_per_step"]
+    assert printed["ratio_to_c_reuse"] == pytest.approx(figures["compiled_ns_per_step"] / figures["c_reuse_ns_per_step"])
+    assert printed["speedup_over_python"] == pytest.approx(figures["python_ns_per_step"] / figures["compiled_ns_per_step"])
+    code, text, _ = invoke("bench", "--repeats", "1", "--no-first-run")
+    assert code == 0 and "a new drift of the arm (B a function of x)" in text
 
 
 @pytest.mark.slow
