@@ -50,9 +50,7 @@ from mfsmc.plants.channels import MultiChannelPlant
 
 RATE = ("lam", "reaching_gain", "pole", "cutoff")
 GAIN = ("input_gain", "alpha")
-SCALED = (*RATE, *GAIN, "K", "eta", "phi", "k1", "k2")
 POLE_LAWS = ("pid", "ipid", "computed_torque")
-SENSOR_KEYS = ("cutoff",)
 
 
 @dataclass(frozen=True)
