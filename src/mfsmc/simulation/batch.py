@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -107,17 +108,55 @@ def simulate_batch(
     if not compiled:
         return _one_by_one(plants, controllers, reference, t_final, ts, x0, substeps, settle, disturbance, actuators,
                            bound, tolerance=tolerance)  # fmt: skip
-    first = plants[0]
-    if isinstance(first, MultiChannelPlant):  # references, disturbances and x0 as simulate takes them for it
-        settle_ = None if settle is None else check_real("settle", settle)
+    threads = available_cpus() if threads is None else check_count("threads", threads)
+    grid = _BatchGrid.checked(t_final, ts, substeps, settle, bound)
+    if isinstance(plants[0], MultiChannelPlant):  # references, disturbances and x0 as simulate takes them for it
+        return simulate_channels_batch(plants, controllers, reference, grid.t_final, grid.ts, x0, grid.substeps,
+                                       grid.settle, disturbance, actuators, grid.bound, threads, tolerance)  # fmt: skip
+    _check_cells(plants, controllers)
+    _warn_if_unstable(plants, controllers)
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        raise TypeError(f"disturbance must be a Disturbance, got {type(disturbance).__name__}")
+    arrays = _Cells.of(plants, controllers, reference, grid, x0, disturbance, actuators)
+    out = _run_cells(arrays, plants[0], controllers, grid, threads)
+    if out is None:  # a drift Numba cannot compile: simulate runs it in Python, and says so
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
+            return _one_by_one(plants, controllers, reference, grid.t_final, grid.ts, arrays.starts, grid.substeps,
+                               grid.settle, disturbance, arrays.actuators, grid.bound, compiled=True,
+                               tolerance=tolerance)  # fmt: skip
+    tol = column_tolerance(arrays.ref[:, 0], tolerance)
+    metrics = [batch_metrics(out[i], arrays.n, grid.ts, arrays.samples, arrays.k_settle, arrays.sliding, tol)
+               for i in range(cells)]  # fmt: skip
+    if arrays.sliding:
+        for m, c, bw in zip(metrics, controllers, arrays.band, strict=True):
+            m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
+    return metrics
+
+
+@dataclass(frozen=True)
+class _BatchGrid:
+    """The checked time grid of a batch: horizon, sample period, RK4 substeps, settling time, divergence bound."""
+
+    t_final: float
+    ts: float
+    substeps: int
+    settle: float
+    bound: float
+
+    @staticmethod
+    def checked(t_final: float, ts: float, substeps: int, settle: float | None, bound: float) -> _BatchGrid:
+        settle = None if settle is None else check_real("settle", settle)
         t_final, ts = check_positive("t_final", t_final), check_positive("ts", ts)
-        settle_ = default_settle(t_final) if settle_ is None else settle_
-        if not 0.0 <= settle_ < t_final:
-            raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle_}")
-        return simulate_channels_batch(plants, controllers, reference, t_final, ts, x0, check_count("substeps", substeps),
-                                       settle_, disturbance, actuators, check_positive("bound", bound),
-                                       available_cpus() if threads is None else check_count("threads", threads),
-                                       tolerance)  # fmt: skip
+        settle = default_settle(t_final) if settle is None else settle
+        if not 0.0 <= settle < t_final:
+            raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
+        return _BatchGrid(t_final, ts, check_count("substeps", substeps), settle, check_positive("bound", bound))
+
+
+def _check_cells(plants: Sequence[Plant], controllers: Sequence[SampledLaw]) -> None:
+    """The cells share one drift and order, and their laws one kind and compiled step."""
+    first = plants[0]
     key = fingerprint_of_drift(first)
     for i, c in enumerate(controllers):
         if not isinstance(c, SampledLaw):
@@ -129,80 +168,96 @@ def simulate_batch(
         same_drift = p.drift is first.drift and p.takes_params == first.takes_params
         if not (same_drift or fingerprint_of_drift(p) == key) or p.order != first.order or c.order != first.order:
             raise ValueError(f"plants[{i}] must share the first plant's drift and order ({first.name!r}, {first.order})")
-    n = first.order
-    _warn_if_unstable(plants, controllers)
-    ts = check_positive("ts", ts)
-    t_final = check_positive("t_final", t_final)
-    substeps = check_count("substeps", substeps)
-    settle = default_settle(t_final) if settle is None else check_real("settle", settle)
-    if not 0.0 <= settle < t_final:
-        raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
-    if disturbance is not None and not isinstance(disturbance, Disturbance):
-        raise TypeError(f"disturbance must be a Disturbance, got {type(disturbance).__name__}")
-    samples = sample_count(t_final, ts)
-    check_fits(f"simulate_batch: {cells:,} cells of {samples:,} samples",
-               8.0 * samples * ((n + 1) + (2 * substeps if disturbance is not None else 0)) + 8.0 * cells * (64 + 8 * n),
-               "the reference table grows with the samples: shorten the horizon or lengthen ts, or run the cells "
-               "one by one through simulate with record_every=0")  # fmt: skip
-    ref = reference.table(ts, samples, n)
-    dist = np.zeros(0) if disturbance is None else disturbance.table(ts, samples, substeps)
-    acts = [None] * cells if actuators is None else list(actuators)
-    if len(acts) != cells or not all(a is None or isinstance(a, Actuator) for a in acts):
-        raise ValueError(f"actuators must be one Actuator or None per cell ({cells})")
-    P_act = np.stack([ideal_parameters(0)[1] if a is None else a.parameters(0) for a in acts])
-    decay = np.array([_lag_decay(a, ts / substeps) for a in acts])
-    starts = np.empty((cells, n))
-    for i in range(cells):
-        given = None if x0 is None else x0[i]
-        starts[i] = ref[0, :n] if given is None else check_vector(f"x0[{i}]", given, n)
-    pp = max(1, first.param_array.shape[0])
-    P_plant = np.zeros((cells, pp))
-    for i, p in enumerate(plants):
-        P_plant[i, : p.param_array.shape[0]] = p.param_array
-    B = np.array([p.gain for p in plants])
-    P_ctrl = np.stack([c.parameters for c in controllers])
-    if len({p.shape for p in P_ctrl}) > 1:
-        raise ValueError("the laws' parameter arrays must have one size (laws of one order)")
-    MEM0 = np.stack([c.initial_state() for c in controllers])
-    sliding = controllers[0].kind.sliding
-    if sliding and controllers[0].band_follows_w:
-        raise ValueError(f"a {type(controllers[0]).__name__}'s quasi-sliding band follows the run's max |w|, which "
-                         "the batched loop does not know in advance: run its cells through simulate")  # fmt: skip
-    band = np.array([2.0 * c.quasi_sliding_gain(np.zeros(0)) * ts if sliding else 0.0 for c in controllers])
-    eta = np.array([c.eta if sliding else 0.0 for c in controllers])  # type: ignore[attr-defined]
-    k_settle = int(np.argmax(np.arange(samples) * ts >= settle - 1e-9 * ts))
-    bound = check_positive("bound", bound)
-    OUT = np.zeros((cells, metric_columns(n)))
+
+
+@dataclass(frozen=True)
+class _Cells:
+    """Every cell's arrays, as the batched loop takes them (one row a cell), and the tables the cells share."""
+
+    n: int
+    samples: int
+    k_settle: int
+    ref: np.ndarray
+    dist: np.ndarray
+    actuators: list[Actuator | None]
+    P_act: np.ndarray
+    decay: np.ndarray
+    starts: np.ndarray
+    P_plant: np.ndarray
+    B: np.ndarray
+    P_ctrl: np.ndarray
+    MEM0: np.ndarray
+    sliding: bool
+    band: np.ndarray
+    eta: np.ndarray
+
+    @staticmethod
+    def of(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Reference, grid: _BatchGrid,
+           x0: Sequence[Any] | None, disturbance: Disturbance | None, actuators: Sequence[Any] | None) -> _Cells:  # fmt: skip
+        """The cells' arrays, once it is known that they fit in memory."""
+        cells, first, ts = len(plants), plants[0], grid.ts
+        n, samples = first.order, sample_count(grid.t_final, ts)
+        check_fits(f"simulate_batch: {cells:,} cells of {samples:,} samples",
+                   8.0 * samples * ((n + 1) + (2 * grid.substeps if disturbance is not None else 0))
+                   + 8.0 * cells * (64 + 8 * n),
+                   "the reference table grows with the samples: shorten the horizon or lengthen ts, or run the cells "
+                   "one by one through simulate with record_every=0")  # fmt: skip
+        ref = reference.table(ts, samples, n)
+        acts = [None] * cells if actuators is None else list(actuators)
+        if len(acts) != cells or not all(a is None or isinstance(a, Actuator) for a in acts):
+            raise ValueError(f"actuators must be one Actuator or None per cell ({cells})")
+        starts = np.empty((cells, n))
+        for i in range(cells):
+            given = None if x0 is None else x0[i]
+            starts[i] = ref[0, :n] if given is None else check_vector(f"x0[{i}]", given, n)
+        P_plant = np.zeros((cells, max(1, first.param_array.shape[0])))
+        for i, p in enumerate(plants):
+            P_plant[i, : p.param_array.shape[0]] = p.param_array
+        P_ctrl = np.stack([c.parameters for c in controllers])
+        if len({p.shape for p in P_ctrl}) > 1:
+            raise ValueError("the laws' parameter arrays must have one size (laws of one order)")
+        sliding = controllers[0].kind.sliding
+        if sliding and controllers[0].band_follows_w:
+            raise ValueError(f"a {type(controllers[0]).__name__}'s quasi-sliding band follows the run's max |w|, which "
+                             "the batched loop does not know in advance: run its cells through simulate")  # fmt: skip
+        return _Cells(
+            n, samples, int(np.argmax(np.arange(samples) * ts >= grid.settle - 1e-9 * ts)), ref,
+            np.zeros(0) if disturbance is None else disturbance.table(ts, samples, grid.substeps), acts,
+            np.stack([ideal_parameters(0)[1] if a is None else a.parameters(0) for a in acts]),
+            np.array([_lag_decay(a, ts / grid.substeps) for a in acts]), starts, P_plant,
+            np.array([p.gain for p in plants]), P_ctrl, np.stack([c.initial_state() for c in controllers]), sliding,
+            np.array([2.0 * c.quasi_sliding_gain(np.zeros(0)) * ts if sliding else 0.0 for c in controllers]),
+            np.array([c.eta if sliding else 0.0 for c in controllers]),  # type: ignore[attr-defined]
+        )  # fmt: skip
+
+
+def _run_cells(a: _Cells, first: Plant, controllers: Sequence[SampledLaw], grid: _BatchGrid,
+               threads: int) -> np.ndarray | None:  # fmt: skip
+    """The cells' metric columns (layout: ``_batch.py``), one compiled loop per law variant with or without an
+    actuator, spans of cells on threads; None when Numba cannot compile the drift."""
+    n = a.n
+    OUT = np.zeros((len(controllers), metric_columns(n)))
     for j in range(n + 1):
         OUT[:, 1 + 5 * j + 3] = np.inf  # running min of x̃^(j)
         OUT[:, 1 + 5 * j + 4] = -np.inf  # running max
-    threads = available_cpus() if threads is None else check_count("threads", threads)
-    kinds = np.array([c.variant for c in controllers]) * 2 + np.array([a is not None for a in acts])
+    kinds = np.array([c.variant for c in controllers]) * 2 + np.array([act is not None for act in a.actuators])
     for kind in np.unique(kinds):  # one kernel per variant (switching function), with or without an actuator
         rows = np.flatnonzero(kinds == kind)
-        loop = batch_kernel(first, controllers[rows[0]], actuated=acts[rows[0]] is not None)
-        pl, b, pc, mem, x, bw, et, pa, dc = (P_plant[rows], B[rows], P_ctrl[rows], MEM0[rows], starts[rows], band[rows],
-                                             eta[rows], P_act[rows], decay[rows])  # fmt: skip
+        loop = batch_kernel(first, controllers[rows[0]], actuated=a.actuators[rows[0]] is not None)
+        pl, b, pc, mem, x, bw, et, pa, dc = (a.P_plant[rows], a.B[rows], a.P_ctrl[rows], a.MEM0[rows], a.starts[rows],
+                                             a.band[rows], a.eta[rows], a.P_act[rows], a.decay[rows])  # fmt: skip
         part = OUT[rows]
 
         def run(lo: int, hi: int) -> None:
-            loop(pl[lo:hi], b[lo:hi], pc[lo:hi], mem[lo:hi], ref, x[lo:hi], ts, substeps, bound, k_settle,  # noqa: B023
-                 bw[lo:hi], et[lo:hi], dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
+            loop(pl[lo:hi], b[lo:hi], pc[lo:hi], mem[lo:hi], a.ref, x[lo:hi], grid.ts, grid.substeps, grid.bound,  # noqa: B023
+                 a.k_settle, bw[lo:hi], et[lo:hi], a.dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
 
         try:
             run_on_threads(run, len(rows), threads)
-        except NumbaError:  # a drift Numba cannot compile: simulate runs it in Python, and says so
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
-                return _one_by_one(plants, controllers, reference, t_final, ts, starts, substeps, settle, disturbance,
-                                   acts, bound, compiled=True, tolerance=tolerance)  # fmt: skip
+        except NumbaError:
+            return None
         OUT[rows] = part
-    tol = column_tolerance(ref[:, 0], tolerance)
-    out = [batch_metrics(OUT[i], n, ts, samples, k_settle, sliding, tol) for i in range(cells)]
-    if sliding:
-        for m, c, bw in zip(out, controllers, band, strict=True):
-            m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
-    return out
+    return OUT
 
 
 def _one_by_one(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Any, t_final: float, ts: float,
