@@ -94,14 +94,14 @@ def check_pairs(suite: Suite) -> Suite:
     """Build every plant × law pair of the suite once (a :class:`SuiteError` naming the first that fails)."""
     for i, p in enumerate(suite.plants):
         try:
-            plant = build_plant(p)
+            s = setup(p, suite.league.ts)
         except (ValueError, TypeError) as err:
             raise SuiteError(suite.source, f"plant[{i}]", str(err)) from None
         for j, law in enumerate(suite.laws):
             where = f"law[{j}] ({law.name}) on plant {p.name!r}"
             try:
-                if applicable(law, plant) is None:
-                    build_law(law, plant, p, midpoint(law, plant))
+                if applicable(law, s.plant) is None:
+                    build_law(law, s.plant, p, midpoint(law, s.plant), s.scales)
             except ScenarioError as err:
                 raise SuiteError(suite.source, where, f"{err.where}: {err.message}") from None
             except (ValueError, TypeError) as err:
@@ -202,12 +202,9 @@ def setup(entry: PlantEntry, ts: float) -> Setup:
 
 
 def build_law(law: LawEntry, plant: Any, entry: PlantEntry, values: dict[str, float],
-              scales: list[design.Scale] | None = None) -> tuple[Any, list[float | None]]:  # fmt: skip
-    """The law of a suite entry with these relative values, limited to the plant's actuator limits, and each
-    channel's sensor cutoff (None: the suite's ``noise_cutoff``)."""
-    if scales is None:
-        refs = references(entry, plant)
-        scales = design.scales(plant, refs if isinstance(plant, MultiChannelPlant) else [refs], 1.0, entry.u_limit)
+              scales: list[design.Scale]) -> tuple[Any, list[float | None]]:  # fmt: skip
+    """The law of a suite entry with these relative values in these channels' units (:func:`setup`), limited to
+    the plant's actuator limits, and each channel's sensor cutoff (None: the suite's ``noise_cutoff``)."""
     limits = [-entry.u_limit, entry.u_limit]
     tables, cutoffs = [], []
     for n, scale in zip(orders(plant), scales, strict=True):
