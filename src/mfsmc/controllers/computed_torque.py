@@ -29,7 +29,7 @@ from mfsmc._jit import fingerprint, jit_copy
 from mfsmc._validation import check_limits, check_order, check_orders, check_positive, is_channels, per_channel
 from mfsmc.controllers import law
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.controllers.channels import MultiChannelLaw
+from mfsmc.controllers.channels import MultiChannelLaw, _pairs
 from mfsmc.controllers.registry import LawKind, Layout, register
 from mfsmc.tables import Pair, Positive, Table
 
@@ -173,6 +173,7 @@ def make_channels_step(fhat: Callable[..., Any], ghat: Callable[..., Any], order
     m, size, nx = len(orders), MEMORY.size, sum(orders)
     width = max(orders) + 1
     offsets = tuple(int(v) for v in np.cumsum((0, *(n + 1 for n in orders[:-1]))))
+    limits = law.apply_limits
 
     @numba.njit(error_model="numpy")
     def computed_torque_channels_step(p, memory, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
@@ -195,7 +196,7 @@ def make_channels_step(fhat: Callable[..., Any], ghat: Callable[..., Any], order
         cmd = np.linalg.solve(gm, v)
         for c in range(m):
             at, o = c * (3 + width), offsets[c]
-            u[c] = limits_c(cmd[c], p[at], p[at + 1])
+            u[c] = limits(cmd[c], p[at], p[at + 1])
             memory[c * size + 1] = f[c]
             memory[c * size + 2] = gm[c, c]
             memory[c * size + 3] = cmd[c]
@@ -204,8 +205,6 @@ def make_channels_step(fhat: Callable[..., Any], ghat: Callable[..., Any], order
 
     return computed_torque_channels_step
 
-
-limits_c = law.apply_limits
 
 
 class MultiChannelComputedTorque(MultiChannelLaw):
@@ -238,10 +237,7 @@ class MultiChannelComputedTorque(MultiChannelLaw):
                 raise TypeError(f"{name} must be a function (t, X) -> {'m values' if name == 'fhat' else 'm rows'}, got {fn!r}")
         self.fhat, self.ghat = fhat, ghat
         self.lam = tuple(check_positive(f"lam[{i}]", v) for i, v in enumerate(per_channel("lam", lam, m)))
-        pairs = [None] * m if u_limits is None else (
-            [u_limits] * m if len(u_limits) == 2 and all(isinstance(v, int | float) for v in u_limits) else list(u_limits))
-        if len(pairs) != m:
-            raise ValueError(f"u_limits must be one pair or {m} (one per channel), got {u_limits!r}")
+        pairs = _pairs("u_limits", u_limits, m)
         self.u_limits = tuple(None if q is None else check_limits(f"u_limits[{i}]", q) for i, q in enumerate(pairs))  # type: ignore[assignment]
         self.integral = bool(integral)
         self._compiled = make_channels_step(fhat, ghat, self.order)

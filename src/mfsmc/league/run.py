@@ -61,7 +61,8 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Sine
 from mfsmc.scenarios.loader import ScenarioError, explain, import_function
 from mfsmc.sensors.sensor import Sensor
-from mfsmc.simulation.simulate import sample_count, simulate
+from mfsmc.simulation.grid import sample_count
+from mfsmc.simulation.simulate import simulate
 from mfsmc.tuning.search import REFUSED_COST, search
 
 CONDITIONS = ("ideal", "nominal", "variation", "step", "sine", "tight", "lag", "reference")

@@ -75,16 +75,16 @@ def record(result: Any, limits: list[float], weight: float, window: float) -> di
                 "u_peak": None, "signal": None}  # fmt: skip
     k = int(np.searchsorted(result.t, result.settle - 1e-12))
     u = result.u.reshape(len(result.t), -1)[k:]
-    shares, chat, sat, slow = [], [], [], []
+    shares, errors, chat, sat, slow = [], [], [], [], []
     for c, ch in enumerate(chans):
-        xd = ch.x_d[:, 0]
+        xd, err = ch.x_d[:, 0], np.abs(ch.error[k:, 0])
         span = float(np.ptp(xd)) or float(np.abs(xd).max()) or 1.0
-        shares.append(float(np.abs(ch.error[k:, 0]).mean()) / span)
+        shares.append(float(err.mean()) / span)
+        errors.append(float(err.max()))
         chat.append(chatter(u[:, c], result.ts, window))
         slow.append(float(np.abs(moving_average(u[:, c], result.ts, window)).max()))
         sat.append(float(np.mean(np.abs(u[:, c]) >= AT_LIMIT * limits[c])))
     cost = float(np.mean(shares) + weight * np.mean([x / lim for x, lim in zip(chat, limits, strict=True)]))
-    errors = [float(np.abs(ch.error[k:, 0]).max()) for ch in chans]
     tail = max(0, len(result.t) - round(0.5 / result.ts))  # the last half second, channel 1
     return {"failed": bool(m["failed"]), "diverged": False, "cost": cost if math.isfinite(cost) else DIVERGED,
             "max_error": max(errors), "error_share": float(np.mean(shares)), "chatter": float(sum(chat)),

@@ -42,8 +42,9 @@ from mfsmc.scenarios.schema import (
 )
 from mfsmc.sensors.sensor import Sensor
 from mfsmc.simulation.batch import simulate_batch
+from mfsmc.simulation.grid import default_settle
 from mfsmc.simulation.result import SimulationResult
-from mfsmc.simulation.simulate import default_settle, simulate
+from mfsmc.simulation.simulate import simulate
 from mfsmc.variation.montecarlo import Distribution, MonteCarloResult, check_parameter_names, monte_carlo
 
 

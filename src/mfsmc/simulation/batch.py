@@ -13,7 +13,7 @@ import numpy as np
 from mfsmc._internals import NumbaError
 from mfsmc._jit import fingerprint, python_function
 from mfsmc._resources import check_fits
-from mfsmc._validation import check_count, check_positive, check_real, check_vector
+from mfsmc._validation import check_count, check_positive, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
@@ -25,7 +25,7 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.channels import simulate_channels_batch
-from mfsmc.simulation.grid import available_cpus, batch_metrics, default_settle, run_on_threads, sample_count
+from mfsmc.simulation.grid import available_cpus, batch_metrics, checked_settle, run_on_threads, sample_count
 from mfsmc.simulation.kernels import batch_kernel
 from mfsmc.simulation.result import check_tolerance, column_tolerance
 from mfsmc.simulation.simulate import simulate
@@ -146,12 +146,9 @@ class _BatchGrid:
 
     @staticmethod
     def checked(t_final: float, ts: float, substeps: int, settle: float | None, bound: float) -> _BatchGrid:
-        settle = None if settle is None else check_real("settle", settle)
         t_final, ts = check_positive("t_final", t_final), check_positive("ts", ts)
-        settle = default_settle(t_final) if settle is None else settle
-        if not 0.0 <= settle < t_final:
-            raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
-        return _BatchGrid(t_final, ts, check_count("substeps", substeps), settle, check_positive("bound", bound))
+        return _BatchGrid(t_final, ts, check_count("substeps", substeps), checked_settle(settle, t_final),
+                          check_positive("bound", bound))  # fmt: skip
 
 
 def _check_cells(plants: Sequence[Plant], controllers: Sequence[SampledLaw]) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from mfsmc._validation import check_real
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.simulation.result import verdict
 
@@ -29,6 +30,14 @@ def sample_count(t_final: float, ts: float) -> int:
 
 
 SEGMENT = 1 << 16  # samples per call of the loop when not every sample is kept (a multiple of 64)
+
+
+def checked_settle(settle: float | None, t_final: float) -> float:
+    """The start of the steady-state metrics: :func:`default_settle` when None, else a real number in [0, t_final)."""
+    settle = default_settle(t_final) if settle is None else check_real("settle", settle)
+    if not 0.0 <= settle < t_final:
+        raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
+    return settle
 
 
 def default_settle(t_final: float) -> float:

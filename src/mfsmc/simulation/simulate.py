@@ -12,7 +12,7 @@ import numpy as np
 
 from mfsmc._jit import python_function
 from mfsmc._resources import check_fits
-from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_real, check_vector
+from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.actuators.steps import PA_HI, PA_LO
 from mfsmc.controllers.base import SampledLaw
@@ -35,7 +35,7 @@ from mfsmc.simulation.failure import (
     stop_values,
     watched,
 )
-from mfsmc.simulation.grid import SEGMENT, default_settle, join_pieces, sample_count, switching_name
+from mfsmc.simulation.grid import SEGMENT, checked_settle, join_pieces, sample_count, switching_name
 from mfsmc.simulation.kernels import Kernel, Pieces, compiled_kernel, python_kernel, run_kernel
 from mfsmc.simulation.result import MetricStream, SimulationResult, check_tolerance, reference_tolerance
 from mfsmc.simulation.simulator import simulate_simulator
@@ -206,10 +206,7 @@ def _checked_grid(plant: Any, controller: Any, reference: Any, t_final: float, t
     t_final = check_positive("t_final", t_final)
     if t_final < ts:
         raise ValueError(f"t_final must be >= ts = {ts}, got {t_final}")
-    settle = default_settle(t_final) if settle is None else check_real("settle", settle)
-    if not 0.0 <= settle < t_final:
-        raise ValueError(f"settle must be in [0, t_final = {t_final}), got {settle}")
-    return _Grid(t_final, ts, check_count("substeps", substeps), settle, check_positive("bound", bound),
+    return _Grid(t_final, ts, check_count("substeps", substeps), checked_settle(settle, t_final), check_positive("bound", bound),
                  check_nonnegative_int("computation_delay", delay), check_nonnegative_int("record_every", every),
                  check_tolerance(tolerance))  # fmt: skip
 
