@@ -1,5 +1,5 @@
-"""The compiled quadrotor against RotorPy's Multirotor and by hand; the compiled cascade against the Python one
-and against RotorPy's own loop; the map of where the cascade breaks."""
+"""The compiled quadrotor against RotorPy's Multirotor and by hand; the map of where each controller breaks as the
+rotors lag."""
 
 from __future__ import annotations
 
@@ -13,11 +13,12 @@ from click.testing import CliRunner
 pytest.importorskip("rotorpy")
 
 from mfsmc.cli.main import cli  # noqa: E402
-from mfsmc.uas import rotorpy_controller  # noqa: E402
 from mfsmc.uas.bench import make_trajectory, vehicle_params  # noqa: E402
-from mfsmc.uas.flight import Reference, fly_compiled  # noqa: E402
+from mfsmc.uas.control import CONTROLLERS, Built, Nominal  # noqa: E402
+from mfsmc.uas.flight import Reference, fly  # noqa: E402
 from mfsmc.uas.lag_map import lag_map, rows  # noqa: E402
 from mfsmc.uas.quadrotor import GRAVITY, ROTORS, Quadrotor, derivative  # noqa: E402
+from mfsmc.uas.sensing import IDEAL  # noqa: E402
 
 WIND = np.array([1.0, 0.5, 0.0])
 
@@ -98,77 +99,6 @@ def test_a_tumbling_body_keeps_its_energy_and_momentum() -> None:
     assert abs(np.linalg.norm(s[6:10]) - 1.0) < 1e-15
 
 
-def python_flight(quad: Quadrotor, ctrl, ref: Reference) -> np.ndarray:  # type: ignore[no-untyped-def]
-    """The Python cascade flying the compiled plant sample by sample: the reference twin of the compiled loop."""
-    ctrl.reset()
-    s, xs = quad.state(x=ref.x[0], v=ref.x_dot[0]), []
-    for k in range(ref.t.size):
-        if not np.all(np.isfinite(s)) or 1 - 2 * (s[6] ** 2 + s[7] ** 2) <= 0 or np.abs(s[:3]).max() > 10 or s[2] < -1:
-            break
-        xs.append(s[:3].copy())
-        flat = {"x": ref.x[k], "x_dot": ref.x_dot[k], "x_ddot": ref.x_ddot[k], "yaw": ref.yaw[k]}
-        with np.errstate(all="ignore"):
-            command = ctrl.update(ref.t[k], as_dict(s), flat)["cmd_motor_speeds"]
-        s = quad.step(s, command, ctrl.ts)
-    return np.array(xs)
-
-
-@pytest.mark.parametrize(("vehicle", "feedback"), [("crazyflie", True), ("crazyflie", ["attitude"]),
-                                                   ("hummingbird", True), ("hummingbird", False)])  # fmt: skip
-def test_the_compiled_cascade_is_the_python_cascade(vehicle: str, feedback: object) -> None:
-    params = vehicle_params(vehicle)
-    ctrl = rotorpy_controller(params, applied_feedback=feedback)
-    traj, _ = make_trajectory("lissajous")
-    ref = Reference.sample(traj, ctrl.ts, 3.0)
-    quad = Quadrotor.from_rotorpy(params, mass=1.3 * params["mass"])  # a payload the controller is not told of
-    flight = fly_compiled(quad, ctrl, ref)
-    theirs = python_flight(quad, ctrl, ref)
-    assert flight.x.shape == theirs.shape
-    assert np.abs(flight.x - theirs).max() < 1e-9
-    assert flight.crashed == (theirs.shape[0] < ref.t.size)
-
-
-@pytest.mark.parametrize("vehicle", ["crazyflie", pytest.param("hummingbird", marks=pytest.mark.slow)])
-def test_the_compiled_flight_is_rotorpys_flight(vehicle: str) -> None:
-    """The cascade in RotorPy's Environment (Multirotor with its aerodynamics, a constant wind, integrated to 1e-11)
-    and in the compiled loop: the same path (measured: 3e-12 m for the Crazyflie, 3e-9 m for the Hummingbird)."""
-    from rotorpy.environments import Environment
-    from rotorpy.wind.default_winds import ConstantWind
-
-    params = vehicle_params(vehicle)
-    ctrl = rotorpy_controller(params)
-    traj, _ = make_trajectory("lissajous")
-    ref = Reference.sample(traj, ctrl.ts, 2.5)
-    quad = Quadrotor.from_rotorpy(params)
-    flight = fly_compiled(quad, ctrl, ref, wind=(2.0, 0.0, 0.0))
-    ctrl.reset()
-    start = as_dict(quad.state(x=ref.x[0], v=ref.x_dot[0]), np.zeros(3))
-    env = Environment(vehicle=tight_multirotor(params, True, start), controller=ctrl, trajectory=traj,
-                      wind_profile=ConstantWind(2.0, 0.0, 0.0), sim_rate=100)  # fmt: skip
-    r = env.run(t_final=2.5, terminate=False, plot=False, animate_bool=False, verbose=False)
-    x = np.asarray(r["state"]["x"])[: ref.t.size]
-    assert not flight.crashed and x.shape == flight.x.shape
-    assert np.abs(x - flight.x).max() < 1e-7
-    assert flight.rms_position_error is not None and flight.rms_position_error < 0.05
-
-
-def test_the_map_the_crazyflie_needs_the_applied_force_in_its_position_loops() -> None:
-    """The Crazyflie as built (τ_m = 72 ms, b̄ nominal): it flies with the applied wrench fed back to both loops or to
-    the position loops alone, and crashes when the position loops take their own commands; below b̄/2 … 2·b̄ the
-    error grows with b̄ (the correction per sample shrinks as 1/b̄)."""
-    ds = lag_map("crazyflie", tau_m=[0.072], bbar_scale=[1.0, 2.0, 4.0], feedback=["both", "position", "attitude", "none"],
-                 lag_inversion=[True], t_final=4.0)  # fmt: skip
-    crashed = ds["crashed"].sel(lag_inversion=True, tau_m=0.072)
-    assert not crashed.sel(feedback="both").any() and not crashed.sel(feedback="position", bbar_scale=1.0)
-    assert crashed.sel(feedback="attitude").all() and crashed.sel(feedback="none").all()
-    rms = ds["rms_position_error"].sel(lag_inversion=True, feedback="both", tau_m=0.072).values
-    assert np.all(np.diff(rms) > 0)
-    assert ds["flown"].sel(feedback="none").max() < 4.0 and ds["flown"].sel(feedback="both").min() == pytest.approx(4.0)
-    doc = rows(ds)
-    assert len(doc["cells"]) == 12 and json.dumps(doc, allow_nan=False)
-    assert all((c["rms_position_error"] is None) == c["crashed"] for c in doc["cells"])
-
-
 def test_bad_input_names_what_is_wrong() -> None:
     params = vehicle_params("crazyflie")
     with pytest.raises(ValueError, match="quad_params has no"):
@@ -184,34 +114,48 @@ def test_bad_input_names_what_is_wrong() -> None:
         quad.step(quad.state(), [1.0, 2.0], 0.01)
     with pytest.raises(ValueError, match="q must be 4"):
         quad.state(q=(0.0, 0.0, 1.0))
-    with pytest.raises(ValueError, match="applied_feedback"):
-        rotorpy_controller(params, applied_feedback=["rotors"])
-    with pytest.raises(ValueError, match="applied_feedback"):
-        rotorpy_controller(params, applied_feedback="position")
+    with pytest.raises(ValueError, match="tau_hat must be"):
+        Nominal(params, 100.0, tau_hat=0.0)
+    with pytest.raises(ValueError, match="has no gain"):
+        Built.of(CONTROLLERS["se3"], Nominal(params, 100.0, tau_hat=0.07), kp=1.0)
     traj, _ = make_trajectory("circle")
-    with pytest.raises(ValueError, match="sliding mode laws"):
-        fly_compiled(quad, rotorpy_controller(params, law="ipid"), Reference.sample(traj, 0.01, 3.0))
+    ctrl = Built.of(CONTROLLERS["se3"], Nominal(params, 100.0, tau_hat=0.07))
     with pytest.raises(ValueError, match="controller's period"):
-        fly_compiled(quad, rotorpy_controller(params), Reference.sample(traj, 0.02, 3.0))
-    for kwargs, match in [({"vehicle": "x"}, "vehicle must be"), ({"trajectory": "x"}, "trajectory must be"),
-                          ({"tau_m": [0.01, 0.005]}, "tau_m must increase"), ({"bbar_scale": [0.0]}, "bbar_scale must"),
-                          ({"feedback": ["some"]}, "feedback must"), ({"t_final": 1.0}, "t_final")]:  # fmt: skip
+        fly(quad, ctrl, Reference.sample(traj, 0.02, 3.0), IDEAL)
+    for kwargs, match in [({"vehicle": "x"}, "vehicle must be"), ({"trajectories": ["x"]}, "trajectory must be"),
+                          ({"tau_m": [0.01, 0.005]}, "tau_m must increase"), ({"tau_ratio": [0.0]}, "tau_ratio must"),
+                          ({"controllers": ["lqr"]}, "controller must be"), ({"t_final": 1.0}, "t_final")]:  # fmt: skip
         with pytest.raises(ValueError, match=match):
             lag_map(**kwargs)  # type: ignore[arg-type]
 
 
+def test_the_lag_map_has_the_vehicle_as_built_on_its_grid_and_se3_ignores_tau_hat() -> None:
+    """The Crazyflie's own 72 ms joins the τ_m axis; SE3Control reads no τ̂, so its cells are the same along the
+    ratio axis; a cell where a seed crashed has failed."""
+    ds = lag_map("crazyflie", trajectories=["circle"], tau_m=[0.02, 0.2], tau_ratio=[0.5, 1.0], controllers=["se3", "indi"],
+                 seeds=2, t_final=4.0)  # fmt: skip
+    assert ds["tau_m"].values.tolist() == [0.02, 0.072, 0.2]
+    se3 = ds["rms_position_error"].sel(controller="se3").values
+    np.testing.assert_array_equal(se3[..., 0, :], se3[..., 1, :])
+    crashed = ds["crashed"].values.any(axis=-1)
+    assert np.all(ds["failed"].values[crashed])
+    doc = rows(ds)
+    assert len(doc["cells"]) == 2 * 3 * 2 and doc["nominal_tau_m"] == 0.072
+
+
 def test_mfsmc_uas_map_writes_the_map_and_refuses_bad_input(tmp_path: Path) -> None:
     out = tmp_path / "map"
-    args = ["uas-map", "--vehicle", "hummingbird", "--tau-m", "0.005", "--bbar-scale", "0.5:2:3", "--feedback", "both,none",
-            "--lag-inversion", "on", "--t-final", "3", "--jobs", "1", "--out", str(out), "--json"]  # fmt: skip
+    args = ["uas-map", "--vehicle", "hummingbird", "--trajectories", "circle", "--controllers", "se3", "--tau-m", "0.005",
+            "--tau-ratio", "1", "--seeds", "1", "--budget", "2", "--t-final", "3", "--jobs", "1", "--out", str(out), "--json"]  # fmt: skip
     r = CliRunner().invoke(cli, args)
     assert r.exit_code == 0, r.output
-    doc = json.loads(r.output)
-    assert len(doc["cells"]) == 6 and {c["feedback"] for c in doc["cells"]} == {"both", "none"}
+    doc = json.loads(r.output.strip().splitlines()[-1])
+    assert len(doc["cells"]) == 1 and doc["cells"][0]["controller"] == "se3"
     assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["lag_map.json", "lag_map.nc",
                                                                                    "lag_map.png"]  # fmt: skip
-    assert json.loads((out / "lag_map.json").read_text()) == doc
-    for bad in (["--tau-m", "0:1:2"], ["--bbar-scale", "1:2"], ["--feedback", "rotors"], ["--tau-m", "-1"]):
+    assert json.loads((out / "lag_map.json").read_text())["cells"] == doc["cells"]
+    for bad in (["--tau-m", "0:1:2"], ["--tau-ratio", "1:2"], ["--controllers", "rotors"], ["--tau-m", "-1"],
+                ["--vehicle", "blimp"], ["--seeds", "0"]):  # fmt: skip
         fresh = tmp_path / "bad"
         r = CliRunner().invoke(cli, ["uas-map", *bad, "--out", str(fresh)])
         assert r.exit_code == 2 and "Traceback" not in r.output and not fresh.exists(), (bad, r.output)

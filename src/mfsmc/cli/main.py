@@ -134,7 +134,8 @@ def reproduce(out: Path, cases: Sequence[str], case_ids: Sequence[str], t_final:
     Case ids may follow the options too: `mfsmc reproduce --cases mf-lin1-sign mf-lin2-sign`.
     """
     from mfsmc._output import preflight
-    from mfsmc.reporting.report import check_request, reproduce as reproduce_report
+    from mfsmc.reporting.report import check_request
+    from mfsmc.reporting.report import reproduce as reproduce_report
 
     ids = check_request(_split_cases(cases) + list(case_ids) or None, t_final)
     preflight(out, force)
@@ -563,45 +564,114 @@ def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> 
 @click.option("--vehicles", multiple=True, metavar="NAME[,NAME…]",
               help="crazyflie and/or hummingbird (repeat, separate with commas, or list after the option); default both.")  # fmt: skip
 @click.argument("more_vehicles", nargs=-1, metavar="[VEHICLE]...")
+@click.option("--controllers", multiple=True, metavar="NAME[,NAME…]",
+              help="Of model_free, se3, se3_rotorpy, px4, indi, tdc; default all but tdc.")  # fmt: skip
+@click.option("--trajectories", multiple=True, metavar="NAME[,NAME…]",
+              help="Of hover_step, circle, lissajous, minsnap; default all.")  # fmt: skip
+@click.option("--conditions", multiple=True, metavar="NAME[,NAME…]",
+              help="Of calm, gusts, rotorpy_gusts, heavy, tau_half, tau_double, k_eta_plus, k_eta_minus, inertia_plus, "
+                   "inertia_minus, com_offset, rate_250, rate_500; default the matrix of the guide.")  # fmt: skip
+@click.option("--seeds", default="20", show_default=True, metavar="N", help="Seeds per cell (noise, gusts, start offset).")
+@click.option("--budget", default="96", show_default=True, metavar="N", help="Gain sets each controller is tuned with.")
+@click.option("--t-final", default=None, metavar="S", help="Seconds of flight (default 30; 10 with --quick).")
+@click.option("--noise", default="1", show_default=True, metavar="X",
+              help="RotorPy's motion-capture noise times X (0: ideal sensing).")  # fmt: skip
+@click.option("--tau-hat", default=None, metavar="S",
+              help="Every controller's estimate of the rotors' time constant (s); default the vehicle's, times the "
+                   "condition's τ̂/τ_m.")  # fmt: skip
+@click.option("--telemetry", default=None, metavar="SIGMA,QUANTUM,RATE",
+              help="The controllers with a rotor model read rotor-speed telemetry instead: noise (rad/s), quantum "
+                   "(rad/s), report rate (Hz, at most the control rate).")  # fmt: skip
+@click.option("--quick", is_flag=True, help="The circle calm and in gusts, 3 seeds, 10 s, budget 24: a check that it all flies.")
 @click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-uas"), show_default=True,
               help="Where report.html, report.md, uas.json and the figures go.")  # fmt: skip
-@click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"runs": [...]} on stdout.')
-@click.option("--quick", is_flag=True, help="The circle in calm air and in gusts, 5 s flights: a check that it all flies.")
+@click.option("--json", "as_json", is_flag=True, help="Print uas.json's cells and tuning on stdout.")
 @JOBS
-@click.option("--t-final", type=click.FloatRange(min=3.0, max=600.0), default=None, metavar="S",
-              help="Seconds of flight (default 10; 5 with --quick).")  # fmt: skip
 @FIGURE_FORMAT
 @FORCE
 @user_errors
-def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], out: Path, as_json: bool, quick: bool, jobs: int | None,
-        t_final: float | None, figure_format: str, force: bool) -> None:  # fmt: skip
-    """The model-free cascade against RotorPy's geometric controller (SE3Control).
+def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], controllers: Sequence[str], trajectories: Sequence[str],
+        conditions: Sequence[str], seeds: str, budget: str, t_final: str | None, noise: str, tau_hat: str | None,
+        telemetry: str | None, quick: bool, out: Path, as_json: bool, jobs: int | None, figure_format: str,
+        force: bool) -> None:  # fmt: skip
+    """The model-free cascade against SE3Control (tuned, and RotorPy's), a PX4-style cascade and INDI.
 
-    Every vehicle × trajectory (hover step, circle, Lissajous, minimum snap) × wind (none,
-    constant 2 m/s, Dryden gusts) × payload (nominal, +30 % the controller does not know), both
-    controllers, 100 Hz; RMS and max position error over t ≥ 2 s and whether the vehicle
-    crashed. Needs the uas extra: pip install "mfsmc[uas]".
+    Every controller is told the nominal vehicle, measures it through RotorPy's motion-capture noise
+    and no rotor speeds, and is tuned with the same budget on the same cost; each cell flies 20
+    seeds of 30 s on the compiled vehicle. Needs the uas extra: pip install "mfsmc[uas]".
     """
+    import time
+
+    from mfsmc import __version__
     from mfsmc._output import output_directory, preflight
     from mfsmc._processes import default_jobs
-    from mfsmc.uas.bench import matrix, run_matrix
+    from mfsmc.uas.bench import CONDITIONS, TRAJECTORIES, Options, fly_setting, run_matrix, settings
+    from mfsmc.uas.control import DEFAULT, controller
     from mfsmc.uas.report import summary, write_report
+    from mfsmc.uas.sensing import Telemetry
 
-    names = _split_cases(vehicles) + list(more_vehicles)
-    cases = matrix(names or ("crazyflie", "hummingbird"), quick)
+    n_seeds = _count("--seeds", "3" if quick and seeds == "20" else seeds, 1, 1000)
+    n_budget = _count("--budget", "24" if quick and budget == "96" else budget, 2, 10_000)
+    seconds = _number("--t-final", t_final if t_final is not None else ("10" if quick else "30"))
+    if not 3.0 <= seconds <= 600.0:
+        raise UserError(f"--t-final must be 3 to 600 s, got {seconds:g}")
+    telemetry_ = None
+    if telemetry is not None:
+        parts = telemetry.split(",")
+        if len(parts) != 3:
+            raise UserError(f"--telemetry must be SIGMA,QUANTUM,RATE, got {telemetry!r}")
+        telemetry_ = Telemetry(*(_number("--telemetry", v) for v in parts))
+    options = Options(_number("--noise", noise), telemetry_, None if tau_hat is None else _number("--tau-hat", tau_hat))
+    names = _split_cases(controllers) or list(DEFAULT)
+    chosen = settings(_split_cases(vehicles) + list(more_vehicles) or ("crazyflie", "hummingbird"),
+                      _split_cases(trajectories) or TRAJECTORIES, _split_cases(conditions) or None, quick)  # fmt: skip
+    for name in names:
+        controller(name)
+    if telemetry_ is not None:
+        for condition in {s.condition for s in chosen}:
+            telemetry_.every(CONDITIONS[condition].rate)
     preflight(out, force)
-    seconds = t_final if t_final is not None else (5.0 if quick else 10.0)
-    with click.progressbar(length=len(cases), label="flights", file=sys.stderr, show_eta=True) as bar:
-        flights = run_matrix(cases, seconds, jobs or default_jobs(), progress=lambda c: bar.update(1))
-    doc = summary(flights)
+    start = time.perf_counter()
+    total = len(chosen) * len(names) * n_seeds
+    with click.progressbar(length=total, label="flights", file=sys.stderr, show_eta=True) as bar:
+        runs, tuned = run_matrix(chosen, names, range(n_seeds), n_budget, seconds, options, jobs or default_jobs(),
+                                 progress=lambda stage, done: bar.update(done) if stage == "fly" else None)  # fmt: skip
+    wall = time.perf_counter() - start
+    meta = {"mfsmc": __version__, "flights": len(runs), "t_final": seconds, "seeds": n_seeds, "budget": n_budget,
+            "wall_s": wall, "noise": options.noise, "tau_hat": options.tau_hat,
+            "telemetry": None if telemetry_ is None else telemetry.split(",")}  # fmt: skip
+    doc = summary(runs, tuned, meta)
+    gains = {(t.controller, t.vehicle): t.gains for t in tuned}
+    figure_settings = [s for s in chosen if (s.trajectory, s.condition) in {("circle", "gusts"), ("lissajous", "heavy")}]
+    flights = {s: {c: fly_setting(s, c, gains[(c, s.vehicle)], [0], seconds, options, keep=True)[0] for c in names}
+               for s in figure_settings[:4]}  # fmt: skip
     with output_directory(out, force) as stage:
-        (stage / "uas.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
-        write_report(flights, stage, figure_format)
+        write_report(doc, flights, stage, figure_format)
     if as_json:
-        click.echo(json.dumps(doc, allow_nan=False))
+        click.echo(json.dumps({"meta": doc["meta"], "tuning": doc["tuning"], "cells": doc["cells"]}, allow_nan=False))
         return
-    crashed = sum(r["crashed"] for r in doc["runs"])
-    click.echo(f"wrote {out}/report.html, report.md, uas.json: {len(flights)} flights, {crashed} crashed")
+    failed = sum(r.metrics["failed"] for r in runs)
+    click.echo(f"wrote {out}/report.html, report.md, uas.json: {len(runs)} flights in {wall:.0f} s, {failed} failed")
+
+
+def _count(option: str, text: str, lo: int, hi: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise UserError(f"{option} must be a whole number from {lo} to {hi}, got {text!r}") from None
+    if not lo <= value <= hi:
+        raise UserError(f"{option} must be a whole number from {lo} to {hi}, got {value}")
+    return value
+
+
+def _number(option: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise UserError(f"{option} must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise UserError(f"{option} must be a finite number, got {text!r}")
+    return value
 
 
 @cli.command()
@@ -667,50 +737,54 @@ def _geometric(option: str, text: str) -> list[float]:
 
 
 @cli.command(name="uas-map")
-@click.option("--vehicle", type=click.Choice(["crazyflie", "hummingbird"]), default="crazyflie", show_default=True)
-@click.option("--trajectory", type=click.Choice(["hover_step", "circle", "lissajous", "minsnap"]), default="circle",
-              show_default=True)  # fmt: skip
-@click.option("--tau-m", default="0.002:0.2:13", show_default=True, metavar="LO:HI:N",
-              help="The rotors' time constants (s), geometrically spaced.")  # fmt: skip
-@click.option("--bbar-scale", default="0.25:16:13", show_default=True, metavar="LO:HI:N",
-              help="b̄ over its nominal 1/m, 1/I_i, geometrically spaced.")  # fmt: skip
-@click.option("--feedback", multiple=True, metavar="LOOPS[,LOOPS…]",
-              help="Which loops read the applied wrench: both, position, attitude, none (default all four).")  # fmt: skip
-@click.option("--lag-inversion", type=click.Choice(["both", "on", "off"]), default="both", show_default=True,
-              help="Whether the mixer knows τ_m and inverts the lag, or not, or both panels.")  # fmt: skip
-@click.option("--t-final", type=click.FloatRange(min=3.0, max=600.0), default=10.0, show_default=True, metavar="S")
+@click.option("--vehicle", default="crazyflie", show_default=True, help="crazyflie or hummingbird.")
+@click.option("--trajectories", multiple=True, metavar="NAME[,NAME…]", help="Default hover_step,circle.")
+@click.option("--controllers", multiple=True, metavar="NAME[,NAME…]", help="Default model_free,indi,se3.")
+@click.option("--tau-m", default="0.005:0.2:9", show_default=True, metavar="LO:HI:N",
+              help="The rotors' true time constants (s), geometrically spaced; the vehicle's own is added.")  # fmt: skip
+@click.option("--tau-ratio", default="0.25:4:9", show_default=True, metavar="LO:HI:N",
+              help="τ̂/τ_m, the controller's rotor time constant over the true one, geometrically spaced.")  # fmt: skip
+@click.option("--seeds", default="3", show_default=True, metavar="N", help="Seeds per cell.")
+@click.option("--budget", default="96", show_default=True, metavar="N",
+              help="Gain sets each controller is tuned with first, on the vehicle as built (as `mfsmc uas` tunes).")  # fmt: skip
+@click.option("--t-final", default="10", show_default=True, metavar="S")
 @JOBS
 @click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-uas-map"), show_default=True,
               help="Where lag_map.nc, lag_map.json and the figure go.")  # fmt: skip
-@click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"vehicle", "trajectory", "cells"} on stdout.')
+@click.option("--json", "as_json", is_flag=True, help='Print one JSON object {"vehicle", "nominal_tau_m", "cells"} on stdout.')
 @FIGURE_FORMAT
 @FORCE
 @user_errors
-def uas_map(vehicle: str, trajectory: str, tau_m: str, bbar_scale: str, feedback: Sequence[str], lag_inversion: str,
-            t_final: float, jobs: int | None, out: Path, as_json: bool, figure_format: str, force: bool) -> None:  # fmt: skip
-    """Where the model-free cascade breaks, as the rotor lag τ_m and the b̄ scaling vary.
+def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str], tau_m: str, tau_ratio: str, seeds: str,
+            budget: str, t_final: str, jobs: int | None, out: Path, as_json: bool, figure_format: str, force: bool) -> None:  # fmt: skip
+    """Where each controller breaks as the rotors lag: the true τ_m against the controller's τ̂/τ_m.
 
-    Every cell a 10 s flight of a compiled quadrotor (RotorPy's model and vehicle parameters)
-    under the cascade of ``mfsmc uas``; panels for which loops read the wrench applied (rebuilt
-    from the rotor speeds) and whether the lag is inverted. Needs the uas extra.
+    Each controller is tuned on the vehicle as built, then every cell flies it with rotors of time
+    constant τ_m and a belief τ̂ = ratio × τ_m, under motion-capture noise in gusts, once per seed. A
+    cell fails when a seed crashes or misses 0.1 m RMS. Needs the uas extra.
     """
     from mfsmc._output import output_directory, preflight
     from mfsmc._processes import default_jobs
-    from mfsmc.uas.lag_map import lag_map, rows, write_lag_map
+    from mfsmc.uas.control import controller
+    from mfsmc.uas.lag_map import CONTROLLERS, check, lag_map, rows, write_lag_map
+    from mfsmc.uas.tune import tune
 
-    taus, scales = _geometric("--tau-m", tau_m), _geometric("--bbar-scale", bbar_scale)
-    loops = _split_cases(feedback) or ["both", "position", "attitude", "none"]
-    inversions = {"both": [True, False], "on": [True], "off": [False]}[lag_inversion]
+    names = _split_cases(controllers) or list(CONTROLLERS)
+    taus, ratios = _geometric("--tau-m", tau_m), _geometric("--tau-ratio", tau_ratio)
+    n_seeds, n_budget = _count("--seeds", seeds, 1, 100), _count("--budget", budget, 2, 10_000)
+    seconds = _number("--t-final", t_final)
+    paths = _split_cases(trajectories) or ["hover_step", "circle"]
+    check(vehicle, paths, taus, ratios, names, n_seeds, seconds)
     preflight(out, force)
-    ds = lag_map(vehicle, trajectory, taus, scales, loops, inversions, t_final, jobs or default_jobs())
+    gains = {name: tune(controller(name), vehicle, n_budget).gains for name in names}
+    ds = lag_map(vehicle, gains, paths, taus, ratios, names, n_seeds, seconds, jobs or default_jobs())
     with output_directory(out, force) as stage:
         write_lag_map(ds, stage, figure_format)
     if as_json:
         click.echo(json.dumps(rows(ds), allow_nan=False))
         return
-    crashed = int(ds["crashed"].sum())
-    click.echo(f"wrote {out}/lag_map.{figure_format}, lag_map.nc, lag_map.json: {ds['crashed'].size} flights, "
-               f"{crashed} crashed")  # fmt: skip
+    failed = int(ds["failed"].sum())
+    click.echo(f"wrote {out}/lag_map.{figure_format}, lag_map.nc, lag_map.json: {ds['failed'].size} cells, {failed} failed")
 
 
 @cli.command(name="list")

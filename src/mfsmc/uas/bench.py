@@ -1,21 +1,26 @@
-"""``mfsmc uas``: the model-free cascade against RotorPy's geometric controller, over vehicles, paths, winds, payloads.
+"""``mfsmc uas``: the model-free cascade against the controllers drone engineers fly, on the compiled vehicle.
 
-A run flies one vehicle along one trajectory for ``t_final`` seconds at
-100 Hz in RotorPy, under one wind, with the nominal mass or 30 % more that
-the controller is not told of, with one controller: the model-free cascade
-(:func:`mfsmc.uas.rotorpy_controller`) or RotorPy's ``SE3Control`` (Lee's
-geometric controller, RotorPy's baseline). The errors are the distance to
-the reference over t ≥ 2 s (metres); a run has **crashed** when the vehicle
-leaves the box |x|, |y| ≤ 10 m, −1 ≤ z ≤ 10 m, tilts past 90°, or its state
-turns non-finite (it is then stopped there).
+A **setting** is a vehicle, a trajectory and a condition; a **cell** a setting and a controller,
+flown once per seed (``SEEDS`` = 20 by default: the motion-capture noise, the gusts and a start
+offset of σ = 5 cm per axis all come from it, the same for every controller). Every controller
+flies with the same information of the vehicle (its nominal parameters), RotorPy's motion-capture
+noise, no rotor-speed measurement, and gains tuned alike (:mod:`mfsmc.uas.tune`); RotorPy's
+SE3Control with its own gains is one labelled row.
+
+Conditions (``CONDITIONS``): calm air; mfsmc's Dryden gusts (2 m/s mean, σ = 1, 1, 0.5 m/s);
+RotorPy's DrydenGust with its σ made the one realised; +30 % mass in gusts; and, on the circle in
+gusts, the controller's τ̂ at half and twice the rotors' τ_m, k_η and inertia ±30 %, the centre of
+mass 10 % of an arm off, and sample rates of 250 and 500 Hz (gains tuned at 100 Hz). A run that
+leaves the box |x|, |y| ≤ 10 m, −1 ≤ z ≤ 10 m, tilts past 90° or turns non-finite has crashed;
+one whose RMS position error exceeds 0.1 m has failed (:mod:`mfsmc.uas.metrics`).
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
-import itertools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -25,65 +30,73 @@ from mfsmc._optional import require
 
 VEHICLES = ("crazyflie", "hummingbird")
 TRAJECTORIES = ("hover_step", "circle", "lissajous", "minsnap")
-WINDS = ("none", "constant", "gusts")
-PAYLOADS = ("nominal", "heavy")
-CONTROLLERS = ("model_free", "se3")
-HEAVY = 1.3  # the unknown payload: the true mass is this times the nominal one
-RATE = 100.0  # Hz
-SETTLE = 2.0  # s: the errors are taken after this
-BOX = ((-10.0, 10.0), (-10.0, 10.0), (-1.0, 10.0))  # m: leaving it is a crash
+SEEDS = 20
+T_FINAL = 30.0  # s
+START_SIGMA = 0.05  # m, per axis
+GUST_MEAN, GUST_SIGMA = (2.0, 0.0, 0.0), (1.0, 1.0, 0.5)
 
 
 @dataclass(frozen=True)
-class Case:
-    """One run of the matrix."""
+class Condition:
+    """What the vehicle meets and how wrong the controller's nominal vehicle is."""
 
+    wind: str = "none"  # "none", "gusts" (mfsmc's Dryden), "rotorpy_gusts" (RotorPy's DrydenGust, σ realised)
+    mass: float = 1.0  # the true mass over the nominal
+    k_eta: float = 1.0
+    inertia: float = 1.0
+    com: float = 0.0  # the centre of mass's offset along body x and y, in arm lengths
+    tau_ratio: float = 1.0  # τ̂/τ_m: the controller's rotor time constant over the true one
+    rate: float = 100.0  # Hz
+
+
+CONDITIONS: dict[str, Condition] = {
+    "calm": Condition(), "gusts": Condition("gusts"), "rotorpy_gusts": Condition("rotorpy_gusts"),
+    "heavy": Condition("gusts", mass=1.3), "tau_half": Condition("gusts", tau_ratio=0.5),
+    "tau_double": Condition("gusts", tau_ratio=2.0), "k_eta_plus": Condition("gusts", k_eta=1.3),
+    "k_eta_minus": Condition("gusts", k_eta=0.7), "inertia_plus": Condition("gusts", inertia=1.3),
+    "inertia_minus": Condition("gusts", inertia=0.7), "com_offset": Condition("gusts", com=0.1),
+    "rate_250": Condition("gusts", rate=250.0), "rate_500": Condition("gusts", rate=500.0),
+}  # fmt: skip
+CORE = ("calm", "gusts", "heavy")  # on every trajectory; the others on the circle
+
+
+@dataclass(frozen=True)
+class Setting:
     vehicle: str
     trajectory: str
-    wind: str
-    payload: str
-    controller: str
+    condition: str
 
 
-@dataclass
-class Flight:
-    """What one run measured, and its signals for the report."""
-
-    case: Case
-    rms_position_error: float | None
-    max_position_error: float | None
-    crashed: bool
-    t: np.ndarray
-    x: np.ndarray
-    x_ref: np.ndarray
-    rotor_speeds: np.ndarray
-
-    def rotor_variation(self) -> float | None:
-        """The rotors' total variation per second over t ≥ 2 s (rad/s per s, the mean over rotors): their chatter."""
-        after = self.t >= SETTLE
-        if self.crashed or after.sum() < 2:
-            return None
-        span = float(self.t[after][-1] - self.t[after][0])
-        return float(np.abs(np.diff(self.rotor_speeds[after], axis=0)).sum(axis=0).mean() / span)
-
-    def row(self) -> dict[str, Any]:
-        return {**asdict(self.case), "rms_position_error": self.rms_position_error,
-                "max_position_error": self.max_position_error, "crashed": self.crashed,
-                "rotor_variation": self.rotor_variation()}  # fmt: skip
-
-
-def matrix(vehicles: Sequence[str] = VEHICLES, quick: bool = False) -> list[Case]:
-    """The runs: every vehicle × trajectory × wind × payload × controller (``quick``: the circle, calm and gusts)."""
+def settings(vehicles: Sequence[str] = VEHICLES, trajectories: Sequence[str] = TRAJECTORIES,
+             conditions: Sequence[str] | None = None, quick: bool = False) -> list[Setting]:  # fmt: skip
+    """The matrix's settings: every trajectory in the core conditions, the circle in the others
+    (``quick``: the circle calm and in gusts); ``conditions`` picks some."""
     for v in vehicles:
-        if v not in VEHICLES:
-            raise ValueError(f"vehicle must be one of {VEHICLES}, got {v!r}")
-    trajectories, winds, payloads = (("circle",), ("none", "gusts"), ("nominal",)) if quick else (TRAJECTORIES, WINDS, PAYLOADS)
-    return [Case(*c) for c in itertools.product(vehicles, trajectories, winds, payloads, CONTROLLERS)]
+        check_name("vehicle", v, VEHICLES)
+    for t in trajectories:
+        check_name("trajectory", t, TRAJECTORIES)
+    for c in conditions or ():
+        check_name("condition", c, tuple(CONDITIONS))
+    if quick:
+        pairs = [("circle", "calm"), ("circle", "gusts")]
+    else:
+        pairs = [(t, c) for t in trajectories for c in CORE]
+        pairs += [("circle", c) for c in CONDITIONS if c not in CORE and "circle" in trajectories]
+    if conditions:
+        pairs = [(t, c) for t, c in pairs if c in conditions] or [(t, c) for t in trajectories for c in conditions]
+    return [Setting(v, t, c) for v in vehicles for t, c in pairs]
+
+
+def check_name(kind: str, name: str, allowed: Sequence[str]) -> str:
+    if name not in allowed:
+        raise ValueError(f"{kind} must be one of {tuple(allowed)}, got {name!r}")
+    return name
 
 
 def vehicle_params(name: str) -> dict[str, Any]:
     """RotorPy's parameters of a vehicle, by name."""
     require("rotorpy", "uas", "mfsmc uas")
+    check_name("vehicle", name, VEHICLES)
     return dict(importlib.import_module(f"rotorpy.vehicles.{name}_params").quad_params)
 
 
@@ -94,6 +107,7 @@ def make_trajectory(name: str) -> tuple[Any, np.ndarray]:
     from rotorpy.trajectories.lissajous_traj import TwoDLissajous
     from rotorpy.trajectories.minsnap import MinSnap
 
+    check_name("trajectory", name, TRAJECTORIES)
     if name == "hover_step":
         return HoverTraj(x0=np.array([0.5, 0.5, 1.5])), np.array([0.0, 0.0, 1.0])
     if name == "circle":
@@ -101,139 +115,171 @@ def make_trajectory(name: str) -> tuple[Any, np.ndarray]:
                                   freq=np.array([0.2, 0.2, 0.0]))  # fmt: skip
     elif name == "lissajous":
         traj = TwoDLissajous(A=1.0, B=1.0, a=1.0, b=2.0, delta=0.0, height=1.0)
-    elif name == "minsnap":
+    else:
         points = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.5], [1.0, 1.0, 1.0], [0.0, 1.0, 1.5], [0.0, 0.0, 1.0]])
         traj = MinSnap(points=points, v_avg=0.8, verbose=False)
-    else:
-        raise ValueError(f"trajectory must be one of {TRAJECTORIES}, got {name!r}")
     return traj, np.asarray(traj.update(0.0)["x"], dtype=np.float64)
 
 
-def make_wind(name: str, seed: int = 0) -> Any:
-    from rotorpy.wind.default_winds import ConstantWind, NoWind
+@functools.lru_cache(maxsize=32)
+def sampled(trajectory: str, ts: float, t_final: float) -> tuple[np.ndarray, Any]:
+    """The start and the sampled reference of a trajectory (sampled once per process: the reference is read only)."""
+    from mfsmc.uas.flight import Reference
 
-    from mfsmc.uas.wind import DrydenWind
-
-    if name == "none":
-        return NoWind()
-    if name == "constant":
-        return ConstantWind(2.0, 0.0, 0.0)
-    if name == "gusts":
-        return DrydenWind(mean=(2.0, 0.0, 0.0), sigma=(1.0, 1.0, 0.5), length=(50.0, 50.0, 10.0), seed=seed, dt=1 / RATE)
-    raise ValueError(f"wind must be one of {WINDS}, got {name!r}")
+    traj, start = make_trajectory(trajectory)
+    return start, Reference.sample(traj, ts, t_final)
 
 
-def make_controller(name: str, params: dict[str, Any], switching: str = "boundary_layer") -> Any:
-    if name == "model_free":
-        from mfsmc.uas.cascade import rotorpy_controller
+def gusts(wind: str, seed: int, ts: float, n: int) -> np.ndarray:
+    """(n, 3): the wind at the n samples of period ``ts``."""
+    from mfsmc.uas.wind import DrydenWind, RotorPyDryden
 
-        return rotorpy_controller(params, rate=RATE, switching=switching)
-    if name == "se3":
-        from rotorpy.controllers.quadrotor_control import SE3Control
-
-        return SE3Control(params)
-    raise ValueError(f"controller must be one of {CONTROLLERS}, got {name!r}")
-
-
-def fly(case: Case, t_final: float = 10.0, seed: int = 0, switching: str = "boundary_layer") -> Flight:
-    """One run of the matrix in RotorPy (about 0.4 s of computing per second of flight); ``switching`` is
-    the model-free cascade's."""
-    from rotorpy.environments import Environment
-    from rotorpy.vehicles.multirotor import Multirotor
-
-    nominal = vehicle_params(case.vehicle)
-    true = dict(nominal)
-    if case.payload == "heavy":
-        true["mass"] = nominal["mass"] * HEAVY
-    elif case.payload != "nominal":
-        raise ValueError(f"payload must be one of {PAYLOADS}, got {case.payload!r}")
-    traj, start = make_trajectory(case.trajectory)
-    hover = math.sqrt(true["mass"] * 9.81 / 4.0 / true["k_eta"])
-    state = {"x": start, "v": np.asarray(traj.update(0.0)["x_dot"], dtype=np.float64) if case.trajectory != "hover_step"
-             else np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3), "wind": np.zeros(3),
-             "rotor_speeds": np.full(4, hover)}  # fmt: skip
-    controller = _Guard(make_controller(case.controller, nominal, switching))
-    env = Environment(vehicle=Multirotor(true, initial_state=state), controller=controller, trajectory=traj,
-                      wind_profile=make_wind(case.wind, seed), sim_rate=RATE)  # fmt: skip
-    try:
-        with np.errstate(all="ignore"):
-            result = env.run(t_final=t_final, terminate=False, plot=False, animate_bool=False, verbose=False)
-    except _Crash:
-        result = None
-    if result is None:
-        return Flight(case, None, None, True, *controller.flown())
-    t = np.asarray(result["time"])
-    x, ref = np.asarray(result["state"]["x"]), np.asarray(result["flat"]["x"])
-    rotors = np.asarray(result["state"]["rotor_speeds"])
-    crashed = controller.crashed or not _inside(x, np.asarray(result["state"]["q"]))
-    rms, most = position_errors(t, x, ref, crashed)
-    return Flight(case, rms, most, rms is None, t, x, ref, rotors)
+    if wind == "none":
+        return np.zeros((n, 3))
+    if wind == "gusts":
+        return DrydenWind(mean=GUST_MEAN, sigma=GUST_SIGMA, length=(50.0, 50.0, 10.0), seed=seed, dt=ts).series(n)
+    if wind == "rotorpy_gusts":  # RotorPy's loop moves the vehicle over sample k under its (k+1)-th wind
+        return RotorPyDryden(mean=GUST_MEAN, sigma=GUST_SIGMA, dt=ts, seed=seed).series(n + 1)[1:]
+    raise ValueError(f"wind must be none, gusts or rotorpy_gusts, got {wind!r}")
 
 
-def position_errors(t: np.ndarray, x: np.ndarray, ref: np.ndarray, crashed: bool) -> tuple[float | None, float | None]:
-    """The RMS and the largest distance to the reference over t ≥ 2 s (m); ``None`` for a crash or no such sample."""
-    error = np.linalg.norm(x - ref, axis=1)
-    after = (t >= SETTLE) & np.isfinite(error)
-    if crashed or not after.any():
-        return None, None
-    return float(np.sqrt(np.mean(error[after] ** 2))), float(error[after].max())
+def true_params(params: Mapping[str, Any], condition: Condition) -> dict[str, Any]:
+    """RotorPy's parameters of the vehicle as it is under ``condition`` (the controller is told of ``params``):
+    mass, k_η and inertia scaled, and the rotors moved by the centre of mass's offset (along body x and y)."""
+    p = dict(params)
+    p["mass"] = float(params["mass"]) * condition.mass
+    p["k_eta"] = float(params["k_eta"]) * condition.k_eta
+    for key in ("Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"):
+        if key in params:
+            p[key] = float(params[key]) * condition.inertia
+    rotors = {k: np.asarray(v, dtype=np.float64) for k, v in params["rotor_pos"].items()}
+    arm = float(np.linalg.norm(next(iter(rotors.values()))[:2]))
+    offset = condition.com * arm * np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)
+    p["rotor_pos"] = {k: v - offset for k, v in rotors.items()}
+    return p
 
 
-class _Crash(Exception):
-    """The vehicle left the box or tipped over: the run stops."""
+def true_vehicle(params: Mapping[str, Any], condition: Condition) -> Any:
+    """The compiled vehicle of :func:`true_params`."""
+    from mfsmc.uas.quadrotor import Quadrotor
+
+    return Quadrotor.from_rotorpy(true_params(params, condition))
 
 
-class _Guard:
-    """The controller, watched: it records the flight and stops the run when the vehicle has crashed."""
+@dataclass(frozen=True)
+class Run:
+    """One flight of the matrix and what it measured."""
 
-    def __init__(self, controller: Any) -> None:
-        self.controller, self.crashed = controller, False
-        self._t: list[float] = []
-        self._x: list[np.ndarray] = []
-        self._ref: list[np.ndarray] = []
-        self._rotors: list[np.ndarray] = []
+    setting: Setting
+    controller: str
+    seed: int
+    metrics: dict[str, Any]
 
-    def update(self, t: float, state: dict[str, Any], flat_output: dict[str, Any]) -> dict[str, Any]:
-        self._t.append(t)
-        self._x.append(np.asarray(state["x"], dtype=np.float64).copy())
-        self._ref.append(np.asarray(flat_output["x"], dtype=np.float64).copy())
-        self._rotors.append(np.asarray(state["rotor_speeds"], dtype=np.float64).copy())
-        if not _inside(np.atleast_2d(state["x"]), np.atleast_2d(state["q"])):
-            self.crashed = True
-            raise _Crash
-        return self.controller.update(t, state, flat_output)  # type: ignore[no-any-return]
-
-    def flown(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return np.array(self._t), np.array(self._x), np.array(self._ref), np.array(self._rotors)
+    def row(self) -> dict[str, Any]:
+        return {**asdict(self.setting), "controller": self.controller, "seed": self.seed, **self.metrics}
 
 
-def _inside(x: np.ndarray, q: np.ndarray) -> bool:
-    """Inside the box, upright (the body z axis above the horizon: R33 = 1 − 2(q_i² + q_j²) > 0) and finite."""
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(q))):
-        return False
-    for axis, (lo, hi) in enumerate(BOX):
-        if np.any(x[:, axis] < lo) or np.any(x[:, axis] > hi):
-            return False
-    return bool(np.all(1.0 - 2.0 * (q[:, 0] ** 2 + q[:, 1] ** 2) > 0.0))
+@dataclass(frozen=True)
+class Options:
+    """What every flight of a matrix shares beyond its setting: the sensors, and the controllers' τ̂.
+
+    ``noise`` scales RotorPy's motion-capture noise densities (0: ideal sensing); ``telemetry`` makes the
+    controllers with a rotor model read rotor-speed telemetry instead; ``tau_hat`` (s) replaces every
+    controller's estimate of the rotors' time constant (by default the vehicle's nominal τ_m times the
+    condition's τ̂/τ_m).
+    """
+
+    noise: float = 1.0
+    telemetry: Any = None  # a mfsmc.uas.sensing.Telemetry
+    tau_hat: float | None = None
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.noise) and self.noise >= 0):
+            raise ValueError(f"noise must be a finite number >= 0 (times RotorPy's motion-capture noise), got {self.noise!r}")
+        if self.tau_hat is not None and not (math.isfinite(self.tau_hat) and self.tau_hat > 0):
+            raise ValueError(f"tau_hat must be a finite number of seconds > 0, got {self.tau_hat!r}")
+
+    def sensing(self) -> Any:
+        from mfsmc.uas.sensing import ROTORPY_DENSITIES, Sensing
+
+        return Sensing(tuple(self.noise * d for d in ROTORPY_DENSITIES), self.telemetry)  # type: ignore[arg-type]
+
+    def nominal(self, params: Mapping[str, Any], condition: Condition, reads_rotors: bool) -> Any:
+        """The vehicle a controller is told of under ``condition``."""
+        from mfsmc.uas.control import Nominal
+
+        tau = self.tau_hat if self.tau_hat is not None else condition.tau_ratio * float(params["tau_m"])
+        if self.telemetry is not None:
+            self.telemetry.every(condition.rate)  # refuses a telemetry rate above the control rate
+        return Nominal(params, condition.rate, tau_hat=tau, telemetry=self.telemetry is not None and reads_rotors)
 
 
-def run_matrix(cases: Sequence[Case], t_final: float = 10.0, jobs: int = 1,
-               progress: Callable[[Case], None] | None = None) -> list[Flight]:  # fmt: skip
-    """Fly every case, in ``jobs`` worker processes (which die with this one); the flights in the cases' order."""
-    if jobs <= 1:
-        flights = []
-        for case in cases:
-            flights.append(fly(case, t_final))
-            if progress is not None:
-                progress(case)
-        return flights
+def fly_setting(setting: Setting, controller: str, gains: Mapping[str, float], seeds: Sequence[int],
+                t_final: float = T_FINAL, options: Options = Options(), keep: bool = False) -> list[Any]:  # fmt: skip
+    """Fly one cell for every seed: a ``Run`` each (``keep``: the ``Flight`` objects instead)."""
+    from mfsmc.uas.control import Built
+    from mfsmc.uas.control import controller as spec_of
+    from mfsmc.uas.metrics import flight_metrics
+
+    condition = CONDITIONS[setting.condition]
+    params = vehicle_params(setting.vehicle)
+    spec = spec_of(controller)
+    built = Built.of(spec, options.nominal(params, condition, spec.reads_rotor_model), **gains)
+    flights = seeded_flights(true_vehicle(params, condition), built, setting.trajectory, condition.wind, seeds, t_final,
+                             options.sensing())  # fmt: skip
+    return flights if keep else [Run(setting, controller, seed, flight_metrics(f)) for seed, f in zip(seeds, flights, strict=True)]
+
+
+def seeded_flights(vehicle: Any, built: Any, trajectory: str, wind: str, seeds: Sequence[int], t_final: float,
+                   sensing: Any) -> list[Any]:  # fmt: skip
+    """One flight per seed along ``trajectory`` in ``wind``: each seed's noise, gusts (seed + 10 000) and start offset
+    (σ = ``START_SIGMA`` per axis about the trajectory's start), at the controller's rate."""
+    from mfsmc.uas.flight import fly
+
+    ts = built.nominal.ts
+    start, reference = sampled(trajectory, ts, t_final)
+    out = []
+    for seed in seeds:
+        offset = np.random.default_rng([seed, 2]).normal(scale=START_SIGMA, size=3)
+        state = vehicle.state(x=start + offset, v=reference.x_dot[0])
+        out.append(fly(vehicle, built, reference, sensing, seed=seed, wind=gusts(wind, 10_000 + seed, ts, reference.t.size),
+                       state=state))  # fmt: skip
+    return out
+
+
+def run_matrix(settings_: Sequence[Setting], controllers: Sequence[str], seeds: Sequence[int], budget: int,
+               t_final: float = T_FINAL, options: Options = Options(), jobs: int = 1,
+               progress: Callable[[str, int], None] | None = None) -> tuple[list[Run], list[Any]]:  # fmt: skip
+    """Tune every controller on every vehicle of the settings, then fly every (setting, controller) cell for every
+    seed, in ``jobs`` worker processes (which die with this one). Returns the runs (in the cells' order) and the
+    tuning results. ``progress(stage, done)`` hears of each task done."""
     from mfsmc._processes import worker_pool
+    from mfsmc.uas.control import controller as spec_of
 
-    with worker_pool(jobs) as pool:
-        futures = [pool.submit(fly, case, t_final) for case in cases]
-        flights = []
-        for case, future in zip(cases, futures, strict=True):
-            flights.append(future.result())
+    for c in controllers:
+        spec_of(c)
+    vehicles = list(dict.fromkeys(s.vehicle for s in settings_))
+    pairs = [(c, v) for c in controllers for v in vehicles]
+    cells = [(s, c) for s in settings_ for c in controllers]
+    with worker_pool(max(1, jobs)) as pool:
+        tuning = [pool.submit(_tune, c, v, budget, options) for c, v in pairs]
+        tuned = []
+        for future in tuning:
+            tuned.append(future.result())
             if progress is not None:
-                progress(case)
-    return flights
+                progress("tune", 1)
+        gains = {(t.controller, t.vehicle): t.gains for t in tuned}
+        futures = [pool.submit(fly_setting, s, c, gains[(c, s.vehicle)], list(seeds), t_final, options) for s, c in cells]
+        runs: list[Run] = []
+        for future in futures:
+            runs += future.result()
+            if progress is not None:
+                progress("fly", len(seeds))
+    return runs, tuned
+
+
+def _tune(controller: str, vehicle: str, budget: int, options: Options) -> Any:
+    from mfsmc.uas.control import controller as spec_of
+    from mfsmc.uas.tune import tune
+
+    return tune(spec_of(controller), vehicle, budget, options)

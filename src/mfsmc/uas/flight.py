@@ -1,12 +1,11 @@
-"""The model-free cascade flying the compiled quadrotor, the whole flight in one compiled loop.
+"""A quadrotor flight in one compiled loop: the vehicle, its sensors and any controller of :mod:`mfsmc.uas.control`.
 
-:func:`fly_compiled` runs what :class:`~mfsmc.uas.CascadeController` does in RotorPy — the
-same laws, with their parameters and memory taken from the controller object, the same
-estimates, tilt limit, mixer and lag inversion — against :class:`~mfsmc.uas.quadrotor.Quadrotor`
-in the sampled semantics of RotorPy's ``Environment``: at t_k the controller reads the state and
-the reference, and the rotor-speed command it returns is held over [t_k, t_k + Ts). A flight of
-10 s costs milliseconds, where RotorPy's loop takes seconds: fast enough to map where the
-cascade breaks (:mod:`mfsmc.uas.lag_map`).
+The sampled semantics of RotorPy's ``Environment``: at t_k = k·Ts the controller reads the measured
+state (:mod:`mfsmc.uas.sensing`) and the reference, and the rotor-speed command it returns is held
+over [t_k, t_k + Ts) while the vehicle (:class:`~mfsmc.uas.quadrotor.Quadrotor`, RotorPy's model)
+moves under it and the wind of that sample. A 30 s flight costs tens of milliseconds where RotorPy's
+loop takes seconds, which is what makes seeds, mismatch and maps affordable; the same controllers
+fly in RotorPy itself through :class:`RotorPyController`, and the tests hold the two together.
 """
 
 from __future__ import annotations
@@ -14,32 +13,34 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Any
 
 import numba
 import numpy as np
 
-from mfsmc.controllers.law import model_free_step
-from mfsmc.uas.bench import BOX, position_errors
-from mfsmc.uas.cascade import CascadeController
-from mfsmc.uas.geometry import applied_wrench, attitude_error, rotation, rotor_commands, tilt_limit
-from mfsmc.uas.quadrotor import ROTORS, Q, Quadrotor, V, W, advance
+from mfsmc.uas.control.dispatch import KINDS, controller_step
+from mfsmc.uas.control.spec import Built
+from mfsmc.uas.geometry import rotation
+from mfsmc.uas.quadrotor import ROTORS, Q, Quadrotor, advance
+from mfsmc.uas.sensing import Sensing
+
+BOX = ((-10.0, 10.0), (-10.0, 10.0), (-1.0, 10.0))  # m: leaving it is a crash
 
 
 @dataclass(frozen=True)
 class Reference:
-    """A reference sampled at t_k = k·Ts: position, velocity, acceleration (N, 3) and yaw (N,)."""
+    """A reference sampled at t_k = k·Ts: position, velocity, acceleration (N, 3), yaw and yaw rate (N,)."""
 
     t: np.ndarray
     x: np.ndarray
     x_dot: np.ndarray
     x_ddot: np.ndarray
     yaw: np.ndarray
+    yaw_dot: np.ndarray
 
     @classmethod
     def sample(cls, trajectory: Any, ts: float, t_final: float) -> Reference:
-        """Sample a trajectory with RotorPy's interface (``update(t)`` → ``x``, ``x_dot``, ``x_ddot``, ``yaw``).
+        """Sample a trajectory with RotorPy's interface (``update(t)`` → ``x``, ``x_dot``, ``x_ddot``, ``yaw`` …).
 
         Examples
         --------
@@ -54,114 +55,111 @@ class Reference:
             raise ValueError(f"t_final must be a finite number >= ts, got {t_final}")
         t = np.arange(round(t_final / ts) + 1) * ts
         flats = [trajectory.update(float(tk)) for tk in t]
-        pick = {k: np.array([np.asarray(f[k], dtype=np.float64) for f in flats]) for k in ("x", "x_dot", "x_ddot", "yaw")}
-        return cls(t, pick["x"], pick["x_dot"], pick["x_ddot"], pick["yaw"].reshape(-1))
+        pick = {k: np.array([np.asarray(f.get(k, 0.0), dtype=np.float64) for f in flats])
+                for k in ("x", "x_dot", "x_ddot", "yaw", "yaw_dot")}  # fmt: skip
+        return cls(t, pick["x"], pick["x_dot"], pick["x_ddot"], pick["yaw"].reshape(-1), pick["yaw_dot"].reshape(-1))
+
+    def packed(self) -> np.ndarray:
+        """(N, 11): x_d, ẋ_d, ẍ_d, ψ_d, ψ̇_d: the controllers' ``ref`` rows."""
+        return np.column_stack([self.x, self.x_dot, self.x_ddot, self.yaw, self.yaw_dot])
 
 
 @dataclass(frozen=True)
-class CompiledFlight:
-    """A flight of the compiled quadrotor: the samples flown, and whether it crashed (stopped there)."""
+class Flight:
+    """The samples flown (fewer than the reference's when the vehicle crashed and the flight stopped there)."""
 
     t: np.ndarray
     x: np.ndarray
-    x_ref: np.ndarray
+    q: np.ndarray
     rotor_speeds: np.ndarray
+    command: np.ndarray
+    reference: Reference
     crashed: bool
-
-    @cached_property
-    def _errors(self) -> tuple[float | None, float | None]:
-        return position_errors(self.t, self.x, self.x_ref, self.crashed)
+    vehicle: Quadrotor
 
     @property
-    def rms_position_error(self) -> float | None:
-        """RMS distance to the reference over t ≥ 2 s (m); ``None`` when it crashed."""
-        return self._errors[0]
-
-    @property
-    def max_position_error(self) -> float | None:
-        """The largest distance to the reference over t ≥ 2 s (m); ``None`` when it crashed."""
-        return self._errors[1]
+    def x_ref(self) -> np.ndarray:
+        return self.reference.x[: self.t.size]
 
 
-def fly_compiled(vehicle: Quadrotor, controller: CascadeController, reference: Reference,
-                 state: np.ndarray | None = None, wind: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
-                 substeps: int | None = None) -> CompiledFlight:  # fmt: skip
-    """Fly ``vehicle`` along ``reference`` under ``controller``, compiled; the controller is left untouched.
+def fly(vehicle: Quadrotor, controller: Built, reference: Reference, sensing: Sensing, seed: int = 0,
+        wind: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0), state: np.ndarray | None = None,
+        substeps: int | None = None) -> Flight:  # fmt: skip
+    """Fly ``vehicle`` along ``reference`` under ``controller`` and ``sensing``, compiled.
 
     Parameters
     ----------
     vehicle : Quadrotor
-        The plant (its mass, rotor lag … may differ from what the controller was built from).
-    controller : CascadeController
-        A cascade of sliding mode laws (``law="model_free"`` or ``"tdc"``); its rate is the
-        sample rate, and its laws start from their memory at k = 0.
+        The plant as it is (its mass, inertia, k_η, τ_m … may differ from the controller's nominal vehicle).
+    controller : Built
+        Any controller of :mod:`mfsmc.uas.control`, built for the reference's sample rate; its memory is
+        copied, so one built controller flies many flights.
     reference : Reference
         Sampled at the controller's period.
-    state : numpy.ndarray, optional
-        The state at t = 0 (:meth:`Quadrotor.state`); default at the reference's start, at its
-        velocity, level, rotors at hover speed.
+    sensing : Sensing
+        The motion-capture noise (drawn from ``seed``) and the rotor telemetry, if any.
+    seed : int
+        The noise's seed.
     wind : sequence of float or numpy.ndarray
-        The wind (m/s): one vector, or one per sample (N, 3). It acts through ``vehicle.aero``.
+        The wind (m/s): one vector, or one per sample (N, 3); it acts through ``vehicle.aero``.
+    state : numpy.ndarray, optional
+        The state at t = 0 (default: at the reference's start and velocity, level, rotors at hover).
     substeps : int, optional
         RK4 steps per sample (default ``vehicle.substeps(Ts)``).
 
     Examples
     --------
-    >>> from rotorpy.vehicles.hummingbird_params import quad_params
     >>> from rotorpy.trajectories.hover_traj import HoverTraj
-    >>> from mfsmc.uas import rotorpy_controller
-    >>> ctrl = rotorpy_controller(quad_params)
-    >>> flight = fly_compiled(Quadrotor.from_rotorpy(quad_params), ctrl,
-    ...                       Reference.sample(HoverTraj(x0=[0.0, 0.0, 1.0]), ctrl.ts, 3.0))
-    >>> flight.crashed, flight.rms_position_error < 1e-6
+    >>> from mfsmc.uas.bench import vehicle_params
+    >>> from mfsmc.uas.control import CONTROLLERS, Built, Nominal
+    >>> from mfsmc.uas.sensing import IDEAL
+    >>> params = vehicle_params("hummingbird")
+    >>> ctrl = Built.of(CONTROLLERS["model_free"], Nominal(params, 100.0, tau_hat=params["tau_m"]))
+    >>> flight = fly(Quadrotor.from_rotorpy(params), ctrl, Reference.sample(HoverTraj(x0=[0.0, 0.0, 1.0]), 0.01, 3.0), IDEAL)
+    >>> flight.crashed, float(abs(flight.x - flight.x_ref).max()) < 1e-6
     (False, True)
     """
-    laws = list(controller.position.channel_laws) + list(controller.attitude.channel_laws)
-    if any(law.compiled_step is not model_free_step for law in laws):
-        raise ValueError(f"the compiled flight runs the sliding mode laws (model_free, tdc); the cascade has {controller.law!r}")
-    ts = controller.ts
-    if reference.t.shape[0] < 2 or not np.allclose(np.diff(reference.t), ts, rtol=1e-9, atol=0.0):
-        raise ValueError(f"the reference must be sampled at the controller's period {ts:g} s")
+    ts = controller.nominal.ts
     n = reference.t.shape[0]
+    if n < 2 or not np.allclose(np.diff(reference.t), ts, rtol=1e-9, atol=0.0):
+        raise ValueError(f"the reference must be sampled at the controller's period {ts:g} s")
+    if controller.nominal.rotors != vehicle.rotors:
+        raise ValueError(f"the controller mixes {controller.nominal.rotors} rotors, the vehicle has {vehicle.rotors}")
+    if controller.nominal.telemetry and sensing.telemetry is None:
+        raise ValueError("the controller reads rotor telemetry: give the sensing a Telemetry")
     winds = np.broadcast_to(np.asarray(wind, dtype=np.float64), (n, 3)).copy()
     if not np.all(np.isfinite(winds)):
         raise ValueError("wind must be finite")
     s = vehicle.state(x=reference.x[0], v=reference.x_dot[0]) if state is None else np.array(state, dtype=np.float64)
-    if s.shape != (ROTORS + vehicle.rotors,):
-        raise ValueError(f"state must have {ROTORS + vehicle.rotors} values, got shape {s.shape}")
-    if controller.f_to_TM.shape[1] != vehicle.rotors:
-        raise ValueError(f"the controller mixes {controller.f_to_TM.shape[1]} rotors, the vehicle has {vehicle.rotors}")
-    p = np.array([law.parameters for law in laws])
-    memory = np.array([law.initial_state() for law in laws])
+    if s.shape != (ROTORS + vehicle.rotors,) or not np.all(np.isfinite(s)):
+        raise ValueError(f"state must be {ROTORS + vehicle.rotors} finite values, got shape {s.shape}")
+    rng = np.random.default_rng(seed)
+    noise = sensing.noise(n, 1.0 / ts, rng)
+    telemetry = sensing.telemetry
+    tel_noise = sensing.telemetry_noise(n, vehicle.rotors, rng)
+    every = telemetry.every(1.0 / ts) if telemetry is not None else 1
+    quantum = telemetry.quantum if telemetry is not None else 0.0
     v, inertia, inv_inertia, rotors = vehicle.packed()
-    x_rec = np.full((n, 3), np.nan)
-    rotor_rec = np.full((n, vehicle.rotors), np.nan)
-    lo, hi = controller.speed_limits
-    box = np.array(BOX, dtype=np.float64)
+    rec = {"x": np.full((n, 3), np.nan), "q": np.full((n, 4), np.nan), "rotors": np.full((n, vehicle.rotors), np.nan),
+           "command": np.full((n, vehicle.rotors), np.nan)}  # fmt: skip
     with np.errstate(all="ignore"):
-        flown = _fly(s, v, inertia, inv_inertia, rotors, vehicle.substeps(ts) if substeps is None else int(substeps),
-                     p, memory, controller.f_to_TM, controller.TM_to_f, controller.mass, controller.k_eta,
-                     controller.decay, lo, hi, math.tan(math.radians(controller.gains["max_tilt"])),
-                     "position" in controller.applied_feedback, "attitude" in controller.applied_feedback, ts,
-                     reference.x, reference.x_dot, reference.x_ddot, reference.yaw, winds, box, x_rec, rotor_rec)  # fmt: skip
-    return CompiledFlight(reference.t[:flown], x_rec[:flown], reference.x[:flown], rotor_rec[:flown], flown < n)
+        flown = _fly(KINDS[controller.spec.kind], controller.p, controller.memory.copy(), s, v, inertia, inv_inertia, rotors,
+                     vehicle.substeps(ts) if substeps is None else int(substeps), ts, reference.packed(), winds, noise,
+                     tel_noise, every, quantum, np.array(BOX, dtype=np.float64), rec["x"], rec["q"], rec["rotors"],
+                     rec["command"])  # fmt: skip
+    return Flight(reference.t[:flown], rec["x"][:flown], rec["q"][:flown], rec["rotors"][:flown], rec["command"][:flown],
+                  reference, flown < n, vehicle)  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to_f, c_mass, c_k_eta, decay, lo, hi,
-         tan_tilt, feedback_position, feedback_attitude, ts, ref_x, ref_v, ref_a, ref_yaw, winds, box, x_rec, rotor_rec):  # fmt: skip
-    """The flight's loop: :meth:`CascadeController.update` sample by sample, its geometry the same compiled
-    functions; returns the samples flown (fewer than the reference's when the vehicle crashed)."""
-    n_rotors = rotors.shape[0]
+def _fly(kind, p, mem, s, v, inertia, inv_inertia, rotors, substeps, ts, refs, winds, noise, tel_noise, every, quantum,
+         box, x_rec, q_rec, rotor_rec, cmd_rec):  # fmt: skip
+    """The flight's loop; returns the samples flown (fewer than the reference's when the vehicle crashed)."""
+    r = rotors.shape[0]
     scratch = np.zeros((6, s.shape[0]))
-    meas, ref = np.zeros(3), np.zeros(3)
-    force, moments, last_force, last_moments = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    last_v, last_w = np.zeros(3), np.zeros(3)
-    F, M, e_r = np.zeros(3), np.zeros(3), np.zeros(3)
-    R, R_des = np.zeros((3, 3)), np.zeros((3, 3))
-    command = np.zeros(n_rotors)
-    for k in range(ref_x.shape[0]):
-        t = k * ts
+    meas, command, telemetry = np.zeros(18), np.zeros(r), np.zeros(r)
+    R, dR = np.zeros((3, 3)), np.zeros((3, 3))
+    for k in range(refs.shape[0]):
         finite = True
         for i in range(s.shape[0]):
             finite = finite and math.isfinite(s[i])
@@ -171,34 +169,105 @@ def _fly(s, v, inertia, inv_inertia, rotors, substeps, p, memory, f_to_tm, tm_to
             if s[i] < box[i, 0] or s[i] > box[i, 1]:
                 return k
             x_rec[k, i] = s[i]
-        for j in range(n_rotors):
+        for i in range(4):
+            q_rec[k, i] = s[Q + i]
+        for j in range(r):
             rotor_rec[k, j] = s[ROTORS + j]
-        rotation(s[Q : Q + 4], R)
-        thrust = applied_wrench(s[ROTORS:], f_to_tm, c_k_eta, moments)  # what the rotors apply now
+        rotation(s[Q : Q + 4], R)  # the measurement: the truth and its noise, the attitude perturbed on the body side
+        rotation(noise[k, 6:10], dR)
         for i in range(3):
-            force[i] = thrust * R[i, 2]
-        for i in range(3):  # the position laws: x_i'' = f_i + F_i/m
-            if k == 0:
-                memory[i, 0] = force[i]
-            elif feedback_position:
-                memory[i, 0] = 0.5 * (force[i] + last_force[i])
-            meas[0], meas[1], meas[2] = s[i], s[V + i], 0.0 if k == 0 else (s[V + i] - last_v[i]) / ts
-            ref[0], ref[1], ref[2] = ref_x[k, i], ref_v[k, i], ref_a[k, i]
-            F[i] = model_free_step(p[i], memory[i], meas, ref, t, ts)
-        tilt_limit(F, c_mass, tan_tilt)
-        thrust = attitude_error(F, ref_yaw[k], R, R_des, e_r)
-        for i in range(3):  # the attitude laws: ω_i' = f_i + M_i/I_i
-            a = 3 + i
-            if k == 0:
-                memory[a, 0] = moments[i]
-            elif feedback_attitude:
-                memory[a, 0] = 0.5 * (moments[i] + last_moments[i])
-            meas[0], meas[1], meas[2] = e_r[i], s[W + i], 0.0 if k == 0 else (s[W + i] - last_w[i]) / ts
-            ref[0], ref[1], ref[2] = 0.0, 0.0, 0.0
-            M[i] = model_free_step(p[a], memory[a], meas, ref, t, ts)
-        for i in range(3):
-            last_v[i], last_w[i] = s[V + i], s[W + i]
-            last_force[i], last_moments[i] = force[i], moments[i]
-        rotor_commands(thrust, M, tm_to_f, c_k_eta, s[ROTORS:], decay, lo, hi, command)
+            meas[i], meas[3 + i], meas[15 + i] = s[i] + noise[k, i], s[3 + i] + noise[k, 3 + i], s[10 + i] + noise[k, 10 + i]
+            for j in range(3):
+                meas[6 + 3 * i + j] = R[i, 0] * dR[0, j] + R[i, 1] * dR[1, j] + R[i, 2] * dR[2, j]
+        if k % every == 0:  # the ESCs report (read only by controllers built to read them)
+            for j in range(r):
+                reading = s[ROTORS + j] + tel_noise[k, j]
+                telemetry[j] = reading if quantum <= 0.0 else quantum * math.floor(reading / quantum + 0.5)
+        controller_step(kind, p, mem, k, meas, refs[k], telemetry, command)
+        for j in range(r):
+            cmd_rec[k, j] = command[j]
         advance(s, command, winds[k], ts, substeps, v, inertia, inv_inertia, rotors, scratch)
-    return ref_x.shape[0]
+    return refs.shape[0]
+
+
+class RotorPyController:
+    """A controller of :mod:`mfsmc.uas.control` behind RotorPy's interface, ``update(t, state, flat_output) -> dict``.
+
+    The same compiled step as :func:`fly`'s; with ``Environment(mocap=SampledMocap(noise)).run(use_mocap=True)``
+    it reads what the compiled flight reads. ``telemetry`` (a function of RotorPy's state) is for
+    controllers built to read rotor telemetry.
+    """
+
+    def __init__(self, controller: Built) -> None:
+        if controller.nominal.telemetry:
+            raise ValueError("RotorPy hands a controller no rotor telemetry: fly a telemetry-reading controller compiled")
+        self.controller = controller
+        self.memory = controller.memory.copy()
+        self.k = 0
+        self._telemetry = np.zeros(controller.nominal.rotors)
+
+    def update(self, t: float, state: dict[str, Any], flat_output: dict[str, Any]) -> dict[str, Any]:
+        from scipy.spatial.transform import Rotation
+
+        R = Rotation.from_quat(state["q"]).as_matrix()
+        meas = np.concatenate([state["x"], state["v"], R.ravel(), state["w"]]).astype(np.float64)
+        ref = np.concatenate([flat_output["x"], flat_output["x_dot"], flat_output["x_ddot"],
+                              [flat_output["yaw"], flat_output.get("yaw_dot", 0.0)]]).astype(np.float64)  # fmt: skip
+        command = np.zeros(self.controller.nominal.rotors)
+        controller_step(KINDS[self.controller.spec.kind], self.controller.p, self.memory, self.k, meas, ref,
+                        self._telemetry, command)  # fmt: skip
+        self.k += 1
+        k_eta = float(self.controller.nominal.params["k_eta"])
+        return {"cmd_motor_speeds": command, "cmd_motor_thrusts": k_eta * command**2, "cmd_thrust": 0.0,
+                "cmd_moment": np.zeros(3), "cmd_q": np.array([0.0, 0.0, 0.0, 1.0]), "cmd_w": np.zeros(3),
+                "cmd_v": np.zeros(3), "cmd_acc": np.zeros(3)}  # fmt: skip
+
+
+class SampledWind:
+    """RotorPy's wind-profile interface over a sampled wind: RotorPy's loop moves the vehicle over [t_k, t_{k+1})
+    under the wind it asks for at t_{k+1}, which is here the k-th sample — the wind of the compiled flight's sample k."""
+
+    def __init__(self, wind: np.ndarray, ts: float) -> None:
+        self.wind, self.ts = np.asarray(wind, dtype=np.float64), float(ts)
+
+    def update(self, t: float, position: np.ndarray) -> np.ndarray:
+        k = min(max(round(t / self.ts) - 1, 0), self.wind.shape[0] - 1)
+        return self.wind[k].copy()
+
+
+def fly_rotorpy(params: Any, controller: Built, trajectory: Any, t_final: float, sensing: Sensing, seed: int = 0,
+                wind: np.ndarray | None = None, state: np.ndarray | None = None, tight: bool = False) -> Flight:  # fmt: skip
+    """The flight of :func:`fly`, flown in RotorPy's own ``Environment`` and ``Multirotor`` (``params``: the true
+    vehicle's RotorPy parameters), the controller reading the same noise samples through ``use_mocap``.
+
+    ``tight`` integrates RotorPy's vehicle to 1e-11 (DOP853) rather than with its default ``solve_ivp``
+    tolerances. A few seconds of computing per second of flight.
+    """
+    from rotorpy.environments import Environment
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    from mfsmc.uas.sensing import SampledMocap
+
+    ts = controller.nominal.ts
+    n = round(t_final / ts) + 1
+    vehicle = Quadrotor.from_rotorpy(params)
+    reference = Reference.sample(trajectory, ts, t_final)
+    s = vehicle.state(x=reference.x[0], v=reference.x_dot[0]) if state is None else np.asarray(state, dtype=np.float64)
+    start = {"x": s[0:3].copy(), "v": s[3:6].copy(), "q": s[6:10].copy(), "w": s[10:13].copy(), "wind": np.zeros(3),
+             "rotor_speeds": s[ROTORS:].copy()}  # fmt: skip
+    kwargs = {"integrator_kwargs": {"method": "DOP853", "rtol": 1e-11, "atol": 1e-12}} if tight else {}
+    winds = np.zeros((n, 3)) if wind is None else np.asarray(wind, dtype=np.float64)
+    noise = sensing.noise(n, 1.0 / ts, np.random.default_rng(seed))
+    env = Environment(vehicle=Multirotor(dict(params), initial_state=start, **kwargs), controller=RotorPyController(controller),
+                      trajectory=trajectory, wind_profile=SampledWind(winds, ts), sim_rate=1.0 / ts,
+                      mocap=SampledMocap(noise))  # fmt: skip
+    with np.errstate(all="ignore"):
+        r = env.run(t_final=t_final, use_mocap=True, terminate=False, plot=False, animate_bool=False, verbose=False)
+    m = min(n, len(r["time"]))
+    x, q = np.asarray(r["state"]["x"])[:m], np.asarray(r["state"]["q"])[:m]
+    inside = np.all(np.isfinite(x), axis=1) & (1 - 2 * (q[:, 0] ** 2 + q[:, 1] ** 2) > 0)
+    for axis, (lo, hi) in enumerate(BOX):
+        inside &= (x[:, axis] >= lo) & (x[:, axis] <= hi)
+    flown = int(np.argmin(inside)) if not inside.all() else m
+    return Flight(reference.t[:flown], x[:flown], q[:flown], np.asarray(r["state"]["rotor_speeds"])[:flown],
+                  np.asarray(r["control"]["cmd_motor_speeds"])[:flown], reference, flown < n, vehicle)  # fmt: skip

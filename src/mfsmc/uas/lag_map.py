@@ -1,26 +1,20 @@
-"""Where the model-free cascade breaks: rotor lag τ_m × the b̄ scaling, with and without the applied wrench.
+"""Where each controller breaks as the rotors lag: the true τ_m against the controller's τ̂/τ_m.
 
-Every cell is one compiled flight (:func:`mfsmc.uas.flight.fly_compiled`) of the vehicle along
-the trajectory, its rotors given the time constant τ_m, under the cascade of
-:func:`mfsmc.uas.rotorpy_controller` with b̄ = ``bbar_scale`` × (1/m, 1/I_i). Two more axes say
-what the cascade is told:
-
-* ``feedback``: which loops take as u_{k-1} the wrench applied, rebuilt from the measured rotor
-  speeds — ``both``, ``position``, ``attitude`` or ``none`` (then a law takes its own last output,
-  as a plain time-delay estimator does);
-* ``lag_inversion``: whether the mixer knows τ_m and commands the speed that brings each rotor
-  to its target in one sample (``True``), or commands the target itself (``False``: the lag is
-  then unmodelled, as a model-free law would have it).
-
-A cell has **crashed** when the vehicle left the box or tipped over (:mod:`mfsmc.uas.bench`);
-its errors are then missing (NaN, with ``crashed`` true) and ``flown`` says how long it lasted.
+The engineer's question: my motors' time constant is about so much, and I may have it wrong by
+a factor; which controller still flies? Every cell flies the vehicle with rotors of time
+constant τ_m under a controller that believes τ̂ = ratio × τ_m, with the gains it was tuned with
+on the vehicle as built (:mod:`mfsmc.uas.tune`), under RotorPy's motion-capture noise and
+mfsmc's Dryden gusts, for each seed (its noise, gusts and start offset: :func:`~mfsmc.uas.bench.seeded_flights`).
+The τ_m axis holds the vehicle's own τ_m; the hover step starts 0.87 m off its target, as in
+``mfsmc uas``. A controller that reads no τ̂ (SE3Control) is flown once per τ_m and its column
+holds for every ratio. A cell **fails** when any seed crashes or misses the 0.1 m RMS tolerance.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,51 +23,38 @@ from matplotlib.colors import ListedColormap
 
 from mfsmc.reporting import style
 from mfsmc.sweeps.boundary import cell_edges
-from mfsmc.uas.bench import RATE, SETTLE, TRAJECTORIES, VEHICLES, make_trajectory, vehicle_params
-from mfsmc.uas.cascade import rotorpy_controller
-from mfsmc.uas.flight import Reference, fly_compiled
-from mfsmc.uas.quadrotor import Quadrotor
+from mfsmc.uas.bench import CONDITIONS, TRAJECTORIES, Options, check_name, seeded_flights, true_vehicle, vehicle_params
+from mfsmc.uas.control import Built, controller
+from mfsmc.uas.metrics import TOLERANCE, flight_metrics
 
-FEEDBACK = {"both": ("position", "attitude"), "position": ("position",), "attitude": ("attitude",), "none": ()}
-TAU_M = tuple(float(v) for v in np.geomspace(0.002, 0.2, 13))  # s
-BBAR_SCALE = tuple(float(v) for v in np.geomspace(0.25, 16.0, 13))
+TAU_M = (0.005, 0.01, 0.02, 0.036, 0.05, 0.072, 0.1, 0.14, 0.2)  # s
+TAU_RATIO = (0.25, 0.5, 0.71, 1.0, 1.41, 2.0, 4.0)
+CONTROLLERS = ("model_free", "indi", "se3")
 
 
-def lag_map(vehicle: str = "crazyflie", trajectory: str = "circle", tau_m: Sequence[float] = TAU_M,
-            bbar_scale: Sequence[float] = BBAR_SCALE, feedback: Sequence[str] = tuple(FEEDBACK),
-            lag_inversion: Sequence[bool] = (True, False), t_final: float = 10.0, jobs: int = 1) -> Any:  # fmt: skip
-    """Fly every cell; an ``xarray.Dataset`` over (lag_inversion, feedback, tau_m, bbar_scale).
+def lag_map(vehicle: str = "crazyflie", gains: Mapping[str, Mapping[str, float]] | None = None,
+            trajectories: Sequence[str] = ("hover_step", "circle"), tau_m: Sequence[float] = TAU_M,
+            tau_ratio: Sequence[float] = TAU_RATIO, controllers: Sequence[str] = CONTROLLERS, seeds: int = 3,
+            t_final: float = 10.0, jobs: int = 1) -> Any:  # fmt: skip
+    """Fly every cell; an ``xarray.Dataset`` over (controller, trajectory, tau_m, tau_ratio, seed).
 
-    Variables: ``rms_position_error`` and ``max_position_error`` (m, over t ≥ 2 s; NaN where it
-    crashed), ``crashed`` (bool) and ``flown`` (s: the last sample's time, ``t_final`` unless it crashed).
-    ``jobs`` worker processes share the panels.
+    ``gains`` maps each controller to its gains (default: its defaults; ``mfsmc uas-map`` tunes them
+    first). Variables: ``rms_position_error`` (m, NaN where the seed crashed), ``crashed``, and per cell
+    ``failed``. The vehicle's own τ_m is added to the τ_m axis when it is not on it.
 
     Examples
     --------
-    >>> ds = lag_map("crazyflie", tau_m=[0.072], bbar_scale=[1.0], feedback=["both", "none"],
-    ...              lag_inversion=[True], t_final=3.0)
-    >>> cell = ds.squeeze()   # the Crazyflie as built, with the applied wrench and without
-    >>> cell["crashed"].values.tolist(), cell["flown"].values.round(2).tolist()
-    ([False, True], [3.0, 0.57])
+    >>> ds = lag_map("hummingbird", trajectories=["circle"], tau_m=[0.005], tau_ratio=[1.0], controllers=["se3"],
+    ...              seeds=1, t_final=3.0)
+    >>> ds["failed"].squeeze().item(), ds.sizes["tau_m"]
+    (False, 1)
     """
     import xarray as xr
 
-    if vehicle not in VEHICLES:
-        raise ValueError(f"vehicle must be one of {VEHICLES}, got {vehicle!r}")
-    if trajectory not in TRAJECTORIES:
-        raise ValueError(f"trajectory must be one of {TRAJECTORIES}, got {trajectory!r}")
-    taus = _axis("tau_m", tau_m, strictly_positive=False)
-    scales = _axis("bbar_scale", bbar_scale, strictly_positive=True)
-    unknown = [f for f in feedback if f not in FEEDBACK]
-    if unknown or not feedback or len(set(feedback)) != len(feedback):
-        raise ValueError(f"feedback must name some of {tuple(FEEDBACK)}, each once, got {list(feedback)}")
-    inversions = [bool(v) for v in lag_inversion]
-    if not inversions or len(set(inversions)) != len(inversions):
-        raise ValueError(f"lag_inversion must hold True, False or both, each once, got {list(lag_inversion)}")
-    if not (3.0 <= t_final <= 600.0):
-        raise ValueError(f"t_final must be 3 to 600 s (the errors are taken after 2 s), got {t_final}")
-    panels = list(itertools.product(inversions, list(feedback)))
-    tasks = [(vehicle, trajectory, taus, scales, fb, inv, t_final) for inv, fb in panels]
+    taus, ratios = check(vehicle, trajectories, tau_m, tau_ratio, controllers, seeds, t_final)
+    gains = dict(gains or {})
+    tasks = [(vehicle, c, dict(gains.get(c, {})), t, taus, ratios, seeds, t_final)
+             for c, t in itertools.product(controllers, trajectories)]  # fmt: skip
     if jobs <= 1:
         results = [_panel(*task) for task in tasks]
     else:
@@ -81,84 +62,109 @@ def lag_map(vehicle: str = "crazyflie", trajectory: str = "circle", tau_m: Seque
 
         with worker_pool(jobs) as pool:
             results = [f.result() for f in [pool.submit(_panel, *task) for task in tasks]]
-    shape = (len(inversions), len(feedback), len(taus), len(scales))
-    data = {name: np.stack([r[i] for r in results]).reshape(shape) for i, name in
-            enumerate(("rms_position_error", "max_position_error", "crashed", "flown"))}  # fmt: skip
-    dims = ("lag_inversion", "feedback", "tau_m", "bbar_scale")
-    nominal = vehicle_params(vehicle)
+    shape = (len(controllers), len(trajectories), taus.size, ratios.size, seeds)
+    rms = np.stack([r[0] for r in results]).reshape(shape)
+    crashed = np.stack([r[1] for r in results]).reshape(shape)
+    median = np.median(np.where(crashed, np.inf, rms), axis=-1)
+    failed = crashed.any(axis=-1) | (median > TOLERANCE)
+    dims = ("controller", "trajectory", "tau_m", "tau_ratio", "seed")
     return xr.Dataset(
-        {"rms_position_error": (dims, data["rms_position_error"], {"units": "m"}),
-         "max_position_error": (dims, data["max_position_error"], {"units": "m"}),
-         "crashed": (dims, data["crashed"].astype(bool)),
-         "flown": (dims, data["flown"], {"units": "s"})},
-        coords={"lag_inversion": inversions, "feedback": list(feedback), "tau_m": ("tau_m", taus, {"units": "s"}),
-                "bbar_scale": scales},
-        attrs={"vehicle": vehicle, "trajectory": trajectory, "t_final": t_final, "nominal_tau_m": float(nominal["tau_m"]),
-               "rate": RATE, "settle": SETTLE},
+        {"rms_position_error": (dims, rms, {"units": "m"}), "crashed": (dims, crashed), "failed": (dims[:-1], failed)},
+        coords={"controller": list(controllers), "trajectory": list(trajectories), "tau_m": ("tau_m", taus, {"units": "s"}),
+                "tau_ratio": ratios, "seed": np.arange(seeds)},
+        attrs={"vehicle": vehicle, "t_final": t_final, "nominal_tau_m": float(vehicle_params(vehicle)["tau_m"]), "tolerance": TOLERANCE,
+               "sensing": "RotorPy's motion-capture noise", "wind": "mfsmc's Dryden gusts"},
     )  # fmt: skip
 
 
-def _axis(name: str, values: Sequence[float], strictly_positive: bool) -> np.ndarray:
+def check(vehicle: str, trajectories: Sequence[str], tau_m: Sequence[float], tau_ratio: Sequence[float],
+          controllers: Sequence[str], seeds: int, t_final: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """A ``ValueError`` naming the first argument of :func:`lag_map` that is wrong; else its axes (τ_m with the
+    vehicle's own τ_m, and τ̂/τ_m)."""
+    params = vehicle_params(vehicle)
+    if not trajectories or not controllers:
+        raise ValueError("give at least one trajectory and one controller")
+    for t in trajectories:
+        check_name("trajectory", t, TRAJECTORIES)
+    for c in controllers:
+        controller(c)
+    taus = np.unique(np.append(_axis("tau_m", tau_m), float(params["tau_m"])))
+    ratios = _axis("tau_ratio", tau_ratio)
+    if not (isinstance(seeds, int) and 1 <= seeds <= 100):
+        raise ValueError(f"seeds must be a whole number from 1 to 100, got {seeds!r}")
+    if not (3.0 <= t_final <= 600.0):
+        raise ValueError(f"t_final must be 3 to 600 s (the errors are taken after 2 s), got {t_final}")
+    return taus, ratios
+
+
+def _axis(name: str, values: Sequence[float]) -> np.ndarray:
     a = np.asarray(values, dtype=np.float64).ravel()
-    if a.size == 0 or not np.all(np.isfinite(a)) or np.any(a < 0) or (strictly_positive and np.any(a == 0)):
-        bound = "> 0" if strictly_positive else ">= 0"
-        raise ValueError(f"{name} must be one or more finite numbers {bound}, got {list(values)}")
+    if a.size == 0 or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"{name} must be one or more finite numbers > 0, got {list(values)}")
     if np.any(np.diff(a) <= 0):
         raise ValueError(f"{name} must increase, got {a.tolist()}")
     return a
 
 
-def _panel(vehicle: str, trajectory: str, taus: np.ndarray, scales: np.ndarray, feedback: str, inversion: bool,
-           t_final: float) -> tuple[np.ndarray, ...]:  # fmt: skip
-    """One (feedback, lag_inversion) panel: every τ_m × b̄ scale, flown."""
+def _panel(vehicle: str, name: str, gains: dict[str, float], trajectory: str, taus: np.ndarray, ratios: np.ndarray,
+           seeds: int, t_final: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """One controller on one trajectory: every τ_m × τ̂/τ_m, each seed flown."""
     params = vehicle_params(vehicle)
-    traj, _ = make_trajectory(trajectory)
-    reference = Reference.sample(traj, 1.0 / RATE, t_final)
-    out = [np.full((taus.size, scales.size), np.nan) for _ in range(4)]
-    for (i, tau), (j, scale) in itertools.product(enumerate(taus), enumerate(scales)):
-        ctrl = rotorpy_controller({**params, "tau_m": tau if inversion else 0.0}, rate=RATE,
-                                  applied_feedback=FEEDBACK[feedback], bbar_scale=scale)  # fmt: skip
-        flight = fly_compiled(Quadrotor.from_rotorpy(params, tau_m=tau), ctrl, reference)
-        rms, most = flight.rms_position_error, flight.max_position_error
-        out[0][i, j] = np.nan if rms is None else rms
-        out[1][i, j] = np.nan if most is None else most
-        out[2][i, j] = float(flight.crashed)
-        out[3][i, j] = flight.t[-1] if flight.t.size else 0.0
-    return tuple(out)
+    spec = controller(name)
+    condition = CONDITIONS["gusts"]
+    rms, crashed = np.full((taus.size, ratios.size, seeds), np.nan), np.zeros((taus.size, ratios.size, seeds), dtype=bool)
+    for i, tau in enumerate(taus):
+        quad = true_vehicle({**params, "tau_m": float(tau)}, condition)
+        for j, ratio in enumerate(ratios):
+            if not spec.reads_rotor_model and j > 0:  # τ̂ is not read: the first ratio's flights hold for all
+                rms[i, j], crashed[i, j] = rms[i, 0], crashed[i, 0]
+                continue
+            options = Options(tau_hat=float(ratio * tau))
+            built = Built.of(spec, options.nominal(params, condition, spec.reads_rotor_model), **gains)
+            for k, f in enumerate(seeded_flights(quad, built, trajectory, condition.wind, range(seeds), t_final,
+                                                 options.sensing())):  # fmt: skip
+                m = flight_metrics(f)
+                crashed[i, j, k] = m["crashed"]
+                rms[i, j, k] = np.nan if m["rms_position_error"] is None else m["rms_position_error"]
+    return rms, crashed
 
 
 def draw_lag_map(ds: Any) -> Any:
-    """log10 RMS position error over τ_m × b̄ scale (1 m and more in one colour), crashed cells in
-    vermilion; one panel per (lag_inversion, feedback); the vehicle's own τ_m and b̄ = 1/m, 1/I marked."""
-    rows, cols = ds.sizes["lag_inversion"], ds.sizes["feedback"]
-    fig, axes = style.new_figure(height=3.2 * rows + 0.6, width=3.4 * cols + 1.2, nrows=rows, ncols=cols,
+    """log10 of the median RMS position error over τ_m × τ̂/τ_m, a panel per (trajectory, controller); cells that
+    failed hatched, those where a seed crashed in vermilion; ★ the vehicle as built with its τ_m known."""
+    from mfsmc.uas.control import controller as spec_of
+
+    rows, cols = ds.sizes["trajectory"], ds.sizes["controller"]
+    fig, axes = style.new_figure(height=3.0 * rows + 0.8, width=3.3 * cols + 1.2, nrows=rows, ncols=cols,
                                  squeeze=False, sharex=True, sharey=True)  # fmt: skip
-    taus, scales = ds["tau_m"].values, ds["bbar_scale"].values
-    err = np.log10(ds["rms_position_error"].values)
-    finite = err[np.isfinite(err)]
+    taus, ratios = ds["tau_m"].values, ds["tau_ratio"].values
+    median = np.log10(np.nanmedian(np.where(ds["crashed"].values, np.nan, ds["rms_position_error"].values), axis=-1))
+    finite = median[np.isfinite(median)]
     lo = float(finite.min()) if finite.size else -3.0
-    hi = max(lo + 1.0, min(float(finite.max()), 0.0)) if finite.size else 0.0  # 1 m and more: all one colour
+    hi = max(lo + 1.0, min(float(finite.max()), 0.0)) if finite.size else 0.0
     mesh = None
-    for (r, inversion), (c, fb) in itertools.product(enumerate(ds["lag_inversion"].values),
-                                                     enumerate(ds["feedback"].values)):  # fmt: skip
+    for (r, trajectory), (c, name) in itertools.product(enumerate(ds["trajectory"].values), enumerate(ds["controller"].values)):
         ax = axes[r * cols + c]
-        crashed = ds["crashed"].values[r, c].T
-        mesh = ax.pcolormesh(cell_edges(taus), cell_edges(scales), err[r, c].T, cmap="viridis", vmin=lo, vmax=hi,
+        mesh = ax.pcolormesh(cell_edges(taus), cell_edges(ratios), median[c, r].T, cmap="viridis", vmin=lo, vmax=hi,
                              shading="flat")  # fmt: skip
-        ax.pcolormesh(cell_edges(taus), cell_edges(scales), np.where(crashed, 1.0, np.nan),
+        crashed = ds["crashed"].values[c, r].any(axis=-1).T
+        ax.pcolormesh(cell_edges(taus), cell_edges(ratios), np.where(crashed, 1.0, np.nan),
                       cmap=ListedColormap([style.VERMILION]), shading="flat")  # fmt: skip
+        failed = ds["failed"].values[c, r].T & ~crashed
+        ax.pcolor(cell_edges(taus), cell_edges(ratios), np.ma.masked_where(~failed, np.ones_like(median[c, r].T)),
+                  hatch="///", alpha=0.0)  # fmt: skip
         ax.plot([ds.attrs["nominal_tau_m"]], [1.0], marker="*", color="white", markeredgecolor="black", markersize=11)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_title(f"fed back: {fb}; lag {'inverted' if inversion else 'unmodelled'}", fontsize=9)
+        ax.set_title(f"{spec_of(str(name)).label}, {trajectory}", fontsize=9)
         if r == rows - 1:
             ax.set_xlabel(r"rotor time constant $\tau_m$ (s)")
         if c == 0:
-            ax.set_ylabel(r"$\bar b$ / nominal")
+            ax.set_ylabel(r"$\hat\tau/\tau_m$")
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes, label=r"$\log_{10}$ RMS position error (m)", extend="max" if hi >= 0.0 else "neither")
-    fig.suptitle(f"{ds.attrs['vehicle']}, {ds.attrs['trajectory']}: where the model-free cascade breaks "
-                 f"(vermilion: crashed; ★ the vehicle as built)", fontsize=10.5)  # fmt: skip
+        fig.colorbar(mesh, ax=axes, label=r"$\log_{10}$ median RMS position error (m)", extend="max" if hi >= 0.0 else "neither")
+    fig.suptitle(f"{ds.attrs['vehicle']} in gusts under motion-capture noise: where each controller breaks "
+                 f"(vermilion: a seed crashed; hatched: RMS above {ds.attrs['tolerance']:g} m; ★ as built)", fontsize=10)  # fmt: skip
     return fig
 
 
@@ -171,20 +177,14 @@ def write_lag_map(ds: Any, stage: Path, figure_format: str = "png") -> list[Path
 
 
 def rows(ds: Any) -> dict[str, Any]:
-    """``{"vehicle", "trajectory", "cells": [{lag_inversion, feedback, tau_m, bbar_scale, rms_position_error,
-    max_position_error, crashed, flown}, …]}``, errors ``null`` where it crashed."""
+    """``{"vehicle", "nominal_tau_m", "cells": [{controller, trajectory, tau_m, tau_ratio, median_rms_position_error,
+    crashed_seeds, failed}, …]}``, the median ``null`` where a seed crashed."""
     cells = []
-    for idx in itertools.product(*(range(ds.sizes[d]) for d in ("lag_inversion", "feedback", "tau_m", "bbar_scale"))):
-        sel = dict(zip(("lag_inversion", "feedback", "tau_m", "bbar_scale"), idx, strict=True))
-        cell = ds.isel(sel)
-        crashed = bool(cell["crashed"])
-
-        def value(name: str, cell: Any = cell, crashed: bool = crashed) -> float | None:
-            return None if crashed else float(cell[name])
-
-        cells.append({"lag_inversion": bool(cell["lag_inversion"]), "feedback": str(cell["feedback"].values),
-                      "tau_m": float(cell["tau_m"]), "bbar_scale": float(cell["bbar_scale"]),
-                      "rms_position_error": value("rms_position_error"),
-                      "max_position_error": value("max_position_error"), "crashed": crashed,
-                      "flown": float(cell["flown"])})  # fmt: skip
-    return {"vehicle": ds.attrs["vehicle"], "trajectory": ds.attrs["trajectory"], "cells": cells}
+    for c, t, i, j in itertools.product(*(range(ds.sizes[d]) for d in ("controller", "trajectory", "tau_m", "tau_ratio"))):
+        crashed = ds["crashed"].values[c, t, i, j]
+        rms = ds["rms_position_error"].values[c, t, i, j]
+        cells.append({"controller": str(ds["controller"].values[c]), "trajectory": str(ds["trajectory"].values[t]),
+                      "tau_m": float(ds["tau_m"].values[i]), "tau_ratio": float(ds["tau_ratio"].values[j]),
+                      "median_rms_position_error": None if crashed.any() else float(np.median(rms)),
+                      "crashed_seeds": int(crashed.sum()), "failed": bool(ds["failed"].values[c, t, i, j])})  # fmt: skip
+    return {"vehicle": ds.attrs["vehicle"], "nominal_tau_m": ds.attrs["nominal_tau_m"], "cells": cells}

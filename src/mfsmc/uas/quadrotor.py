@@ -37,6 +37,7 @@ VEHICLE = Layout(("mass", "k_eta", "k_m", "tau_m", "speed_min", "speed_max", "c_
                   "k_h", "k_flap", "aero"))  # fmt: skip
 V_MASS, V_KETA, V_KM, V_TAU, V_WMIN, V_WMAX, V_CDX, V_CDY, V_CDZ, V_KD, V_KZ, V_KH, V_KFLAP, V_AERO = range(VEHICLE.size)
 X, V, Q, W, ROTORS = 0, 3, 6, 10, 13  # where each part of the state starts
+MAX_STEP = 2.5e-3  # s: the longest RK4 step
 REQUIRED = ("mass", "Ixx", "Iyy", "Izz", "num_rotors", "rotor_pos", "rotor_directions", "k_eta", "k_m", "tau_m",
             "rotor_speed_min", "rotor_speed_max")  # fmt: skip
 
@@ -198,8 +199,8 @@ class Quadrotor:
         return s
 
     def substeps(self, dt: float) -> int:
-        """RK4 steps per sample: steps of at most 1 ms and a quarter of τ_m."""
-        h = 1e-3 if self.tau_m <= 0 else min(1e-3, 0.25 * self.tau_m)
+        """RK4 steps per sample: steps of at most ``MAX_STEP`` (2.5 ms) and a quarter of τ_m."""
+        h = MAX_STEP if self.tau_m <= 0 else min(MAX_STEP, 0.25 * self.tau_m)
         return max(1, math.ceil(dt / h - 1e-9))
 
 

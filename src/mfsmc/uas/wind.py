@@ -1,4 +1,5 @@
-"""Dryden turbulence as a RotorPy wind profile, on SciPy and seeded (RotorPy's own imports torch).
+"""Dryden turbulence as RotorPy wind profiles, on SciPy and seeded: mfsmc's own (:class:`DrydenWind`), and
+RotorPy's ``DrydenGust`` with its σ made the one realised (:class:`RotorPyDryden`; RotorPy's imports torch).
 
 The gusts are white noise through the Dryden shaping filters (MIL-F-8785C),
 with the turbulence frozen in the mean wind (airspeed V = |mean|, at least
@@ -100,6 +101,85 @@ class DrydenWind:
             self._noise = self._draw()
             self._t += self.dt
         return self.mean + self._gust
+
+    def series(self, n: int) -> np.ndarray:
+        """(n, 3): the wind at t_k = k·dt, k = 0 … n−1, from the start and the seed — what ``update`` returns at
+        those times, all at once (the filters run by ``scipy.signal.lfilter``)."""
+        from scipy.signal import lfilter, ss2tf
+
+        noise = np.random.default_rng(self.seed).standard_normal((max(n - 1, 0), 3)) * math.sqrt(math.pi / self.dt)
+        out = np.zeros((n, 3))
+        for axis, (A, B, C, D) in enumerate(self._filters):
+            # the gust after step m: C·x_m + D·w_{m−1}, x_m = A·x_{m−1} + B·w_{m−1}; in the standard form on x_{m−1}
+            num, den = ss2tf(A, B, C @ A, C @ B + D)
+            out[1:, axis] = lfilter(num[0], den, noise[:, axis])
+        return self.mean + out
+
+
+class RotorPyDryden:
+    """RotorPy's ``DrydenGust`` (``rotorpy.wind.dryden_winds``), its σ made the one realised.
+
+    RotorPy's gust filter (from the wind-dynamics package: turbulence scale lengths from the
+    altitude as MIL-F-8785C's low-altitude rule gives them, an airspeed of 1 m/s, a Tustin
+    discretisation at the step ``dt``) is driven by uniform noise on [−1, 1] that is not scaled by
+    the step, so what it realises is far below the σ it is given: 1/30.7 of it at
+    dt = 0.01 s. Here the same filter and the same draws (a legacy ``RandomState`` seeded with
+    ``seed``: RotorPy's own global draws after ``numpy.random.seed(seed)``) run with σ multiplied by
+    :attr:`scale`, per axis, so that the stationary standard deviation of the gusts is ``sigma``
+    (``realised=False`` keeps RotorPy's σ as it is).
+
+    Examples
+    --------
+    >>> gust = RotorPyDryden(sigma=(1.0, 1.0, 0.5), dt=0.01)
+    >>> [round(float(s), 1) for s in gust.scale]
+    [30.7, 30.7, 30.7]
+    """
+
+    def __init__(self, mean: Sequence[float] = (0.0, 0.0, 0.0), sigma: Sequence[float] = (1.0, 1.0, 0.5),
+                 altitude: float = 2.0, dt: float = 0.01, seed: int = 0, realised: bool = True) -> None:  # fmt: skip
+        self.mean = _triple("mean", mean, positive=False)
+        self.sigma = _triple("sigma", sigma, positive=False)
+        if np.any(self.sigma < 0):
+            raise ValueError(f"sigma must be >= 0, got {tuple(self.sigma)}")
+        if not (isinstance(altitude, int | float) and 0 < altitude < math.inf):
+            raise ValueError(f"altitude must be a number > 0 (m), got {altitude!r}")
+        if not (isinstance(dt, int | float) and 0 < dt < math.inf):
+            raise ValueError(f"dt must be a number > 0 (s), got {dt!r}")
+        self.dt, self.seed = float(dt), int(seed)
+        lz_ft = 3.281 * altitude
+        lx_ft = lz_ft / ((0.177 + 0.000823 * lz_ft) ** 1.2)
+        self.length = np.array([lx_ft, lx_ft, lz_ft]) / 3.281
+        unit = [self._coefficients(L, 1.0) for L in self.length]
+        realised_unit = np.array([math.sqrt(_stationary_variance(b, a) / 3.0) for b, a in unit])  # U(−1, 1): variance 1/3
+        self.scale = 1.0 / realised_unit if realised else np.ones(3)
+        self._filters = [self._coefficients(L, s * c) for L, s, c in zip(self.length, self.sigma, self.scale, strict=True)]
+
+    def _coefficients(self, L: float, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        """RotorPy's ``GustModelBase.run`` as a filter: y_k = (C4·u_k + C5·u_{k−1} + C6·u_{k−2} − C2·y_{k−1} − C3·y_{k−2})/C1."""
+        V, dt = 1.0, self.dt
+        b, c = 2.0 * math.sqrt(3.0) * L / V, 2.0 * L / V
+        alpha = sigma * math.sqrt(2.0 * L / math.pi / V)
+        beta, delta, gamma = alpha * b, 2.0 * c, c * c
+        c1, c2, c3 = 1.0 + 2 * delta / dt + 4 * gamma / dt / dt, 2.0 - 8 * gamma / dt / dt, 1.0 - 2 * delta / dt + 4 * gamma / dt / dt
+        c4, c5, c6 = alpha + 2 * beta / dt, 2 * alpha, alpha - 2 * beta / dt
+        return np.array([c4, c5, c6]) / c1, np.array([1.0, c2 / c1, c3 / c1])
+
+    def series(self, n: int) -> np.ndarray:
+        """(n, 3): the wind of RotorPy's first n ``update`` calls (one filter step each)."""
+        from scipy.signal import lfilter
+
+        draws = np.random.RandomState(self.seed).uniform(-1.0, 1.0, size=(n, 3))
+        return self.mean + np.column_stack([lfilter(b, a, draws[:, i]) for i, (b, a) in enumerate(self._filters)])
+
+
+def _stationary_variance(b: np.ndarray, a: np.ndarray) -> float:
+    """The output variance of the filter b/a driven by unit-variance white noise (a discrete Lyapunov equation)."""
+    from scipy.linalg import solve_discrete_lyapunov
+    from scipy.signal import tf2ss
+
+    A, B, C, D = tf2ss(b, a)
+    P = solve_discrete_lyapunov(A, B @ B.T)
+    return float((C @ P @ C.T + D @ D.T)[0, 0])
 
 
 def _triple(name: str, value: Sequence[float], positive: bool) -> np.ndarray:
