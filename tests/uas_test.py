@@ -259,7 +259,8 @@ def test_bad_input_is_refused_in_one_line_and_nothing_is_written(tmp_path: Path)
 def test_mfsmc_uas_quick_writes_its_report(tmp_path: Path) -> None:
     out = tmp_path / "uas"
     r = CliRunner().invoke(cli, ["uas", "--quick", "--vehicles", "hummingbird", "--controllers", "model_free,se3",
-                                 "--seeds", "2", "--budget", "4", "--t-final", "4", "--jobs", "1", "--out", str(out), "--json"])  # fmt: skip
+                                 "--seeds", "2", "--budget", "24", "--t-final", "4", "--jobs", "1", "--rotorpy", "--out", str(out),
+                                 "--json"])  # fmt: skip
     assert r.exit_code == 0, r.output
     doc = json.loads(r.output.strip().splitlines()[-1])
     assert {c["controller"] for c in doc["cells"]} == {"model_free", "se3"} and all(c["seeds"] == 2 for c in doc["cells"])
@@ -268,3 +269,8 @@ def test_mfsmc_uas_quick_writes_its_report(tmp_path: Path) -> None:
     assert len(full["runs"]) == 2 * 2 * 2 and full["cells"] == doc["cells"]
     report = (out / "report.md").read_text()
     assert "What each controller knows" in report and CONTROLLERS["se3"].knows["mass"] in report
+    agreement = full["rotorpy"]  # the circle in gusts in RotorPy itself, beside the compiled flight
+    assert [(a["vehicle"], a["controller"]) for a in agreement] == [("hummingbird", "model_free"), ("hummingbird", "se3")]
+    for a in agreement:  # RotorPy's default integrator: the same flight to well within a millimetre
+        assert a["largest_distance"] < 1e-3 and a["rotorpy_rms_position_error"] == pytest.approx(
+            a["compiled_rms_position_error"], rel=0.05)

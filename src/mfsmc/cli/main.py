@@ -583,6 +583,9 @@ def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> 
               help="The controllers with a rotor model read rotor-speed telemetry instead: noise (rad/s), quantum "
                    "(rad/s), report rate (Hz, at most the control rate).")  # fmt: skip
 @click.option("--quick", is_flag=True, help="The circle calm and in gusts, 3 seeds, 10 s, budget 24: a check that it all flies.")
+@click.option("--rotorpy", "in_rotorpy", is_flag=True,
+              help="Also fly the circle in gusts (seed 0, each controller, each vehicle) in RotorPy itself, beside the "
+                   "compiled flights (minutes).")  # fmt: skip
 @click.option("--out", type=click.Path(path_type=Path), default=Path("mfsmc-uas"), show_default=True,
               help="Where report.html, report.md, uas.json and the figures go.")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print uas.json's cells and tuning on stdout.")
@@ -592,8 +595,8 @@ def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> 
 @user_errors
 def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], controllers: Sequence[str], trajectories: Sequence[str],
         conditions: Sequence[str], seeds: str, budget: str, t_final: str | None, noise: str, tau_hat: str | None,
-        telemetry: str | None, quick: bool, out: Path, as_json: bool, jobs: int | None, figure_format: str,
-        force: bool) -> None:  # fmt: skip
+        telemetry: str | None, quick: bool, in_rotorpy: bool, out: Path, as_json: bool, jobs: int | None,
+        figure_format: str, force: bool) -> None:  # fmt: skip
     """The model-free cascade against SE3Control (tuned, and RotorPy's), a PX4-style cascade and INDI.
 
     Every controller is told the nominal vehicle, measures it through RotorPy's motion-capture noise
@@ -605,7 +608,7 @@ def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], controllers: Sequ
     from mfsmc import __version__
     from mfsmc._output import output_directory, preflight
     from mfsmc._processes import default_jobs
-    from mfsmc.uas.bench import CONDITIONS, TRAJECTORIES, Options, fly_setting, run_matrix, settings
+    from mfsmc.uas.bench import CONDITIONS, TRAJECTORIES, Options, fly_setting, rotorpy_agreement, run_matrix, settings
     from mfsmc.uas.control import DEFAULT, controller
     from mfsmc.uas.report import summary, write_report
     from mfsmc.uas.sensing import Telemetry
@@ -640,8 +643,8 @@ def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], controllers: Sequ
     meta = {"mfsmc": __version__, "flights": len(runs), "t_final": seconds, "seeds": n_seeds, "budget": n_budget,
             "wall_s": wall, "noise": options.noise, "tau_hat": options.tau_hat,
             "telemetry": None if telemetry_ is None else telemetry.split(",")}  # fmt: skip
-    doc = summary(runs, tuned, meta)
     gains = {(t.controller, t.vehicle): t.gains for t in tuned}
+    doc = summary(runs, tuned, meta, rotorpy_agreement(gains, names, seconds, options) if in_rotorpy else None)
     figure_settings = [s for s in chosen if (s.trajectory, s.condition) in {("circle", "gusts"), ("lissajous", "heavy")}]
     flights = {s: {c: fly_setting(s, c, gains[(c, s.vehicle)], [0], seconds, options, keep=True)[0] for c in names}
                for s in figure_settings[:4]}  # fmt: skip

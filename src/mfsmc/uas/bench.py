@@ -283,3 +283,40 @@ def _tune(controller: str, vehicle: str, budget: int, options: Options) -> Any:
     from mfsmc.uas.tune import tune
 
     return tune(spec_of(controller), vehicle, budget, options)
+
+
+ROTORPY_SUBSET = (("crazyflie", "circle", "gusts"), ("hummingbird", "circle", "gusts"))
+
+
+def rotorpy_agreement(gains: Mapping[tuple[str, str], Mapping[str, float]], controllers: Sequence[str],
+                      t_final: float = T_FINAL, options: Options = Options(), seed: int = 0) -> list[dict[str, Any]]:  # fmt: skip
+    """The documented subset flown in RotorPy itself (its ``Environment`` and ``Multirotor`` with their default
+    integrator; the same controller, noise samples, gusts and start as the compiled flight of ``seed``) beside
+    the compiled flight: a row per (setting, controller) with both RMS position errors."""
+    from mfsmc.uas.control import Built
+    from mfsmc.uas.control import controller as spec_of
+    from mfsmc.uas.flight import fly_rotorpy
+    from mfsmc.uas.metrics import flight_metrics
+
+    rows = []
+    for vehicle, trajectory, condition_name in ROTORPY_SUBSET:
+        if vehicle not in {v for _, v in gains}:
+            continue
+        condition = CONDITIONS[condition_name]
+        params = vehicle_params(vehicle)
+        for name in controllers:
+            spec = spec_of(name)
+            built = Built.of(spec, options.nominal(params, condition, spec.reads_rotor_model), **gains[(name, vehicle)])
+            compiled = seeded_flights(true_vehicle(params, condition), built, trajectory, condition.wind, [seed], t_final,
+                                      options.sensing())[0]  # fmt: skip
+            traj, start = make_trajectory(trajectory)
+            ts = built.nominal.ts
+            state = true_vehicle(params, condition).state(x=compiled.x[0], v=traj.update(0.0)["x_dot"])
+            wind = gusts(condition.wind, 10_000 + seed, ts, compiled.reference.t.size)
+            theirs = fly_rotorpy(true_params(params, condition), built, traj, t_final, options.sensing(), seed, wind, state)
+            ours, rp = flight_metrics(compiled), flight_metrics(theirs)
+            rows.append({"vehicle": vehicle, "trajectory": trajectory, "condition": condition_name, "controller": name,
+                         "seed": seed, "compiled_rms_position_error": ours["rms_position_error"],
+                         "rotorpy_rms_position_error": rp["rms_position_error"], "rotorpy_crashed": rp["crashed"],
+                         "largest_distance": float(np.abs(compiled.x[: theirs.x.shape[0]] - theirs.x[: compiled.x.shape[0]]).max())})  # fmt: skip
+    return rows

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.colors import ListedColormap
+from matplotlib.patches import Rectangle
 
 from mfsmc.reporting import style
 from mfsmc.sweeps.boundary import cell_edges
@@ -138,7 +139,10 @@ def draw_lag_map(ds: Any) -> Any:
     fig, axes = style.new_figure(height=3.0 * rows + 0.8, width=3.3 * cols + 1.2, nrows=rows, ncols=cols,
                                  squeeze=False, sharex=True, sharey=True)  # fmt: skip
     taus, ratios = ds["tau_m"].values, ds["tau_ratio"].values
-    median = np.log10(np.nanmedian(np.where(ds["crashed"].values, np.nan, ds["rms_position_error"].values), axis=-1))
+    errors = np.where(ds["crashed"].values, np.inf, ds["rms_position_error"].values)
+    with np.errstate(divide="ignore"):
+        median = np.log10(np.median(errors, axis=-1))  # a cell whose median seed crashed is drawn as crashed
+    median[~np.isfinite(median)] = np.nan
     finite = median[np.isfinite(median)]
     lo = float(finite.min()) if finite.size else -3.0
     hi = max(lo + 1.0, min(float(finite.max()), 0.0)) if finite.size else 0.0
@@ -150,9 +154,10 @@ def draw_lag_map(ds: Any) -> Any:
         crashed = ds["crashed"].values[c, r].any(axis=-1).T
         ax.pcolormesh(cell_edges(taus), cell_edges(ratios), np.where(crashed, 1.0, np.nan),
                       cmap=ListedColormap([style.VERMILION]), shading="flat")  # fmt: skip
-        failed = ds["failed"].values[c, r].T & ~crashed
-        ax.pcolor(cell_edges(taus), cell_edges(ratios), np.ma.masked_where(~failed, np.ones_like(median[c, r].T)),
-                  hatch="///", alpha=0.0)  # fmt: skip
+        x_edges, y_edges = cell_edges(taus), cell_edges(ratios)
+        for j, i in zip(*np.nonzero(ds["failed"].values[c, r].T & ~crashed), strict=True):  # over the tolerance: hatched
+            ax.add_patch(Rectangle((x_edges[i], y_edges[j]), x_edges[i + 1] - x_edges[i], y_edges[j + 1] - y_edges[j],
+                                   fill=False, hatch="///", edgecolor="white", linewidth=0.0))  # fmt: skip
         ax.plot([ds.attrs["nominal_tau_m"]], [1.0], marker="*", color="white", markeredgecolor="black", markersize=11)
         ax.set_xscale("log")
         ax.set_yscale("log")

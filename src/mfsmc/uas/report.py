@@ -45,9 +45,14 @@ def cells(runs: Sequence[Run]) -> list[dict[str, Any]]:
     return out
 
 
-def summary(runs: Sequence[Run], tuned: Sequence[Tuned], meta: Mapping[str, Any]) -> dict[str, Any]:
-    """The JSON document: ``{"meta", "tuning", "cells", "runs"}``."""
-    return {"meta": dict(meta), "tuning": [t.row() for t in tuned], "cells": cells(runs), "runs": [r.row() for r in runs]}
+def summary(runs: Sequence[Run], tuned: Sequence[Tuned], meta: Mapping[str, Any],
+            rotorpy: Sequence[Mapping[str, Any]] | None = None) -> dict[str, Any]:  # fmt: skip
+    """The JSON document: ``{"meta", "tuning", "cells", "runs"}``, and ``"rotorpy"`` (the flights in RotorPy itself
+    beside the compiled ones, :func:`mfsmc.uas.bench.rotorpy_agreement`) when given."""
+    doc = {"meta": dict(meta), "tuning": [t.row() for t in tuned], "cells": cells(runs), "runs": [r.row() for r in runs]}
+    if rotorpy is not None:
+        doc["rotorpy"] = [dict(r) for r in rotorpy]
+    return doc
 
 
 def _mm(v: float | None) -> str:
@@ -70,6 +75,13 @@ def tables(doc: Mapping[str, Any]) -> list[tuple[str, list[str], list[list[str]]
                ", ".join(t["at_edge"]) or "—", ", ".join(f"{k} = {v:.4g}" for k, v in t["gains"].items())]
               for t in doc["tuning"]]  # fmt: skip
     out.append(("Tuning", ["controller", "vehicle", "cost, defaults", "cost, tuned", "at a range's edge", "gains"], tuning))
+    if "rotorpy" in doc:
+        out.append(("RotorPy itself beside the compiled flight (seed 0, RotorPy's default integrator)",
+                    ["vehicle", "trajectory", "condition", "controller", "RMS, compiled (mm)", "RMS, RotorPy (mm)",
+                     "largest distance between the two (mm)"],
+                    [[r["vehicle"], r["trajectory"], CONDITION_TITLES[r["condition"]], controller(r["controller"]).label,
+                      _mm(r["compiled_rms_position_error"]), _mm(r["rotorpy_rms_position_error"]),
+                      f"{r['largest_distance'] * 1000:.3g}"] for r in doc["rotorpy"]]))  # fmt: skip
     by = {(c["vehicle"], c["trajectory"], c["condition"], c["controller"]): c for c in doc["cells"]}
     for vehicle in dict.fromkeys(c["vehicle"] for c in doc["cells"]):
         settings_ = list(dict.fromkeys((c["trajectory"], c["condition"]) for c in doc["cells"] if c["vehicle"] == vehicle))
