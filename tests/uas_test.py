@@ -94,6 +94,8 @@ def test_the_information_table_comes_from_each_controllers_declaration() -> None
     assert "not used" in CONTROLLERS["se3"].knows["rotor speeds"]  # SE3 reads no rotor speeds
     assert CONTROLLERS["model_free"].reads_rotor_model and CONTROLLERS["indi"].reads_rotor_model
     assert not CONTROLLERS["px4"].reads_rotor_model
+    guide = (Path(__file__).parents[1] / "docs" / "guide" / "uas.md").read_text(encoding="utf-8")
+    assert table in guide  # the guide's table is this one
 
 
 def test_motion_capture_noise_is_rotorpys() -> None:

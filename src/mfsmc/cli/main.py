@@ -739,14 +739,22 @@ def _geometric(option: str, text: str) -> list[float]:
     raise UserError(f"{option} must be a value or LO:HI:N with 0 < LO < HI and 2 <= N <= 200, got {text!r}")
 
 
+def _values(option: str, text: str) -> list[float]:
+    """``LO:HI:N`` (:func:`_geometric`) or a comma-separated list of numbers."""
+    if ":" in text:
+        return _geometric(option, text)
+    return [_number(option, v) for v in text.split(",")]
+
+
 @cli.command(name="uas-map")
 @click.option("--vehicle", default="crazyflie", show_default=True, help="crazyflie or hummingbird.")
 @click.option("--trajectories", multiple=True, metavar="NAME[,NAME…]", help="Default hover_step,circle.")
 @click.option("--controllers", multiple=True, metavar="NAME[,NAME…]", help="Default model_free,indi,se3.")
-@click.option("--tau-m", default="0.005:0.2:9", show_default=True, metavar="LO:HI:N",
-              help="The rotors' true time constants (s), geometrically spaced; the vehicle's own is added.")  # fmt: skip
-@click.option("--tau-ratio", default="0.25:4:9", show_default=True, metavar="LO:HI:N",
-              help="τ̂/τ_m, the controller's rotor time constant over the true one, geometrically spaced.")  # fmt: skip
+@click.option("--tau-m", default=None, metavar="LO:HI:N|A,B,…",
+              help="The rotors' true time constants (s), geometrically spaced or listed; the vehicle's own is added "
+                   "(default 0.005,0.01,0.02,0.036,0.05,0.072,0.1,0.14,0.2).")  # fmt: skip
+@click.option("--tau-ratio", default=None, metavar="LO:HI:N|A,B,…",
+              help="τ̂/τ_m, the controller's rotor time constant over the true one (default 0.25,0.5,0.71,1,1.41,2,4).")
 @click.option("--seeds", default="3", show_default=True, metavar="N", help="Seeds per cell.")
 @click.option("--budget", default="96", show_default=True, metavar="N",
               help="Gain sets each controller is tuned with first, on the vehicle as built (as `mfsmc uas` tunes).")  # fmt: skip
@@ -758,7 +766,7 @@ def _geometric(option: str, text: str) -> list[float]:
 @FIGURE_FORMAT
 @FORCE
 @user_errors
-def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str], tau_m: str, tau_ratio: str, seeds: str,
+def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str], tau_m: str | None, tau_ratio: str | None, seeds: str,
             budget: str, t_final: str, jobs: int | None, out: Path, as_json: bool, figure_format: str, force: bool) -> None:  # fmt: skip
     """Where each controller breaks as the rotors lag: the true τ_m against the controller's τ̂/τ_m.
 
@@ -769,11 +777,12 @@ def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str
     from mfsmc._output import output_directory, preflight
     from mfsmc._processes import default_jobs
     from mfsmc.uas.control import controller
-    from mfsmc.uas.lag_map import CONTROLLERS, check, lag_map, rows, write_lag_map
+    from mfsmc.uas.lag_map import CONTROLLERS, TAU_M, TAU_RATIO, check, lag_map, rows, write_lag_map
     from mfsmc.uas.tune import tune
 
     names = _split_cases(controllers) or list(CONTROLLERS)
-    taus, ratios = _geometric("--tau-m", tau_m), _geometric("--tau-ratio", tau_ratio)
+    taus = list(TAU_M) if tau_m is None else _values("--tau-m", tau_m)
+    ratios = list(TAU_RATIO) if tau_ratio is None else _values("--tau-ratio", tau_ratio)
     n_seeds, n_budget = _count("--seeds", seeds, 1, 100), _count("--budget", budget, 2, 10_000)
     seconds = _number("--t-final", t_final)
     paths = _split_cases(trajectories) or ["hover_step", "circle"]

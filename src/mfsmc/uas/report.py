@@ -116,7 +116,16 @@ def preamble(doc: Mapping[str, Any]) -> list[str]:
             f"exceeds {TOLERANCE:g} m. Every controller was tuned with {m['budget']} gain sets, each flown on "
             f"{len(TUNE_SEEDS)} seeds of a tuning path no cell flies, for the same cost: RMS position error + "
             f"{HF_WEIGHT:g} m·s × HF-TV/(ϖ_max − ϖ_min); RotorPy's SE3Control with its own gains is not tuned. "
-            f"Sensing: RotorPy's motion-capture noise; no controller measures rotor speeds."]  # fmt: skip
+            f"Sensing: {_sensing(m)}."]  # fmt: skip
+
+
+def _sensing(meta: Mapping[str, Any]) -> str:
+    noise = "ideal (the true state)" if meta["noise"] == 0 else (
+        "RotorPy's motion-capture noise" + ("" if meta["noise"] == 1 else f" × {meta['noise']:g}"))
+    rotors = ("no controller measures rotor speeds" if meta.get("telemetry") is None else
+              "the controllers with a rotor model read rotor telemetry (σ, quantum, rate: " + ", ".join(meta["telemetry"]) + ")")
+    tau = "" if meta.get("tau_hat") is None else f"; every controller's τ̂ = {meta['tau_hat']:g} s"
+    return f"{noise}; {rotors}{tau}"
 
 
 def markdown(doc: Mapping[str, Any], figures: Sequence[Path]) -> str:

@@ -75,7 +75,7 @@ def ranges(nominal: Nominal) -> dict[str, tuple[float, float]]:
     top = min(50.0, 0.5 * nominal.rate)
     return {"lam_pos": (1.0, 30.0), "reaching_pos": (1.0, 30.0), "K_pos": (0.005, 1.0),
             "lam_att": (3.0, 100.0), "reaching_att": (3.0, 100.0), "K_att": (0.01, 10.0),
-            "bbar_scale": (0.5, 4.0), "cutoff_pos": (0.1, top), "cutoff_att": (0.1, top),
+            "bbar_scale": (0.5, 4.0), "cutoff_pos": (0.02, top), "cutoff_att": (0.02, top),
             "inversion": (0.001, 1.0)}  # fmt: skip
 
 

@@ -66,7 +66,7 @@ def ranges(nominal: Nominal) -> dict[str, tuple[float, float]]:
     top = min(50.0, 0.5 * nominal.rate)
     return {"kx_xy": (1.0, 300.0), "kx_z": (1.0, 300.0), "kv_xy": (1.0, 60.0), "kv_z": (1.0, 60.0),
             "katt_rp": (2.0, 100.0), "katt_y": (1.0, 60.0), "kw_rp": (5.0, 300.0),
-            "kw_y": (2.0, 200.0), "cutoff_pos": (0.1, top), "cutoff_att": (0.1, top)}  # fmt: skip
+            "kw_y": (2.0, 200.0), "cutoff_pos": (0.02, top), "cutoff_att": (0.02, top)}  # fmt: skip
 
 
 def pack(nominal: Nominal, gains: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
