@@ -13,11 +13,11 @@ from click.testing import CliRunner
 pytest.importorskip("rotorpy")
 
 from mfsmc.cli.main import cli  # noqa: E402
-from mfsmc.uas.bench import make_trajectory, vehicle_params  # noqa: E402
 from mfsmc.uas.control import CONTROLLERS, Built, Nominal  # noqa: E402
 from mfsmc.uas.flight import Reference, fly  # noqa: E402
 from mfsmc.uas.lag_map import lag_map, rows  # noqa: E402
 from mfsmc.uas.quadrotor import GRAVITY, ROTORS, Quadrotor, derivative  # noqa: E402
+from mfsmc.uas.scenario import make_trajectory, vehicle_params  # noqa: E402
 from mfsmc.uas.sensing import IDEAL  # noqa: E402
 
 WIND = np.array([1.0, 0.5, 0.0])

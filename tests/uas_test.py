@@ -15,22 +15,14 @@ from click.testing import CliRunner
 pytest.importorskip("rotorpy")
 
 from mfsmc.cli.main import cli  # noqa: E402
-from mfsmc.uas.bench import (  # noqa: E402
-    CONDITIONS,
-    Options,
-    Setting,
-    fly_setting,
-    gusts,
-    make_trajectory,
-    true_params,
-    vehicle_params,
-)
+from mfsmc.uas.bench import Setting, fly_setting  # noqa: E402
 from mfsmc.uas.control import CONTROLLERS, ITEMS, Built, Nominal, information_table  # noqa: E402
 from mfsmc.uas.control.dispatch import controller_step  # noqa: E402
 from mfsmc.uas.control.spec import KINDS  # noqa: E402
 from mfsmc.uas.flight import Reference, RotorPyController, fly, fly_rotorpy  # noqa: E402
 from mfsmc.uas.metrics import flight_metrics, high_frequency_tv  # noqa: E402
 from mfsmc.uas.quadrotor import Quadrotor  # noqa: E402
+from mfsmc.uas.scenario import CONDITIONS, Options, gusts, make_trajectory, true_params, vehicle_params  # noqa: E402
 from mfsmc.uas.sensing import IDEAL, MOCAP, Sensing, Telemetry  # noqa: E402
 from mfsmc.uas.tune import tune  # noqa: E402
 from mfsmc.uas.wind import DrydenWind, RotorPyDryden  # noqa: E402

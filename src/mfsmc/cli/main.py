@@ -608,9 +608,10 @@ def uas(vehicles: Sequence[str], more_vehicles: Sequence[str], controllers: Sequ
     from mfsmc import __version__
     from mfsmc._output import output_directory, preflight
     from mfsmc._processes import default_jobs
-    from mfsmc.uas.bench import CONDITIONS, TRAJECTORIES, Options, fly_setting, rotorpy_agreement, run_matrix, settings
+    from mfsmc.uas.bench import fly_setting, rotorpy_agreement, run_matrix, settings
     from mfsmc.uas.control import DEFAULT, controller
     from mfsmc.uas.report import summary, write_report
+    from mfsmc.uas.scenario import CONDITIONS, TRAJECTORIES, Options
     from mfsmc.uas.sensing import Telemetry
 
     n_seeds = _count("--seeds", "3" if quick and seeds == "20" else seeds, 1, 1000)

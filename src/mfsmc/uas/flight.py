@@ -110,7 +110,7 @@ def fly(vehicle: Quadrotor, controller: Built, reference: Reference, sensing: Se
     Examples
     --------
     >>> from rotorpy.trajectories.hover_traj import HoverTraj
-    >>> from mfsmc.uas.bench import vehicle_params
+    >>> from mfsmc.uas.scenario import vehicle_params
     >>> from mfsmc.uas.control import CONTROLLERS, Built, Nominal
     >>> from mfsmc.uas.sensing import IDEAL
     >>> params = vehicle_params("hummingbird")

@@ -4,7 +4,7 @@ The engineer's question: my motors' time constant is about so much, and I may ha
 a factor; which controller still flies? Every cell flies the vehicle with rotors of time
 constant τ_m under a controller that believes τ̂ = ratio × τ_m, with the gains it was tuned with
 on the vehicle as built (:mod:`mfsmc.uas.tune`), under RotorPy's motion-capture noise and
-mfsmc's Dryden gusts, for each seed (its noise, gusts and start offset: :func:`~mfsmc.uas.bench.seeded_flights`).
+mfsmc's Dryden gusts, for each seed (its noise, gusts and start offset: :func:`~mfsmc.uas.scenario.seeded_flights`).
 The τ_m axis holds the vehicle's own τ_m; the hover step starts 0.87 m off its target, as in
 ``mfsmc uas``. A controller that reads no τ̂ (SE3Control) is flown once per τ_m and its column
 holds for every ratio. A cell **fails** when any seed crashes or misses the 0.1 m RMS tolerance.
@@ -24,9 +24,17 @@ from matplotlib.patches import Rectangle
 
 from mfsmc.reporting import style
 from mfsmc.sweeps.boundary import cell_edges
-from mfsmc.uas.bench import CONDITIONS, TRAJECTORIES, Options, check_name, seeded_flights, true_vehicle, vehicle_params
 from mfsmc.uas.control import Built, controller
 from mfsmc.uas.metrics import TOLERANCE, flight_metrics
+from mfsmc.uas.scenario import (
+    CONDITIONS,
+    TRAJECTORIES,
+    Options,
+    check_name,
+    seeded_flights,
+    true_vehicle,
+    vehicle_params,
+)
 
 TAU_M = (0.005, 0.01, 0.02, 0.036, 0.05, 0.072, 0.1, 0.14, 0.2)  # s
 TAU_RATIO = (0.25, 0.5, 0.71, 1.0, 1.41, 2.0, 4.0)
@@ -45,7 +53,7 @@ def lag_map(vehicle: str = "crazyflie", gains: Mapping[str, Mapping[str, float]]
 
     Examples
     --------
-    >>> ds = lag_map("hummingbird", trajectories=["circle"], tau_m=[0.005], tau_ratio=[1.0], controllers=["se3"],
+    >>> ds = lag_map("hummingbird", trajectories=["circle"], tau_m=[0.005], tau_ratio=[1.0], controllers=["model_free"],
     ...              seeds=1, t_final=3.0)
     >>> ds["failed"].squeeze().item(), ds.sizes["tau_m"]
     (False, 1)

@@ -40,10 +40,11 @@ def high_frequency_tv(command: np.ndarray, ts: float, window: float = HF_WINDOW)
     Examples
     --------
     >>> t = np.arange(0, 10, 0.01)
-    >>> round(high_frequency_tv(np.column_stack([np.sin(0.5 * t)]), 0.01), 3)   # slow: nothing passes
+    >>> round(high_frequency_tv(np.column_stack([np.sin(0.5 * t)]), 0.01), 2)   # slow: next to nothing passes
     0.0
-    >>> round(high_frequency_tv(np.column_stack([np.where(np.arange(t.size) % 2, 1.0, -1.0)]), 0.01))  # ±1 each sample
-    200
+    >>> alternating = np.where(np.arange(t.size) % 2, 1.0, -1.0)   # ±1 each sample; its 25-sample mean is ±1/25
+    >>> round(high_frequency_tv(np.column_stack([alternating]), 0.01))   # 2·(1 − 1/25) a sample, 100 a second
+    192
     """
     from scipy.ndimage import uniform_filter1d
 

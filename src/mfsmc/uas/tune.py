@@ -26,6 +26,7 @@ from mfsmc.uas.control import Built, Spec
 from mfsmc.uas.flight import Reference, fly
 from mfsmc.uas.metrics import flight_metrics
 from mfsmc.uas.quadrotor import Quadrotor
+from mfsmc.uas.scenario import CONDITIONS, Options, gusts, vehicle_params
 
 BUDGET = 96  # gain sets per controller and vehicle
 TUNE_SEEDS = (1000, 1001)
@@ -67,12 +68,11 @@ class Tuned:
 
 
 def tune(spec: Spec, vehicle: str, budget: int = BUDGET, options: Any = None, seed: int = 0) -> Tuned:
-    """Tune ``spec`` on ``vehicle`` (a name of :data:`mfsmc.uas.bench.VEHICLES`) with ``budget`` gain sets, each
+    """Tune ``spec`` on ``vehicle`` (a name of :data:`mfsmc.uas.scenario.VEHICLES`) with ``budget`` gain sets, each
     flown once per seed of ``TUNE_SEEDS`` at 100 Hz with the sensors and τ̂ of ``options``
-    (:class:`mfsmc.uas.bench.Options`): the search of :func:`mfsmc.tuning.search.search` (half a seeded Latin
+    (:class:`mfsmc.uas.scenario.Options`): the search of :func:`mfsmc.tuning.search.search` (half a seeded Latin
     hypercube, half Nelder–Mead from its best point, the defaults tried first)."""
     from mfsmc.tuning.search import search
-    from mfsmc.uas.bench import CONDITIONS, Options, gusts, vehicle_params
 
     if budget < 2:
         raise ValueError(f"budget must be at least 2 gain sets, got {budget}")
