@@ -143,6 +143,17 @@ def test_the_lag_map_has_the_vehicle_as_built_on_its_grid_and_se3_ignores_tau_ha
     assert len(doc["cells"]) == 2 * 3 * 2 and doc["nominal_tau_m"] == 0.072
 
 
+def test_the_lag_maps_bbar_axis_tells_every_controller_a_wrong_mass_and_inertia() -> None:
+    """b̄/b = 1/4 breaks time-delay estimation's condition 0 < b/b̄ < 2 and a seed crashes; b̄/b = 4 keeps it but
+    corrects a quarter as much each sample: it tracks, with a larger error than the truth gives."""
+    ds = lag_map("hummingbird", trajectories=["circle"], tau_m=[0.005], tau_ratio=[1.0], controllers=["model_free"],
+                 seeds=2, t_final=4.0, bbar_scale=[0.25, 1.0, 4.0])  # fmt: skip
+    failed = ds["failed"].values.ravel().tolist()
+    rms = np.median(ds["rms_position_error"].values.reshape(3, 2), axis=1)
+    assert failed[:2] == [True, False] and ds["crashed"].values.reshape(3, 2)[0].any()
+    assert rms[2] > 3 * rms[1]
+
+
 def test_mfsmc_uas_map_writes_the_map_and_refuses_bad_input(tmp_path: Path) -> None:
     out = tmp_path / "map"
     args = ["uas-map", "--vehicle", "hummingbird", "--trajectories", "circle", "--controllers", "se3", "--tau-m", "0.005",
@@ -155,7 +166,7 @@ def test_mfsmc_uas_map_writes_the_map_and_refuses_bad_input(tmp_path: Path) -> N
                                                                                    "lag_map.png"]  # fmt: skip
     assert json.loads((out / "lag_map.json").read_text())["cells"] == doc["cells"]
     for bad in (["--tau-m", "0:1:2"], ["--tau-ratio", "1:2"], ["--controllers", "rotors"], ["--tau-m", "-1"],
-                ["--vehicle", "blimp"], ["--seeds", "0"]):  # fmt: skip
+                ["--vehicle", "blimp"], ["--seeds", "0"], ["--bbar-scale", "0"]):  # fmt: skip
         fresh = tmp_path / "bad"
         r = CliRunner().invoke(cli, ["uas-map", *bad, "--out", str(fresh)])
         assert r.exit_code == 2 and "Traceback" not in r.output and not fresh.exists(), (bad, r.output)

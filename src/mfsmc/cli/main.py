@@ -756,6 +756,8 @@ def _values(option: str, text: str) -> list[float]:
                    "(default 0.005,0.01,0.02,0.036,0.05,0.072,0.1,0.14,0.2).")  # fmt: skip
 @click.option("--tau-ratio", default=None, metavar="LO:HI:N|A,B,…",
               help="τ̂/τ_m, the controller's rotor time constant over the true one (default 0.25,0.5,0.71,1,1.41,2,4).")
+@click.option("--bbar-scale", default="1", show_default=True, metavar="A,B,…|LO:HI:N",
+              help="b̄/b: every controller is told a mass and inertia 1/b̄-scale times the vehicle's.")  # fmt: skip
 @click.option("--seeds", default="3", show_default=True, metavar="N", help="Seeds per cell.")
 @click.option("--budget", default="96", show_default=True, metavar="N",
               help="Gain sets each controller is tuned with first, on the vehicle as built (as `mfsmc uas` tunes).")  # fmt: skip
@@ -767,7 +769,8 @@ def _values(option: str, text: str) -> list[float]:
 @FIGURE_FORMAT
 @FORCE
 @user_errors
-def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str], tau_m: str | None, tau_ratio: str | None, seeds: str,
+def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str], tau_m: str | None, tau_ratio: str | None,
+            bbar_scale: str, seeds: str,
             budget: str, t_final: str, jobs: int | None, out: Path, as_json: bool, figure_format: str, force: bool) -> None:  # fmt: skip
     """Where each controller breaks as the rotors lag: the true τ_m against the controller's τ̂/τ_m.
 
@@ -787,10 +790,11 @@ def uas_map(vehicle: str, trajectories: Sequence[str], controllers: Sequence[str
     n_seeds, n_budget = _count("--seeds", seeds, 1, 100), _count("--budget", budget, 2, 10_000)
     seconds = _number("--t-final", t_final)
     paths = _split_cases(trajectories) or ["hover_step", "circle"]
-    check(vehicle, paths, taus, ratios, names, n_seeds, seconds)
+    scales = _values("--bbar-scale", bbar_scale)
+    check(vehicle, paths, taus, ratios, names, n_seeds, seconds, scales)
     preflight(out, force)
     gains = {name: tune(controller(name), vehicle, n_budget).gains for name in names}
-    ds = lag_map(vehicle, gains, paths, taus, ratios, names, n_seeds, seconds, jobs or default_jobs())
+    ds = lag_map(vehicle, gains, paths, taus, ratios, names, n_seeds, seconds, jobs or default_jobs(), scales)
     with output_directory(out, force) as stage:
         write_lag_map(ds, stage, figure_format)
     if as_json:

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.patches import Rectangle
+from matplotlib.ticker import NullFormatter
 
 from mfsmc.reporting import style
-from mfsmc.sweeps.boundary import cell_edges
 from mfsmc.uas.control import Built, controller
 from mfsmc.uas.metrics import TOLERANCE, flight_metrics
 from mfsmc.uas.scenario import (
@@ -44,12 +44,14 @@ CONTROLLERS = ("model_free", "indi", "se3")
 def lag_map(vehicle: str = "crazyflie", gains: Mapping[str, Mapping[str, float]] | None = None,
             trajectories: Sequence[str] = ("hover_step", "circle"), tau_m: Sequence[float] = TAU_M,
             tau_ratio: Sequence[float] = TAU_RATIO, controllers: Sequence[str] = CONTROLLERS, seeds: int = 3,
-            t_final: float = 10.0, jobs: int = 1) -> Any:  # fmt: skip
-    """Fly every cell; an ``xarray.Dataset`` over (controller, trajectory, tau_m, tau_ratio, seed).
+            t_final: float = 10.0, jobs: int = 1, bbar_scale: Sequence[float] = (1.0,)) -> Any:  # fmt: skip
+    """Fly every cell; an ``xarray.Dataset`` over (controller, trajectory, bbar_scale, tau_m, tau_ratio, seed).
 
     ``gains`` maps each controller to its gains (default: its defaults; ``mfsmc uas-map`` tunes them
-    first). Variables: ``rms_position_error`` (m, NaN where the seed crashed), ``crashed``, and per cell
-    ``failed``. The vehicle's own τ_m is added to the τ_m axis when it is not on it.
+    first). ``bbar_scale`` is b̄/b: every controller is told a mass and an inertia 1/bbar_scale times the
+    vehicle's (for the model-free cascade, b̄ = 1/m and 1/I_i that many times the truth). Variables:
+    ``rms_position_error`` (m, NaN where the seed crashed), ``crashed``, and per cell ``failed``. The
+    vehicle's own τ_m is added to the τ_m axis when it is not on it.
 
     Examples
     --------
@@ -61,9 +63,10 @@ def lag_map(vehicle: str = "crazyflie", gains: Mapping[str, Mapping[str, float]]
     import xarray as xr
 
     taus, ratios = check(vehicle, trajectories, tau_m, tau_ratio, controllers, seeds, t_final)
+    scales = _axis("bbar_scale", bbar_scale)
     gains = dict(gains or {})
-    tasks = [(vehicle, c, dict(gains.get(c, {})), t, taus, ratios, seeds, t_final)
-             for c, t in itertools.product(controllers, trajectories)]  # fmt: skip
+    tasks = [(vehicle, c, dict(gains.get(c, {})), t, float(b), taus, ratios, seeds, t_final)
+             for c, t, b in itertools.product(controllers, trajectories, scales)]  # fmt: skip
     if jobs <= 1:
         results = [_panel(*task) for task in tasks]
     else:
@@ -71,15 +74,16 @@ def lag_map(vehicle: str = "crazyflie", gains: Mapping[str, Mapping[str, float]]
 
         with worker_pool(jobs) as pool:
             results = [f.result() for f in [pool.submit(_panel, *task) for task in tasks]]
-    shape = (len(controllers), len(trajectories), taus.size, ratios.size, seeds)
+    shape = (len(controllers), len(trajectories), scales.size, taus.size, ratios.size, seeds)
     rms = np.stack([r[0] for r in results]).reshape(shape)
     crashed = np.stack([r[1] for r in results]).reshape(shape)
     median = np.median(np.where(crashed, np.inf, rms), axis=-1)
     failed = crashed.any(axis=-1) | (median > TOLERANCE)
-    dims = ("controller", "trajectory", "tau_m", "tau_ratio", "seed")
+    dims = ("controller", "trajectory", "bbar_scale", "tau_m", "tau_ratio", "seed")
     return xr.Dataset(
         {"rms_position_error": (dims, rms, {"units": "m"}), "crashed": (dims, crashed), "failed": (dims[:-1], failed)},
-        coords={"controller": list(controllers), "trajectory": list(trajectories), "tau_m": ("tau_m", taus, {"units": "s"}),
+        coords={"controller": list(controllers), "trajectory": list(trajectories), "bbar_scale": scales,
+                "tau_m": ("tau_m", taus, {"units": "s"}),
                 "tau_ratio": ratios, "seed": np.arange(seeds)},
         attrs={"vehicle": vehicle, "t_final": t_final, "nominal_tau_m": float(vehicle_params(vehicle)["tau_m"]), "tolerance": TOLERANCE,
                "sensing": "RotorPy's motion-capture noise", "wind": "mfsmc's Dryden gusts"},
@@ -87,7 +91,8 @@ def lag_map(vehicle: str = "crazyflie", gains: Mapping[str, Mapping[str, float]]
 
 
 def check(vehicle: str, trajectories: Sequence[str], tau_m: Sequence[float], tau_ratio: Sequence[float],
-          controllers: Sequence[str], seeds: int, t_final: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+          controllers: Sequence[str], seeds: int, t_final: float,
+          bbar_scale: Sequence[float] = (1.0,)) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """A ``ValueError`` naming the first argument of :func:`lag_map` that is wrong; else its axes (τ_m with the
     vehicle's own τ_m, and τ̂/τ_m)."""
     params = vehicle_params(vehicle)
@@ -99,6 +104,7 @@ def check(vehicle: str, trajectories: Sequence[str], tau_m: Sequence[float], tau
         controller(c)
     taus = np.unique(np.append(_axis("tau_m", tau_m), float(params["tau_m"])))
     ratios = _axis("tau_ratio", tau_ratio)
+    _axis("bbar_scale", bbar_scale)
     if not (isinstance(seeds, int) and 1 <= seeds <= 100):
         raise ValueError(f"seeds must be a whole number from 1 to 100, got {seeds!r}")
     if not (3.0 <= t_final <= 600.0):
@@ -115,10 +121,11 @@ def _axis(name: str, values: Sequence[float]) -> np.ndarray:
     return a
 
 
-def _panel(vehicle: str, name: str, gains: dict[str, float], trajectory: str, taus: np.ndarray, ratios: np.ndarray,
-           seeds: int, t_final: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """One controller on one trajectory: every τ_m × τ̂/τ_m, each seed flown."""
+def _panel(vehicle: str, name: str, gains: dict[str, float], trajectory: str, bbar: float, taus: np.ndarray,
+           ratios: np.ndarray, seeds: int, t_final: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """One controller on one trajectory at one b̄/b: every τ_m × τ̂/τ_m, each seed flown."""
     params = vehicle_params(vehicle)
+    told = {**params, **{k: float(params[k]) / bbar for k in ("mass", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz") if k in params}}
     spec = controller(name)
     condition = CONDITIONS["gusts"]
     rms, crashed = np.full((taus.size, ratios.size, seeds), np.nan), np.zeros((taus.size, ratios.size, seeds), dtype=bool)
@@ -129,7 +136,7 @@ def _panel(vehicle: str, name: str, gains: dict[str, float], trajectory: str, ta
                 rms[i, j], crashed[i, j] = rms[i, 0], crashed[i, 0]
                 continue
             options = Options(tau_hat=float(ratio * tau))
-            built = Built.of(spec, options.nominal(params, condition, spec.reads_rotor_model), **gains)
+            built = Built.of(spec, options.nominal(told, condition, spec.reads_rotor_model), **gains)
             for k, f in enumerate(seeded_flights(quad, built, trajectory, condition.wind, range(seeds), t_final,
                                                  options.sensing())):  # fmt: skip
                 m = flight_metrics(f)
@@ -138,12 +145,22 @@ def _panel(vehicle: str, name: str, gains: dict[str, float], trajectory: str, ta
     return rms, crashed
 
 
+def _log_edges(values: np.ndarray) -> np.ndarray:
+    """The cells' edges on a log axis: geometric midpoints, the ends as far out again (a lone value ±√2)."""
+    logs = np.log(np.asarray(values, dtype=np.float64))
+    if logs.size == 1:
+        return np.exp(logs[0] + np.array([-0.5, 0.5]) * np.log(2.0))
+    mid = 0.5 * (logs[1:] + logs[:-1])
+    return np.exp(np.concatenate([[2 * logs[0] - mid[0]], mid, [2 * logs[-1] - mid[-1]]]))
+
+
 def draw_lag_map(ds: Any) -> Any:
-    """log10 of the median RMS position error over τ_m × τ̂/τ_m, a panel per (trajectory, controller); cells that
-    failed hatched, those where a seed crashed in vermilion; ★ the vehicle as built with its τ_m known."""
+    """log10 of the median RMS position error over τ_m × τ̂/τ_m, a panel per (trajectory, b̄/b) and controller;
+    cells over the tolerance hatched, those where a seed crashed in vermilion; ★ the vehicle as built, τ_m known."""
     from mfsmc.uas.control import controller as spec_of
 
-    rows, cols = ds.sizes["trajectory"], ds.sizes["controller"]
+    paths, scales = list(ds["trajectory"].values), list(ds["bbar_scale"].values)
+    rows, cols = len(paths) * len(scales), ds.sizes["controller"]
     fig, axes = style.new_figure(height=3.0 * rows + 0.8, width=3.3 * cols + 1.2, nrows=rows, ncols=cols,
                                  squeeze=False, sharex=True, sharey=True)  # fmt: skip
     taus, ratios = ds["tau_m"].values, ds["tau_ratio"].values
@@ -155,29 +172,33 @@ def draw_lag_map(ds: Any) -> Any:
     lo = float(finite.min()) if finite.size else -3.0
     hi = max(lo + 1.0, min(float(finite.max()), 0.0)) if finite.size else 0.0
     mesh = None
-    for (r, trajectory), (c, name) in itertools.product(enumerate(ds["trajectory"].values), enumerate(ds["controller"].values)):
+    x_edges, y_edges = _log_edges(taus), _log_edges(ratios)
+    for (r, (t, b)), (c, name) in itertools.product(enumerate(itertools.product(range(len(paths)), range(len(scales)))),
+                                                    enumerate(ds["controller"].values)):  # fmt: skip
         ax = axes[r * cols + c]
-        mesh = ax.pcolormesh(cell_edges(taus), cell_edges(ratios), median[c, r].T, cmap="viridis", vmin=lo, vmax=hi,
-                             shading="flat")  # fmt: skip
-        crashed = ds["crashed"].values[c, r].any(axis=-1).T
-        ax.pcolormesh(cell_edges(taus), cell_edges(ratios), np.where(crashed, 1.0, np.nan),
-                      cmap=ListedColormap([style.VERMILION]), shading="flat")  # fmt: skip
-        x_edges, y_edges = cell_edges(taus), cell_edges(ratios)
-        for j, i in zip(*np.nonzero(ds["failed"].values[c, r].T & ~crashed), strict=True):  # over the tolerance: hatched
+        mesh = ax.pcolormesh(x_edges, y_edges, median[c, t, b].T, cmap="viridis", vmin=lo, vmax=hi, shading="flat")
+        crashed = ds["crashed"].values[c, t, b].any(axis=-1).T
+        ax.pcolormesh(x_edges, y_edges, np.where(crashed, 1.0, np.nan), cmap=ListedColormap([style.VERMILION]),
+                      shading="flat")  # fmt: skip
+        for j, i in zip(*np.nonzero(ds["failed"].values[c, t, b].T & ~crashed), strict=True):  # over the tolerance
             ax.add_patch(Rectangle((x_edges[i], y_edges[j]), x_edges[i + 1] - x_edges[i], y_edges[j + 1] - y_edges[j],
                                    fill=False, hatch="///", edgecolor="white", linewidth=0.0))  # fmt: skip
         ax.plot([ds.attrs["nominal_tau_m"]], [1.0], marker="*", color="white", markeredgecolor="black", markersize=11)
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_title(f"{spec_of(str(name)).label}, {trajectory}", fontsize=9)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
+        ax.set_yticks(ratios, [f"{v:g}" for v in ratios])
+        told = "" if len(scales) == 1 and scales[0] == 1.0 else f", b̄/b = {scales[b]:g}"
+        ax.set_title(f"{spec_of(str(name)).label}, {paths[t]}{told}", fontsize=9)
         if r == rows - 1:
             ax.set_xlabel(r"rotor time constant $\tau_m$ (s)")
         if c == 0:
             ax.set_ylabel(r"$\hat\tau/\tau_m$")
     if mesh is not None:
         fig.colorbar(mesh, ax=axes, label=r"$\log_{10}$ median RMS position error (m)", extend="max" if hi >= 0.0 else "neither")
-    fig.suptitle(f"{ds.attrs['vehicle']} in gusts under motion-capture noise: where each controller breaks "
-                 f"(vermilion: a seed crashed; hatched: RMS above {ds.attrs['tolerance']:g} m; ★ as built)", fontsize=10)  # fmt: skip
+    fig.suptitle(f"{ds.attrs['vehicle']} in gusts under motion-capture noise: where each controller breaks\n"
+                 f"vermilion: a seed crashed; hatched: RMS above {ds.attrs['tolerance']:g} m; ★ as built", fontsize=10)  # fmt: skip
     return fig
 
 
@@ -190,14 +211,17 @@ def write_lag_map(ds: Any, stage: Path, figure_format: str = "png") -> list[Path
 
 
 def rows(ds: Any) -> dict[str, Any]:
-    """``{"vehicle", "nominal_tau_m", "cells": [{controller, trajectory, tau_m, tau_ratio, median_rms_position_error,
-    crashed_seeds, failed}, …]}``, the median ``null`` where a seed crashed."""
+    """``{"vehicle", "nominal_tau_m", "cells": [{controller, trajectory, bbar_scale, tau_m, tau_ratio,
+    median_rms_position_error, crashed_seeds, failed}, …]}``, the median ``null`` where a seed crashed."""
     cells = []
-    for c, t, i, j in itertools.product(*(range(ds.sizes[d]) for d in ("controller", "trajectory", "tau_m", "tau_ratio"))):
-        crashed = ds["crashed"].values[c, t, i, j]
-        rms = ds["rms_position_error"].values[c, t, i, j]
+    dims = ("controller", "trajectory", "bbar_scale", "tau_m", "tau_ratio")
+    for idx in itertools.product(*(range(ds.sizes[d]) for d in dims)):
+        crashed = ds["crashed"].values[idx]
+        rms = ds["rms_position_error"].values[idx]
+        c, t, b, i, j = idx
         cells.append({"controller": str(ds["controller"].values[c]), "trajectory": str(ds["trajectory"].values[t]),
-                      "tau_m": float(ds["tau_m"].values[i]), "tau_ratio": float(ds["tau_ratio"].values[j]),
+                      "bbar_scale": float(ds["bbar_scale"].values[b]), "tau_m": float(ds["tau_m"].values[i]),
+                      "tau_ratio": float(ds["tau_ratio"].values[j]),
                       "median_rms_position_error": None if crashed.any() else float(np.median(rms)),
-                      "crashed_seeds": int(crashed.sum()), "failed": bool(ds["failed"].values[c, t, i, j])})  # fmt: skip
+                      "crashed_seeds": int(crashed.sum()), "failed": bool(ds["failed"].values[idx])})  # fmt: skip
     return {"vehicle": ds.attrs["vehicle"], "nominal_tau_m": ds.attrs["nominal_tau_m"], "cells": cells}

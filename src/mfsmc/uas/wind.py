@@ -53,16 +53,11 @@ class DrydenWind:
                  min_airspeed: float = 2.0) -> None:  # fmt: skip
         from scipy.signal import cont2discrete, tf2ss
 
-        self.mean = _triple("mean", mean, positive=False)
-        self.sigma = _triple("sigma", sigma, positive=False)
+        self.mean, self.sigma = _mean_and_sigma(mean, sigma)
         self.length = _triple("length", length, positive=True)
-        if np.any(self.sigma < 0):
-            raise ValueError(f"sigma must be >= 0, got {tuple(self.sigma)}")
-        if not (isinstance(dt, int | float) and 0 < dt < math.inf):
-            raise ValueError(f"dt must be a number > 0 (s), got {dt!r}")
-        if not (isinstance(min_airspeed, int | float) and 0 < min_airspeed < math.inf):
-            raise ValueError(f"min_airspeed must be a number > 0 (m/s), got {min_airspeed!r}")
-        self.seed, self.dt = int(seed), float(dt)
+        self.dt = _positive("dt", dt, "s")
+        self.seed = int(seed)
+        min_airspeed = _positive("min_airspeed", min_airspeed, "m/s")
         self.airspeed = max(float(np.linalg.norm(self.mean)), float(min_airspeed))
         V = self.airspeed
         self._filters = []
@@ -137,15 +132,9 @@ class RotorPyDryden:
 
     def __init__(self, mean: Sequence[float] = (0.0, 0.0, 0.0), sigma: Sequence[float] = (1.0, 1.0, 0.5),
                  altitude: float = 2.0, dt: float = 0.01, seed: int = 0, realised: bool = True) -> None:  # fmt: skip
-        self.mean = _triple("mean", mean, positive=False)
-        self.sigma = _triple("sigma", sigma, positive=False)
-        if np.any(self.sigma < 0):
-            raise ValueError(f"sigma must be >= 0, got {tuple(self.sigma)}")
-        if not (isinstance(altitude, int | float) and 0 < altitude < math.inf):
-            raise ValueError(f"altitude must be a number > 0 (m), got {altitude!r}")
-        if not (isinstance(dt, int | float) and 0 < dt < math.inf):
-            raise ValueError(f"dt must be a number > 0 (s), got {dt!r}")
-        self.dt, self.seed = float(dt), int(seed)
+        self.mean, self.sigma = _mean_and_sigma(mean, sigma)
+        altitude = _positive("altitude", altitude, "m")
+        self.dt, self.seed = _positive("dt", dt, "s"), int(seed)
         lz_ft = 3.281 * altitude
         lx_ft = lz_ft / ((0.177 + 0.000823 * lz_ft) ** 1.2)
         self.length = np.array([lx_ft, lx_ft, lz_ft]) / 3.281
@@ -180,6 +169,19 @@ def _stationary_variance(b: np.ndarray, a: np.ndarray) -> float:
     A, B, C, D = tf2ss(b, a)
     P = solve_discrete_lyapunov(A, B @ B.T)
     return float((C @ P @ C.T + D @ D.T)[0, 0])
+
+
+def _mean_and_sigma(mean: Sequence[float], sigma: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    m, s = _triple("mean", mean, positive=False), _triple("sigma", sigma, positive=False)
+    if np.any(s < 0):
+        raise ValueError(f"sigma must be >= 0, got {tuple(s)}")
+    return m, s
+
+
+def _positive(name: str, value: float, unit: str) -> float:
+    if not (isinstance(value, int | float) and 0 < value < math.inf):
+        raise ValueError(f"{name} must be a number > 0 ({unit}), got {value!r}")
+    return float(value)
 
 
 def _triple(name: str, value: Sequence[float], positive: bool) -> np.ndarray:
