@@ -43,121 +43,163 @@ def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any,
                       x0: object, substeps: int, settle: float, bound: float, compiled: bool, sensor: Any,
                       actuator: Any, disturbance: Any, delay: int, every: int,
                       tolerance: float | None = None) -> MultiChannelResult:  # fmt: skip
-    """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared."""
+    """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared: the law
+    checked against the plant, the run's grid, the start and its TDE check, the segments run, the result."""
+    _check_law(plant, controller)
+    grid = _ChannelGrid.of(plant, controller, reference, disturbance, t_final, ts, substeps, every)
+    start = check_vector("x0", x0, plant.state_size) if x0 is not None else grid.ref_table(1, 0)[0, _state_columns(plant)]
+    f_start, b_start = _check_functions(plant, start)
+    warned = False  # one warning a run
+    if isinstance(controller, MultiChannelModelFreeSMC):
+        warned = not warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state").stable
+    meas0 = [np.append(start[o : o + n], f_start[i]) for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
+    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant.order, ts, meas0)
+    actuate, pa, sa = _actuators(actuator, plant.channels, delay)
+    pieces = Pieces(sense, estimate, actuate)
+    kernel = channels_kernel(plant, controller, pieces, compiled=compiled)
+    streams = [_stream(controller, i, n, ts, settle) for i, n in enumerate(plant.order)] if every != 1 else None
+    run = _Segments(grid, (ps, ss, pe, se, pa, sa), draws, streams, kernel, pieces)
+    run.go(plant, controller, start, bound, every)
+    tolerances = [tolerance] * plant.channels
+    failure = None
+    if run.done < grid.samples:
+        if tolerance is None:  # each reference's range over the whole run, not over the samples run
+            tolerances = [reference_tolerance(r, ts, grid.samples, n) for r, n in zip(grid.refs, plant.order, strict=True)]
+        failure = _channels_failure(plant, controller, run.done * ts, ts, run.stop, bound)
+        if failure.kind == "non-finite" and compiled and checked(plant) and run.done < REPLAY_SAMPLES:
+            # A checked function may have raised: the pure-Python loop up to the failing sample names it.
+            simulate_channels(plant, controller, reference, (run.done + 1) * ts, ts, x0, substeps,
+                              min(settle, run.done * ts), bound, False, sensor, actuator, disturbance, delay, 0)  # fmt: skip
+    names = (("s", "sdot") if controller.kind.sliding else ()) + controller.kind.terms
+    m, width = plant.channels, grid.width
+    t_, x_, xd_, u_, uc_, *term_arrays = join_pieces(run.kept, [(0,), (0, width), (0, width), *[(0, m)] * (2 + len(names))])
+    if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
+        _warn_along_the_run(plant, controller, run.b_states, x_)
+    info = {"plant": plant.name, "controller": repr(controller), "law": controller.kind.name, "substeps": substeps,
+            "compiled": run.kernel.compiled, "specialised": run.kernel.compiled and run.kernel.specialised,
+            "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(disturbance),
+            "computation_delay": delay, "settle": settle, "t_end": (grid.samples - 1) * ts, "channels": m}  # fmt: skip
+    diverged = run.done < grid.samples
+    return many_channel_result(controller, plant.order, (t_, x_, xd_, u_, uc_), dict(zip(names, term_arrays, strict=True)),
+                               ts, settle, diverged, run.done * ts if diverged else None, info, every, streams,
+                               tolerances, failure)  # fmt: skip
 
+
+def _check_law(plant: MultiChannelPlant, controller: Any) -> None:
     if not isinstance(controller, MultiChannelLaw):
         raise TypeError(f"a plant of {plant.channels} channels needs a law over channels, e.g. "
                         f"ModelFreeSMC(order={plant.order}, …); got {type(controller).__name__}")  # fmt: skip
     if controller.order != plant.order:
         raise ValueError(f"plant orders {plant.order} and controller orders {controller.order} differ")
-    m, nx = plant.channels, plant.state_size
-    width = nx + m
-    refs = _per_channel_objects("reference", reference, m, Reference, allow_none=False)
-    dists = _per_channel_objects("disturbance", disturbance, m, Disturbance)
-    samples = sample_count(t_final, ts)
-    n_terms = 2 * controller.kind.sliding + len(controller.kind.terms)
-    row = 8.0 * (2 * width + 1 + m * (2 + n_terms))
-    kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
-    span = samples if every == 1 else min(SEGMENT, samples)
-    shaped = sum(1 for d in dists if d is not None and not d.pointwise)  # tabulated over the whole run
-    check_fits(f"simulate: {samples:,} samples of a plant of {m} channels",
-               row * (kept + span) + 16.0 * substeps * samples * shaped,
-               "record every k-th sample or none (record_every=k or 0), the metrics still taken from every sample")  # fmt: skip
 
-    def ref_table(rows: int, start: int) -> np.ndarray:
-        out = np.empty((rows, width))
-        for i, (r, n) in enumerate(zip(refs, plant.order, strict=True)):
-            lo = plant.offsets[i] + i
-            r.fill(ts, n, start, out[:, lo : lo + n + 1])
+
+@dataclasses.dataclass(frozen=True)
+class _ChannelGrid:
+    """The run's samples, what of them is kept in memory at once (``span``), the references and disturbances."""
+
+    plant: MultiChannelPlant
+    ts: float
+    substeps: int
+    samples: int
+    span: int
+    width: int
+    refs: list[Any]
+    dists: list[Any]
+
+    @classmethod
+    def of(cls, plant: MultiChannelPlant, controller: Any, reference: Any, disturbance: Any, t_final: float, ts: float,
+           substeps: int, every: int) -> _ChannelGrid:  # fmt: skip
+        """The grid, once it is known to fit in memory."""
+        m = plant.channels
+        width = plant.state_size + m
+        refs = _per_channel_objects("reference", reference, m, Reference, allow_none=False)
+        dists = _per_channel_objects("disturbance", disturbance, m, Disturbance)
+        samples = sample_count(t_final, ts)
+        n_terms = 2 * controller.kind.sliding + len(controller.kind.terms)
+        row = 8.0 * (2 * width + 1 + m * (2 + n_terms))
+        kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
+        span = samples if every == 1 else min(SEGMENT, samples)
+        shaped = sum(1 for d in dists if d is not None and not d.pointwise)  # tabulated over the whole run
+        check_fits(f"simulate: {samples:,} samples of a plant of {m} channels",
+                   row * (kept + span) + 16.0 * substeps * samples * shaped,
+                   "record every k-th sample or none (record_every=k or 0), the metrics still taken from every sample")  # fmt: skip
+        return cls(plant, ts, substeps, samples, span, width, refs, dists)
+
+    def ref_table(self, rows: int, start: int) -> np.ndarray:
+        """The references of ``rows`` samples from sample ``start``: x_d … x_d^(n) of each channel side by side."""
+        out = np.empty((rows, self.width))
+        for i, (r, n) in enumerate(zip(self.refs, self.plant.order, strict=True)):
+            lo = self.plant.offsets[i] + i
+            r.fill(self.ts, n, start, out[:, lo : lo + n + 1])
         return out
 
-    start = check_vector("x0", x0, nx) if x0 is not None else ref_table(1, 0)[0, _state_columns(plant)]
-    f_start, b_start = _check_functions(plant, start)
-    warned = False  # one warning a run
-    if isinstance(controller, MultiChannelModelFreeSMC):
-        warned = not warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state").stable
 
-    meas0 = [np.append(start[o : o + n], f_start[i]) for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
-    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant.order, ts, meas0)
-    actuate, pa, sa = _actuators(actuator, m, delay)
-    wmax = max(plant.order) + 1
-    pieces = Pieces(sense, estimate, actuate)
-    kernel = channels_kernel(plant, controller, pieces, compiled=compiled)
+class _Segments:
+    """The compiled loop run a segment of ``span`` samples at a time, what is kept of each, and where it stopped."""
 
-    kind = controller.kind
-    names = (("s", "sdot") if kind.sliding else ()) + kind.terms
-    rows_s = span if kind.sliding else 0
-    T, X, U, UC, S, SD, TERMS = carve([(span,), (span, width), (span, m), (span, m), (rows_s, m), (rows_s, m),
-                                       (span, m, len(kind.terms))])  # fmt: skip
-    bmat = plant.B(0.0, start) if plant.gain_function is None else np.zeros((m, m))
-    state, p_ctrl, coef = controller.initial_state(), controller.parameters.copy(), controller.coefficients
-    x, carry = start.copy(), np.zeros(m)
-    streams = None
-    if every != 1:
-        streams = [_stream(controller, i, n, ts, settle) for i, n in enumerate(plant.order)]
-    whole = [None if d is None or d.pointwise else d.table(ts, samples, substeps) for d in dists]
-    kept_parts: list[tuple[np.ndarray, ...]] = []
-    b_states: list[np.ndarray] = []  # states at which B is checked, when it depends on them
-    done = 0
-    for k0 in range(0, samples, span):
-        rows = min(span, samples - k0)
-        more = k0 + rows < samples
-        ref = ref_table(rows, k0)
-        noise = np.zeros((rows, m, wmax))
-        for i, draw in enumerate(draws):
-            if draw is not None:
-                noise[:, i, : plant.order[i] + 1] = draw(rows)
-        dist = _disturbance_rows(dists, whole, ts, rows + more, substeps, k0)
-        if plant.gain_function is not None:
-            b_states.append(x.copy())
-        args = (plant.param_array, bmat, p_ctrl, state, coef, ref, x, ts, substeps, bound,
-                ps, ss, noise, pe, se, pa, sa, dist, k0, samples - 1, carry,
-                T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows])  # fmt: skip
-        count, kernel = run_kernel(kernel, plant, controller, args, pieces)  # type: ignore[arg-type]
-        done += count
-        columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, :, j] for j in range(len(kind.terms))]
-        signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], *columns)
-        if streams is not None:
-            for i, stream in enumerate(streams):
-                lo, hi = plant.offsets[i] + i, plant.offsets[i] + i + plant.order[i] + 1
-                stream.add(signals[0], signals[1][:, lo:hi] - signals[2][:, lo:hi], signals[3][:, i],
-                           {name: col[:, i] for name, col in zip(names, columns, strict=True)}, signals[2][:, lo])  # fmt: skip
-            if every:
-                kept_parts.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
-        else:
-            kept_parts.append(signals)
-        if count < rows:
-            stop = (float(T[count]), *map(float, X[count]), *map(float, U[count]), *map(float, UC[count]))
-            break
+    def __init__(self, grid: _ChannelGrid, io: tuple[Any, ...], draws: list[Any], streams: list[MetricStream] | None,
+                 kernel: Any, pieces: Pieces) -> None:  # fmt: skip
+        self.grid, self.io, self.draws, self.streams, self.kernel, self.pieces = grid, io, draws, streams, kernel, pieces
+        self.kept: list[tuple[np.ndarray, ...]] = []
+        self.b_states: list[np.ndarray] = []  # states at which B is checked, when it depends on them
+        self.done = 0
+        self.stop: tuple[float, ...] = ()
 
-    diverged = done < samples
-    t_diverged = done * ts if diverged else None
-    tolerances = [tolerance] * m
-    failure = None
-    if diverged:
-        if tolerance is None:  # each reference's range over the whole run, not over the samples run
-            tolerances = [reference_tolerance(r, ts, samples, n) for r, n in zip(refs, plant.order, strict=True)]
-        failure = _channels_failure(plant, controller, done * ts, ts, stop, bound)
-        if failure.kind == "non-finite" and compiled and checked(plant) and done < REPLAY_SAMPLES:
-            # A checked function may have raised: the pure-Python loop up to the failing sample names it.
-            simulate_channels(plant, controller, reference, (done + 1) * ts, ts, x0, substeps, min(settle, done * ts),
-                              bound, False, sensor, actuator, disturbance, delay, 0)  # fmt: skip
-    recorded = join_pieces(kept_parts, [(0,), (0, width), (0, width), *[(0, m)] * (2 + len(names))])
-    t_, x_, xd_, u_, uc_, *term_arrays = recorded
-    if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
-        rows = np.linspace(0, len(t_) - 1, min(TDE_CHECKS, len(t_))).astype(int)
-        states = list(x_[rows][:, _state_columns(plant)])
-        Bs = np.array([plant.B(0.0, s) for s in [*b_states, *states] if np.all(np.isfinite(s))])
-        if len(Bs):
-            warn_if_unstable_matrix(Bs, controller.input_gain, "at states of the run")
-    terms = dict(zip(names, term_arrays, strict=True))
-    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": substeps,
-            "compiled": kernel.compiled, "specialised": kernel.compiled and kernel.specialised,
-            "sensor": repr(sensor), "actuator": repr(actuator),
-            "disturbance": repr(disturbance), "computation_delay": delay, "settle": settle, "t_end": (samples - 1) * ts,
-            "channels": m}  # fmt: skip
-    return many_channel_result(controller, plant.order, (t_, x_, xd_, u_, uc_), terms, ts, settle, diverged, t_diverged,
-                               info, every, streams, tolerances, failure)  # fmt: skip
+    def go(self, plant: MultiChannelPlant, controller: Any, start: np.ndarray, bound: float, every: int) -> None:
+        grid, m = self.grid, plant.channels
+        kind, span, samples, ts = controller.kind, grid.span, grid.samples, grid.ts
+        names = (("s", "sdot") if kind.sliding else ()) + kind.terms
+        rows_s = span if kind.sliding else 0
+        T, X, U, UC, S, SD, TERMS = carve([(span,), (span, grid.width), (span, m), (span, m), (rows_s, m), (rows_s, m),
+                                           (span, m, len(kind.terms))])  # fmt: skip
+        bmat = plant.B(0.0, start) if plant.gain_function is None else np.zeros((m, m))
+        state, p_ctrl, coef = controller.initial_state(), controller.parameters.copy(), controller.coefficients
+        x, carry = start.copy(), np.zeros(m)
+        whole = [None if d is None or d.pointwise else d.table(ts, samples, grid.substeps) for d in grid.dists]
+        ps, ss, pe, se, pa, sa = self.io
+        for k0 in range(0, samples, span):
+            rows = min(span, samples - k0)
+            ref = grid.ref_table(rows, k0)
+            noise = np.zeros((rows, m, max(plant.order) + 1))
+            for i, draw in enumerate(self.draws):
+                if draw is not None:
+                    noise[:, i, : plant.order[i] + 1] = draw(rows)
+            dist = _disturbance_rows(grid.dists, whole, ts, rows + (k0 + rows < samples), grid.substeps, k0)
+            if plant.gain_function is not None:
+                self.b_states.append(x.copy())
+            args = (plant.param_array, bmat, p_ctrl, state, coef, ref, x, ts, grid.substeps, bound,
+                    ps, ss, noise, pe, se, pa, sa, dist, k0, samples - 1, carry,
+                    T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows])  # fmt: skip
+            count, self.kernel = run_kernel(self.kernel, plant, controller, args, self.pieces)  # type: ignore[arg-type]
+            self.done += count
+            columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, :, j] for j in range(len(kind.terms))]
+            signals = (T[:count], X[:count], ref[:count], U[:count], UC[:count], *columns)
+            self._keep(plant, signals, names, columns, k0, every)
+            if count < rows:
+                self.stop = (float(T[count]), *map(float, X[count]), *map(float, U[count]), *map(float, UC[count]))
+                return
+
+    def _keep(self, plant: MultiChannelPlant, signals: tuple[np.ndarray, ...], names: tuple[str, ...],
+              columns: list[np.ndarray], k0: int, every: int) -> None:  # fmt: skip
+        """A segment's samples into the metric streams, and every ``every``-th of them into what is kept."""
+        if self.streams is None:
+            self.kept.append(signals)
+            return
+        for i, stream in enumerate(self.streams):
+            lo, hi = plant.offsets[i] + i, plant.offsets[i] + i + plant.order[i] + 1
+            stream.add(signals[0], signals[1][:, lo:hi] - signals[2][:, lo:hi], signals[3][:, i],
+                       {name: col[:, i] for name, col in zip(names, columns, strict=True)}, signals[2][:, lo])  # fmt: skip
+        if every:
+            self.kept.append(tuple(a[(-k0) % every :: every].copy() for a in signals))
+
+
+def _warn_along_the_run(plant: MultiChannelPlant, controller: Any, b_states: list[np.ndarray], x_: np.ndarray) -> None:
+    """ρ(I − B·B̄⁻¹) at the segments' starts and at states along the recorded run, when B depends on the state."""
+    rows = np.linspace(0, len(x_) - 1, min(TDE_CHECKS, len(x_))).astype(int)
+    states = list(x_[rows][:, _state_columns(plant)])
+    Bs = np.array([plant.B(0.0, s) for s in [*b_states, *states] if np.all(np.isfinite(s))])
+    if len(Bs):
+        warn_if_unstable_matrix(Bs, controller.input_gain, "at states of the run")
 
 
 def _channels_failure(plant: MultiChannelPlant, controller: Any, t: float, ts: float, stop: tuple[float, ...],

@@ -17,6 +17,7 @@ integration replaced by the simulator's own step:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -44,135 +45,220 @@ from mfsmc.simulation.grid import sample_count, switching_name
 from mfsmc.simulation.result import MetricStream, SimulationResult, column_tolerance
 
 
-def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913, PLR0915
+def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
                        x0: object, settle: float, bound: float, sensor: Any, actuator: Any, disturbance: Any,
                        delay: int, every: int, tolerance: float | None = None) -> Any:  # fmt: skip
-    """The run of :func:`mfsmc.simulate` for a :class:`~mfsmc.plants.simulator.SimulatorPlant`."""
+    """The run of :func:`mfsmc.simulate` for a :class:`~mfsmc.plants.simulator.SimulatorPlant`: the pieces checked,
+    the simulator reset, the loop of the module docstring, the result."""
+    refs = _checked_pieces(plant, controller, reference, disturbance)
+    grid = _Grid.of(plant, controller, refs, t_final, ts)
+    start = _reset(plant, x0, grid)
+    io = _Io.of(plant, sensor, actuator, delay, grid, ts)
+    rec = _Records.empty(grid.samples, grid.width, plant.channels, len(controller.kind.terms))
+    done, last = _run(plant, controller, grid, io, rec, ts, bound)
+    failure = _failure(controller, grid, last, done, ts, bound)
+    _check_tde(plant, controller, [start, *rec.X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, grid.state_cols]])
+    info = {"plant": plant.name, "controller": repr(controller), "law": controller.kind.name, "substeps": 1,
+            "compiled": False, "sensor": repr(io.sensor), "actuator": repr(actuator), "disturbance": repr(None),
+            "computation_delay": delay, "settle": settle, "t_end": (grid.samples - 1) * ts, "simulator": repr(plant),
+            "highest_derivative": "measured" if io.given else "estimated"}  # fmt: skip
+    return _result(controller, grid, rec, done, failure, info, ts, settle, every, tolerance)
 
-    orders, m, nx = plant.orders, plant.channels, plant.state_size
+
+def _checked_pieces(plant: SimulatorPlant, controller: Any, reference: Any, disturbance: Any) -> list[Reference]:
+    """The references, one per channel, once the law fits the plant and no disturbance is given."""
+    orders, m = plant.orders, plant.channels
     many = isinstance(controller, MultiChannelLaw)
     law_orders = tuple(controller.order) if many else (controller.order,)
     if law_orders != orders or (m > 1 and not many):
         raise ValueError(f"plant {plant.name!r} has channels of order {orders}; the controller's are {law_orders}")
     if disturbance is not None:
         raise ValueError("disturbance must be None for a simulator plant: disturb the simulator itself")
-    refs = [reference] if not many else _per_channel_objects("reference", reference, m, Reference, allow_none=False)
     if not many and not isinstance(reference, Reference):
         raise TypeError(f"reference must be an mfsmc reference (e.g. mfsmc.Sine), got {type(reference).__name__}")
-    samples = sample_count(t_final, ts)
-    width = nx + m
-    kind = controller.kind
-    n_terms = len(kind.terms)
-    check_fits(f"simulate: {samples:,} samples of the simulator plant {plant.name!r}",
-               8.0 * samples * (3 * width + 1 + m * (4 + n_terms)),
-               "shorten the run: a simulator plant records every sample")  # fmt: skip
-    ref = np.empty((samples, width))
-    lows = [o + i for i, o in enumerate(plant.offsets)]  # channel i's first column in a sample of all channels
-    for r, n, lo in zip(refs, orders, lows, strict=True):
-        r.fill(ts, n, 0, ref[:, lo : lo + n + 1])
-    state_cols = np.concatenate([np.arange(lo, lo + n) for lo, n in zip(lows, orders, strict=True)])
+    return [reference] if not many else _per_channel_objects("reference", reference, m, Reference, allow_none=False)
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The samples and the reference: a sample of all channels is x_i … x_i^(n_i) of each, channel i from ``lows[i]``."""
+
+    samples: int
+    orders: tuple[int, ...]
+    many: bool
+    width: int
+    lows: list[int]
+    state_cols: np.ndarray  # the columns of X (x_i … x_i^(n_i−1) of each channel) in a sample
+    ref: np.ndarray
+
+    @classmethod
+    def of(cls, plant: SimulatorPlant, controller: Any, refs: list[Reference], t_final: float, ts: float) -> _Grid:
+        samples, orders, m = sample_count(t_final, ts), plant.orders, plant.channels
+        width = plant.state_size + m
+        check_fits(f"simulate: {samples:,} samples of the simulator plant {plant.name!r}",
+                   8.0 * samples * (3 * width + 1 + m * (4 + len(controller.kind.terms))),
+                   "shorten the run: a simulator plant records every sample")  # fmt: skip
+        ref = np.empty((samples, width))
+        lows = [o + i for i, o in enumerate(plant.offsets)]
+        for r, n, lo in zip(refs, orders, lows, strict=True):
+            r.fill(ts, n, 0, ref[:, lo : lo + n + 1])
+        state_cols = np.concatenate([np.arange(lo, lo + n) for lo, n in zip(lows, orders, strict=True)])
+        return cls(samples, orders, isinstance(controller, MultiChannelLaw), width, lows, state_cols, ref)
+
+
+def _reset(plant: SimulatorPlant, x0: object, grid: _Grid) -> np.ndarray:
+    """Reset the simulator (at ``x0``, or the reference's start where it can be set); returns the state it started at."""
     if x0 is not None and not plant.can_set_state:
         raise ValueError(f"x0 cannot be given for plant {plant.name!r}: it starts at its own initial state")
-    start = check_vector("x0", x0, nx) if x0 is not None else ref[0, state_cols].copy()
+    start = check_vector("x0", x0, plant.state_size) if x0 is not None else grid.ref[0, grid.state_cols].copy()
     _call(plant, "reset", 0.0, start.copy() if plant.can_set_state else None)
-    x = _measured(plant, nx, 0.0)
-    given = _call(plant, "highest", 0.0, np.zeros(m)) is not None  # whether the simulator gives the highest derivatives
-    if not given:
-        sensor = _estimating(sensor, orders, plant.name)
-    hd0 = _highest(plant, np.zeros(m), m, 0.0) if given else np.zeros(m)
-    meas0 = [np.append(x[o : o + n], hd0[i]) for i, (o, n) in enumerate(zip(plant.offsets, orders, strict=True))]
-    sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, orders, ts, meas0)
-    noise = [np.zeros((samples, n + 1)) if d is None else d(samples) for d, n in zip(draws, orders, strict=True)]
-    actuate, pa, sa = _actuators(actuator, m, delay)
-    if np.any(pa[:, PA_TAU] > 0.0):
-        raise ValueError("actuator lag must be 0 for a simulator plant, which holds its input over a sample: "
-                         "model the lag in the simulator")  # fmt: skip
+    return start
 
-    T, U, UC = np.empty(samples), np.empty((samples, m)), np.empty((samples, m))
-    X = np.empty((samples, width))
-    S, SD = np.zeros((samples, m)), np.zeros((samples, m))
-    TERMS = np.empty((samples, m, n_terms))
-    state = controller.initial_state()
-    p_ctrl = controller.parameters.copy()
-    coef = np.atleast_2d(controller.coefficients)
-    step = controller.compiled_step
-    size = kind.memory.size
-    term_slots = kind.term_slots
-    true_meas = [np.empty(n + 1) for n in orders]
-    meas_i = [np.empty(n + 1) for n in orders]
-    meas, u_cmd, u_out = np.empty(width), np.zeros(m), np.zeros(m)
-    chans = list(enumerate(zip(plant.offsets, orders, lows, strict=True)))
-    done = 0
-    for k in range(samples):
+
+@dataclass(frozen=True)
+class _Io:
+    """Each channel's sensor, estimator and actuator, compiled steps with their parameters and memory, and the noise."""
+
+    given: bool  # whether the simulator gives the highest derivatives
+    x0: np.ndarray  # X as the simulator measured it at t = 0
+    sensor: Any
+    sense: Any
+    estimate: Any
+    ps: Any
+    ss: Any
+    pe: Any
+    se: Any
+    noise: list[np.ndarray]
+    actuate: Any
+    pa: np.ndarray
+    sa: Any
+
+    @classmethod
+    def of(cls, plant: SimulatorPlant, sensor: Any, actuator: Any, delay: int, grid: _Grid, ts: float) -> _Io:
+        orders, m = grid.orders, plant.channels
+        x = _measured(plant, plant.state_size, 0.0)
+        given = _call(plant, "highest", 0.0, np.zeros(m)) is not None
+        if not given:
+            sensor = _estimating(sensor, orders, plant.name)
+        hd0 = _highest(plant, np.zeros(m), m, 0.0) if given else np.zeros(m)
+        meas0 = [np.append(x[o : o + n], hd0[i]) for i, (o, n) in enumerate(zip(plant.offsets, orders, strict=True))]
+        sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, orders, ts, meas0)
+        noise = [np.zeros((grid.samples, n + 1)) if d is None else d(grid.samples) for d, n in zip(draws, orders, strict=True)]
+        actuate, pa, sa = _actuators(actuator, m, delay)
+        if np.any(pa[:, PA_TAU] > 0.0):
+            raise ValueError("actuator lag must be 0 for a simulator plant, which holds its input over a sample: "
+                             "model the lag in the simulator")  # fmt: skip
+        return cls(given, x, sensor, sense, estimate, ps, ss, pe, se, noise, actuate, pa, sa)
+
+
+@dataclass(frozen=True)
+class _Records:
+    """What the loop records, sample by sample."""
+
+    T: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    UC: np.ndarray
+    S: np.ndarray
+    SD: np.ndarray
+    TERMS: np.ndarray
+
+    @classmethod
+    def empty(cls, samples: int, width: int, m: int, n_terms: int) -> _Records:
+        return cls(np.empty(samples), np.empty((samples, width)), np.empty((samples, m)), np.empty((samples, m)),
+                   np.zeros((samples, m)), np.zeros((samples, m)), np.empty((samples, m, n_terms)))  # fmt: skip
+
+
+def _run(plant: SimulatorPlant, controller: Any, grid: _Grid, io: _Io, rec: _Records, ts: float,
+         bound: float) -> tuple[int, tuple[Any, ...]]:  # fmt: skip
+    """The loop (the module docstring's steps 1–5); returns the samples done and the last sample's (x, highest
+    derivatives, inputs applied, inputs commanded)."""
+    orders, m, nx = grid.orders, plant.channels, plant.state_size
+    kind = controller.kind
+    state, p_ctrl, step = controller.initial_state(), controller.parameters.copy(), controller.compiled_step
+    coef, size, term_slots = np.atleast_2d(controller.coefficients), kind.memory.size, kind.term_slots
+    true_meas, meas_i = [np.empty(n + 1) for n in orders], [np.empty(n + 1) for n in orders]
+    meas, u_cmd, u_out = np.empty(grid.width), np.zeros(m), np.zeros(m)
+    chans = list(enumerate(zip(plant.offsets, orders, grid.lows, strict=True)))
+    x = io.x0
+    done, hd_after, u0 = 0, np.zeros(m), np.zeros(m)
+    for k in range(grid.samples):
         t = k * ts
         if k > 0:
             x = _measured(plant, nx, t)
-        hd = _highest(plant, u_out, m, t) if given else np.zeros(m)
-        for i, (o, n, lo) in chans:
+        hd = _highest(plant, u_out, m, t) if io.given else np.zeros(m)
+        for i, (o, n, lo) in chans:  # 1–2: what each channel's law reads
             true_meas[i][:n] = x[o : o + n]
             true_meas[i][n] = hd[i]
-            u_fb = sense(ps[i], ss[i], k, true_meas[i], u_out[i], noise[i][k], meas_i[i])
-            u_fb = estimate(pe[i], se[i], k, meas_i[i], u_fb, ts)
-            if pa[i, PA_FEEDBACK_APPLIED] > 0.0:
+            u_fb = io.sense(io.ps[i], io.ss[i], k, true_meas[i], u_out[i], io.noise[i][k], meas_i[i])
+            u_fb = io.estimate(io.pe[i], io.se[i], k, meas_i[i], u_fb, ts)
+            if io.pa[i, PA_FEEDBACK_APPLIED] > 0.0:
                 state[i * size] = u_fb  # u_{k-1}: the input that produced the measurement
             meas[lo : lo + n + 1] = meas_i[i]
-        if many:
-            step(p_ctrl, state, meas, ref[k], t, ts, u_cmd)
+        if grid.many:  # 3: the law and the actuators
+            step(p_ctrl, state, meas, grid.ref[k], t, ts, u_cmd)
         else:
-            u_cmd[0] = step(p_ctrl, state, meas, ref[k], t, ts)
-        u0 = np.array([actuate(pa[i], sa[i], k, u_cmd[i], u_out[i], ts)[0] for i in range(m)])
-        hd_after = _highest(plant, u0, m, t) if given else np.array([meas_i[i][n] for i, n in enumerate(orders)])
+            u_cmd[0] = step(p_ctrl, state, meas, grid.ref[k], t, ts)
+        u0 = np.array([io.actuate(io.pa[i], io.sa[i], k, u_cmd[i], u_out[i], ts)[0] for i in range(m)])
+        hd_after = _highest(plant, u0, m, t) if io.given else np.array([meas_i[i][n] for i, n in enumerate(orders)])
         worst = max(np.abs(x).max(), np.abs(hd_after).max(), np.abs(u0).max(), np.abs(u_cmd).max())
         if not worst <= bound:  # beyond the bound, or not finite (NaN compares false)
             break
-        T[k] = t
+        rec.T[k] = t  # 4: recorded
         for i, (o, n, lo) in chans:
-            X[k, lo : lo + n] = x[o : o + n]
-            X[k, lo + n] = hd_after[i]
+            rec.X[k, lo : lo + n] = x[o : o + n]
+            rec.X[k, lo + n] = hd_after[i]
             if kind.sliding:
-                S[k, i], SD[k, i] = surface(coef[i], 0, X[k, lo : lo + n + 1], ref[k, lo : lo + n + 1], n)  # eq. 41
+                rec.S[k, i], rec.SD[k, i] = surface(coef[i], 0, rec.X[k, lo : lo + n + 1], grid.ref[k, lo : lo + n + 1], n)  # eq. 41
             for j, slot in enumerate(term_slots):
-                TERMS[k, i, j] = state[i * size + slot]
-        U[k], UC[k] = u0, u_cmd
+                rec.TERMS[k, i, j] = state[i * size + slot]
+        rec.U[k], rec.UC[k] = u0, u_cmd
         done = k + 1
         u_out = u0
-        if k < samples - 1:
+        if k < grid.samples - 1:  # 5: the simulator advances
             _call(plant, "advance", t, u_out.copy(), ts)
+    return done, (x, hd_after, u0, u_cmd)
 
-    diverged = done < samples
+
+def _failure(controller: Any, grid: _Grid, last: tuple[Any, ...], done: int, ts: float, bound: float) -> Failure | None:
+    """Why the run stopped early (``None`` when it ran to the end)."""
+    if done >= grid.samples:
+        return None
+    x, hd_after, u0, u_cmd = last
+    t_diverged = done * ts
+    offsets = [lo - i for i, lo in enumerate(grid.lows)]
+    rows = [[*x[o : o + n], hd_after[i]] for i, (o, n) in enumerate(zip(offsets, grid.orders, strict=True))]
+    kind_, message = stop_reason(t_diverged, stop_values(rows, u0, u_cmd, grid.many), bound)
+    return Failure(kind_, t_diverged, message, hints=likely_causes(None, controller, ts, False))
+
+
+def _result(controller: Any, grid: _Grid, rec: _Records, done: int, failure: Failure | None, info: dict[str, Any],
+            ts: float, settle: float, every: int, tolerance: float | None) -> Any:  # noqa: PLR0913  # fmt: skip
+    """The result of the samples done: every ``every``-th kept, the metrics of all of them."""
+    kind, orders, ref = controller.kind, grid.orders, grid.ref
+    diverged = done < grid.samples
     t_diverged = done * ts if diverged else None
-    failure = None
-    if diverged:
-        rows = [[*x[o : o + n], hd_after[i]] for i, (o, n, _) in chans]
-        kind_, message = stop_reason(t_diverged, stop_values(rows, u0, u_cmd, many), bound)
-        failure = Failure(kind_, t_diverged, message, hints=likely_causes(None, controller, ts, False))
-    xd = [ref[:, lo] for lo in lows]
-    tolerances = [column_tolerance(c, tolerance) for c in xd]
-    _check_tde(plant, controller, [start, *X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, state_cols]])
+    tolerances = [column_tolerance(ref[:, lo], tolerance) for lo in grid.lows]
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
-    columns = ([S[:done], SD[:done]] if kind.sliding else []) + [TERMS[:done, :, j] for j in range(n_terms)]
-    signals = (T[:done], X[:done], ref[:done], U[:done], UC[:done])
+    columns = ([rec.S[:done], rec.SD[:done]] if kind.sliding else []) + [rec.TERMS[:done, :, j] for j in range(len(kind.terms))]
+    signals = (rec.T[:done], rec.X[:done], ref[:done], rec.U[:done], rec.UC[:done])
     terms = dict(zip(names, columns, strict=True))
-    info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": 1, "compiled": False,
-            "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(None), "computation_delay": delay,
-            "settle": settle, "t_end": (samples - 1) * ts, "simulator": repr(plant),
-            "highest_derivative": "measured" if given else "estimated"}  # fmt: skip
     streams = None
     if every != 1:  # the metrics of every sample; then only every k-th is kept
-        streams = [_stream(controller, i, n, ts, settle) if many else
+        streams = [_stream(controller, i, n, ts, settle) if grid.many else
                    MetricStream(n, ts, settle, getattr(controller, "eta", None), switching_name(controller),
                                 lambda w_max: controller.quasi_sliding_gain(np.array([w_max])), True)
                    for i, n in enumerate(orders)]  # fmt: skip
-        for i, (n, lo) in enumerate(zip(orders, lows, strict=True)):
+        for i, (n, lo) in enumerate(zip(orders, grid.lows, strict=True)):
             cols = slice(lo, lo + n + 1)
-            streams[i].add(T[:done], X[:done, cols] - ref[:done, cols], U[:done, i], {k: v[:, i] for k, v in terms.items()},
-                           ref[:, lo])  # fmt: skip
+            streams[i].add(rec.T[:done], rec.X[:done, cols] - ref[:done, cols], rec.U[:done, i],
+                           {k: v[:, i] for k, v in terms.items()}, ref[:, lo])  # fmt: skip
         keep = slice(0, done, every) if every else slice(0, 0)
         signals = tuple(a[keep] for a in signals)
         terms = {k: v[keep] for k, v in terms.items()}
-    if many:
+    if grid.many:
         return many_channel_result(controller, orders, signals, terms, ts, settle, diverged, t_diverged,
-                                   {**info, "channels": m}, every, streams, tolerances, failure)  # fmt: skip
+                                   {**info, "channels": len(orders)}, every, streams, tolerances, failure)  # fmt: skip
     t_, x_, xd_, u_, uc_ = signals
     one = {k: v[:, 0] for k, v in terms.items()}
     gain = None
