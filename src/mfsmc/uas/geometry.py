@@ -1,9 +1,9 @@
-"""The cascade's geometry, compiled once: what :class:`~mfsmc.uas.CascadeController` and the compiled
-flight (:func:`mfsmc.uas.flight.fly_compiled`) both compute around the laws.
+"""The quadrotor controllers' geometry, compiled once: what every controller of :mod:`mfsmc.uas.control`
+computes around its laws.
 
 Attitude from a unit quaternion, the tilt limit on the force the position laws ask for, the
-desired attitude and its error (as Lee's geometric controller builds them), the mixer with the
-rotor-lag inversion. Each writes into arrays the caller owns, so a compiled loop allocates nothing.
+desired attitude and its error (as Lee's geometric controller builds them); the mixer and the
+rotor model are in :mod:`mfsmc.uas.control.common`. Each writes into arrays the caller owns.
 """
 
 from __future__ import annotations
@@ -58,30 +58,3 @@ def attitude_error(F: np.ndarray, yaw: float, R: np.ndarray, R_des: np.ndarray, 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def _dot_cols(A: np.ndarray, B: np.ndarray, i: int, j: int) -> float:  # (AᵀB)[i, j]
     return A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
-
-
-@numba.njit(cache=True, error_model="numpy")
-def rotor_commands(thrust: float, M: np.ndarray, tm_to_f: np.ndarray, k_eta: float, rotor_speeds: np.ndarray,
-                   decay: float, lo: float, hi: float, command: np.ndarray) -> None:  # fmt: skip
-    """The mixer: (T, M) → rotor thrusts → target speeds, then the command that brings each rotor to its target in
-    one sample through the lag (``decay`` = e^{−Ts/τ_m}), within [lo, hi], into ``command``."""
-    for j in range(command.shape[0]):
-        f = tm_to_f[j, 0] * thrust + tm_to_f[j, 1] * M[0] + tm_to_f[j, 2] * M[1] + tm_to_f[j, 3] * M[2]
-        target = math.sqrt(max(f, 0.0) / k_eta)
-        command[j] = min(max((target - rotor_speeds[j] * decay) / (1.0 - decay), lo), hi)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def applied_wrench(rotor_speeds: np.ndarray, f_to_tm: np.ndarray, k_eta: float, moments: np.ndarray) -> float:
-    """The collective thrust (returned, N) and the body moments (into ``moments``, N·m) the rotors give at these
-    speeds."""
-    thrust = 0.0
-    for r in range(4):
-        total = 0.0
-        for j in range(rotor_speeds.shape[0]):
-            total += f_to_tm[r, j] * (k_eta * rotor_speeds[j] ** 2)
-        if r == 0:
-            thrust = total
-        else:
-            moments[r - 1] = total
-    return thrust
