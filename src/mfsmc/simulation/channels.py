@@ -399,16 +399,66 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
     from mfsmc.simulation.kernels import channels_module
 
     first, law0 = plants[0], controllers[0]
-    cells, m = len(plants), first.channels
+    _check_cells(plants, controllers)
+    m, samples = first.channels, sample_count(t_final, ts)
+    ref, dist = _batch_inputs(first, len(plants), reference, disturbance, samples, ts, substeps)
+    columns = _state_columns(first)
+    starts = np.array([ref[0, columns] if x0 is None or x0[i] is None else check_vector(f"x0[{i}]", x0[i], first.state_size)
+                       for i in range(len(plants))])  # fmt: skip
+    acts = [None] * len(plants) if actuators is None else list(actuators)
+    actuated = any(a is not None for a in acts)
+    rows = [_actuators((Actuator() if a is None else a) if actuated else None, m, 0) for a in acts]
+    actuate = rows[0][0]
+    PA, SA = np.stack([r[1] for r in rows]), np.stack([r[2] for r in rows])
+    P_plant = np.stack([np.append(p.param_array, 0.0) for p in plants])  # never empty
+    bmat = np.stack([p.B(0.0, starts[i]) if p.gain_function is None else np.zeros((m, m)) for i, p in enumerate(plants)])
+    P_ctrl, MEM0 = np.stack([c.parameters for c in controllers]), np.stack([c.initial_state() for c in controllers])
+    band, eta, sign = _bands(controllers, m, ts)
+    if isinstance(law0, MultiChannelModelFreeSMC):
+        _warn_at_the_starts(plants, controllers, starts)
+    k_settle = int(np.argmax(np.arange(samples) * ts >= settle - 1e-9 * ts))
+    OUT = np.zeros((len(plants), m, 1 + 5 * (max(first.order) + 1) + 3))
+    for j in range(max(first.order) + 1):
+        OUT[:, :, 1 + 5 * j + 3] = np.inf
+        OUT[:, :, 1 + 5 * j + 4] = -np.inf
+    module = channels_module(first, law0, Pieces(actuate=actuate))
+    phi_term = law0.kind.terms.index("phi") if law0.kind.sliding else 0
+
+    def run(lo: int, hi: int) -> None:
+        module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
+                           band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
+
+    run_on_threads(run, len(plants), threads)
+    tolerances = [column_tolerance(ref[:, first.offsets[i] + i], tolerance) for i in range(m)]
+    out = []
+    for c in range(len(plants)):
+        each = []
+        for i, n in enumerate(first.order):
+            metric = batch_metrics(OUT[c, i], n, ts, samples, k_settle, law0.kind.sliding, tolerances[i])
+            if law0.kind.sliding:
+                metric["quasi_sliding_band"] = float(band[c, i]) if sign[c, i] else None
+            each.append(metric)
+        out.append(merge_channels(each))
+    return out
+
+
+def _check_cells(plants: Sequence[MultiChannelPlant], controllers: Sequence[Any]) -> None:
+    """The cells must share the first plant's order, drift and gain function and the first law's kind and step."""
+    first, law0 = plants[0], controllers[0]
     for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
         if not isinstance(p, MultiChannelPlant) or p.order != first.order or p.drift is not first.drift \
                 or p.gain_function is not first.gain_function:  # fmt: skip
             raise ValueError(f"plants[{i}] must share the first plant's order {first.order}, drift and gain function")
         if not isinstance(c, MultiChannelLaw) or c.kernel_key() != law0.kernel_key() or c.order != first.order:
             raise ValueError(f"controllers[{i}] must be of the first law's kind, step and orders ({law0.kind.name!r})")
+
+
+def _batch_inputs(first: MultiChannelPlant, cells: int, reference: Any, disturbance: Any, samples: int, ts: float,
+                  substeps: int) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The cells' shared reference table and disturbance rows over the whole run, once they are known to fit."""
+    m = first.channels
     refs = _per_channel_objects("reference", reference, m, Reference, allow_none=False)
     dists = _per_channel_objects("disturbance", disturbance, m, Disturbance)
-    samples = sample_count(t_final, ts)
     width = first.state_size + m
     check_fits(f"simulate_batch: {cells:,} cells of {samples:,} samples of {m} channels",
                8.0 * samples * (width + 2 * substeps * m) + 8.0 * cells * m * 64,
@@ -418,54 +468,21 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
         lo = first.offsets[i] + i
         r.fill(ts, n, 0, ref[:, lo : lo + n + 1])
     whole = [None if d is None else d.table(ts, samples, substeps) for d in dists]
-    dist = _disturbance_rows(dists, whole, ts, samples, substeps, 0)
-    columns = _state_columns(first)
-    starts = np.array([ref[0, columns] if x0 is None or x0[i] is None else check_vector(f"x0[{i}]", x0[i], first.state_size)
-                       for i in range(cells)])  # fmt: skip
-    acts = [None] * cells if actuators is None else list(actuators)
-    actuated = any(a is not None for a in acts)
-    rows = [_actuators((Actuator() if a is None else a) if actuated else None, m, 0) for a in acts]
-    actuate = rows[0][0]
-    PA, SA = np.stack([r[1] for r in rows]), np.stack([r[2] for r in rows])
-    P_plant = np.stack([np.append(p.param_array, 0.0) for p in plants])  # never empty
-    bmat = np.stack([p.B(0.0, starts[i]) if p.gain_function is None else np.zeros((m, m)) for i, p in enumerate(plants)])
-    P_ctrl = np.stack([c.parameters for c in controllers])
-    MEM0 = np.stack([c.initial_state() for c in controllers])
-    kind = law0.kind
-    sliding = kind.sliding
-    laws = [[_sliding_law(c, i) for i in range(m)] for c in controllers]  # each cell's channels' sliding laws
+    return ref, _disturbance_rows(dists, whole, ts, samples, substeps, 0)
+
+
+def _bands(controllers: Sequence[Any], m: int, ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each cell's channels' quasi-sliding band 2·K·Ts, η, and whether the sliding condition is checked against it."""
+    laws = [[_sliding_law(c, i) for i in range(m)] for c in controllers]
     band = np.array([[0.0 if a is None else 2.0 * a.quasi_sliding_gain(np.zeros(0)) * ts for a in row] for row in laws])
     eta = np.array([[0.0 if a is None else a.eta for a in row] for row in laws])
     sign = np.array([[a is not None and a.switching.name in BAND_CONDITION for a in row] for row in laws])
-    if isinstance(law0, MultiChannelModelFreeSMC):
-        for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
-            if not tde_margin(p.B(0.0, starts[i]), c.input_gain).stable:
-                warnings.warn(f"cells of this batch (the first: {i}) have ρ(I − B·B̄⁻¹) >= 1 at their initial state: "
-                              "expect them to diverge whatever K is", TDEStabilityWarning, stacklevel=3)  # fmt: skip
-                break
-    k_settle = int(np.argmax(np.arange(samples) * ts >= settle - 1e-9 * ts))
-    width_out = 1 + 5 * (max(first.order) + 1) + 3
-    OUT = np.zeros((cells, m, width_out))
-    for j in range(max(first.order) + 1):
-        OUT[:, :, 1 + 5 * j + 3] = np.inf
-        OUT[:, :, 1 + 5 * j + 4] = -np.inf
-    module = channels_module(first, law0, Pieces(actuate=actuate))
-    phi_term = kind.terms.index("phi") if sliding else 0
+    return band, eta, sign
 
-    def run(lo: int, hi: int) -> None:
-        module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
-                           band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
 
-    run_on_threads(run, cells, threads)
-    xd = [ref[:, first.offsets[i] + i] for i in range(m)]
-    tolerances = [column_tolerance(c, tolerance) for c in xd]
-    out = []
-    for c in range(cells):
-        each = []
-        for i, n in enumerate(first.order):
-            metric = batch_metrics(OUT[c, i], n, ts, samples, k_settle, sliding, tolerances[i])
-            if sliding:
-                metric["quasi_sliding_band"] = float(band[c, i]) if sign[c, i] else None
-            each.append(metric)
-        out.append(merge_channels(each))
-    return out
+def _warn_at_the_starts(plants: Sequence[MultiChannelPlant], controllers: Sequence[Any], starts: np.ndarray) -> None:
+    for i, (p, c) in enumerate(zip(plants, controllers, strict=True)):
+        if not tde_margin(p.B(0.0, starts[i]), c.input_gain).stable:
+            warnings.warn(f"cells of this batch (the first: {i}) have ρ(I − B·B̄⁻¹) >= 1 at their initial state: "
+                          "expect them to diverge whatever K is", TDEStabilityWarning, stacklevel=4)  # fmt: skip
+            return
