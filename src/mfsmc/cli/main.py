@@ -85,8 +85,8 @@ def cli() -> None:
     mfsmc compare             the league: the laws you would otherwise pick, tuned alike
     mfsmc tune FILE.toml      the league's tuner on your scenario: a tuned scenario file
     mfsmc export-c FILE.toml  the scenario's law as C99 for the real loop
-    mfsmc uas                 the model-free law flying RotorPy's quadrotors
-    mfsmc uas-map             where the cascade breaks: rotor lag × b̄, compiled quadrotor
+    mfsmc uas                 quadrotors: the model-free cascade against SE3, PX4-style and INDI
+    mfsmc uas-map             where each quadrotor controller breaks: rotor lag τ_m × τ̂/τ_m
     mfsmc bench               the speed benchmark
     """
 
