@@ -250,21 +250,30 @@ def test_bad_input_is_refused_in_one_line_and_nothing_is_written(tmp_path: Path)
         assert len(r.output.strip().splitlines()) == 1, (args, r.output)
 
 
-def test_mfsmc_uas_quick_writes_its_report(tmp_path: Path) -> None:
+def test_mfsmc_uas_writes_its_report(tmp_path: Path) -> None:
     out = tmp_path / "uas"
     r = CliRunner().invoke(cli, ["uas", "--quick", "--vehicles", "hummingbird", "--controllers", "model_free,se3",
-                                 "--seeds", "2", "--budget", "24", "--t-final", "4", "--jobs", "1", "--rotorpy", "--out", str(out),
+                                 "--seeds", "2", "--budget", "2", "--t-final", "3", "--jobs", "1", "--out", str(out),
                                  "--json"])  # fmt: skip
     assert r.exit_code == 0, r.output
     doc = json.loads(r.output.strip().splitlines()[-1])
     assert {c["controller"] for c in doc["cells"]} == {"model_free", "se3"} and all(c["seeds"] == 2 for c in doc["cells"])
     assert {t["controller"] for t in doc["tuning"]} == {"model_free", "se3"}
     full = json.loads((out / "uas.json").read_text())
-    assert len(full["runs"]) == 2 * 2 * 2 and full["cells"] == doc["cells"]
+    assert len(full["runs"]) == 2 * 2 * 2 and full["cells"] == doc["cells"] and "rotorpy" not in full
     report = (out / "report.md").read_text()
     assert "What each controller knows" in report and CONTROLLERS["se3"].knows["mass"] in report
-    agreement = full["rotorpy"]  # the circle in gusts in RotorPy itself, beside the compiled flight
+
+
+@pytest.mark.slow
+def test_mfsmc_uas_rotorpy_flies_the_subset_in_rotorpy_itself(tmp_path: Path) -> None:
+    out = tmp_path / "uas"
+    r = CliRunner().invoke(cli, ["uas", "--quick", "--vehicles", "hummingbird", "--controllers", "model_free,se3",
+                                 "--seeds", "2", "--budget", "24", "--t-final", "4", "--jobs", "1", "--rotorpy", "--out", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    agreement = json.loads((out / "uas.json").read_text())["rotorpy"]  # the circle in gusts in RotorPy itself
     assert [(a["vehicle"], a["controller"]) for a in agreement] == [("hummingbird", "model_free"), ("hummingbird", "se3")]
     for a in agreement:  # RotorPy's default integrator: the same flight to well within a millimetre
         assert a["largest_distance"] < 1e-3 and a["rotorpy_rms_position_error"] == pytest.approx(
             a["compiled_rms_position_error"], rel=0.05)
+    assert "RotorPy itself" in (out / "report.md").read_text()
