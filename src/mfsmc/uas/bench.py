@@ -155,16 +155,15 @@ def rotorpy_agreement(gains: Mapping[tuple[str, str], Mapping[str, float]], cont
             continue
         condition = CONDITIONS[condition_name]
         params = vehicle_params(vehicle)
+        truth, quad = true_params(params, condition), true_vehicle(params, condition)
+        traj, _ = make_trajectory(trajectory)
         for name in controllers:
             spec = spec_of(name)
             built = Built.of(spec, options.nominal(params, condition, spec.reads_rotor_model), **gains[(name, vehicle)])
-            compiled = seeded_flights(true_vehicle(params, condition), built, trajectory, condition.wind, [seed], t_final,
-                                      options.sensing())[0]  # fmt: skip
-            traj, start = make_trajectory(trajectory)
-            ts = built.nominal.ts
-            state = true_vehicle(params, condition).state(x=compiled.x[0], v=traj.update(0.0)["x_dot"])
-            wind = gusts(condition.wind, 10_000 + seed, ts, compiled.reference.t.size)
-            theirs = fly_rotorpy(true_params(params, condition), built, traj, t_final, options.sensing(), seed, wind, state)
+            compiled = seeded_flights(quad, built, trajectory, condition.wind, [seed], t_final, options.sensing())[0]
+            state = quad.state(x=compiled.x[0], v=compiled.reference.x_dot[0])  # the compiled flight's start
+            wind = gusts(condition.wind, 10_000 + seed, built.nominal.ts, compiled.reference.t.size)
+            theirs = fly_rotorpy(truth, built, traj, t_final, options.sensing(), seed, wind, state)
             ours, rp = flight_metrics(compiled), flight_metrics(theirs)
             rows.append({"vehicle": vehicle, "trajectory": trajectory, "condition": condition_name, "controller": name,
                          "seed": seed, "compiled_rms_position_error": ours["rms_position_error"],
