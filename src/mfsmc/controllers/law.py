@@ -26,6 +26,7 @@ on them.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from math import comb
 from typing import Any
 
@@ -131,40 +132,48 @@ def surface_coefficients(order: int, lam: float) -> np.ndarray:
     return coef
 
 
-def pack_parameters(
-    order: int,
-    lam: float,
-    eta: float,
-    K: float,
-    reaching_gain: float,
-    input_gain: float,
-    mode: int,
-    phi: float,
-    u_limits: tuple[float, float] | None,
-    k2: float = 0.0,
-) -> np.ndarray:
-    """The parameter array (layout ``P_*``) of a sliding mode law.
+@dataclass(frozen=True)
+class SlidingParameters:
+    """The gains of a sliding mode law, packed by :meth:`packed` into its parameter array (layout ``P_*``).
+
+    ``mode`` is the switching function's code (``SIGN`` …, ``NO_SWITCHING``);
+    ``K`` the switching gain (k₁ under super-twisting, whose k₂ is ``k2``),
+    ``reaching_gain`` K_s, ``phi`` the boundary layer's initial width and
+    ``u_limits`` the input's limits (None: none).
 
     Examples
     --------
-    >>> p = pack_parameters(2, 20.0, 0.1, 0.1, 0.0, 2.0, SIGN, 0.0, None)
+    >>> p = SlidingParameters(2, 20.0, 2.0, SIGN, eta=0.1, K=0.1).packed()
     >>> float(p[P_INV_BBAR]), float(p[P_ULO]), p[P_COEF:].tolist()
     (0.5, -inf, [1.0, 20.0])
     """
-    lo, hi = (-math.inf, math.inf) if u_limits is None else u_limits
-    head = np.zeros(P_COEF)
-    head[P_ORDER] = order
-    head[P_LAM] = lam
-    head[P_ETA] = eta
-    head[P_K] = K
-    head[P_KS] = reaching_gain
-    head[P_INV_BBAR] = 1.0 / input_gain
-    head[P_MODE] = mode
-    head[P_PHI] = phi
-    head[P_ULO] = lo
-    head[P_UHI] = hi
-    head[P_K2] = k2
-    return np.concatenate([head, surface_coefficients(order, lam)])
+
+    order: int
+    lam: float
+    input_gain: float
+    mode: int
+    eta: float = 0.0
+    K: float = 0.0
+    reaching_gain: float = 0.0
+    phi: float = 0.0
+    u_limits: tuple[float, float] | None = None
+    k2: float = 0.0
+
+    def packed(self) -> np.ndarray:
+        lo, hi = (-math.inf, math.inf) if self.u_limits is None else self.u_limits
+        head = np.zeros(P_COEF)
+        head[P_ORDER] = self.order
+        head[P_LAM] = self.lam
+        head[P_ETA] = self.eta
+        head[P_K] = self.K
+        head[P_KS] = self.reaching_gain
+        head[P_INV_BBAR] = 1.0 / self.input_gain
+        head[P_MODE] = self.mode
+        head[P_PHI] = self.phi
+        head[P_ULO] = lo
+        head[P_UHI] = hi
+        head[P_K2] = self.k2
+        return np.concatenate([head, surface_coefficients(self.order, self.lam)])
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -406,8 +415,8 @@ def pack_vector_parameters(blocks: list[np.ndarray], inv_bbar: np.ndarray) -> np
 
     Examples
     --------
-    >>> b0 = pack_parameters(1, 2.0, 0.1, 0.1, 0.0, 1.0, SIGN, 0.0, None)
-    >>> b1 = pack_parameters(2, 3.0, 0.1, 0.1, 0.0, 1.0, SIGN, 0.0, None)
+    >>> b0 = SlidingParameters(1, 2.0, 1.0, SIGN, eta=0.1, K=0.1).packed()
+    >>> b1 = SlidingParameters(2, 3.0, 1.0, SIGN, eta=0.1, K=0.1).packed()
     >>> p = pack_vector_parameters([b0, b1], np.eye(2))
     >>> int(p[V_CHANNELS]), int(p[V_STRIDE]), p.size == 2 + 2 * (P_COEF + 2) + 4
     (2, 13, True)
@@ -439,20 +448,20 @@ def model_free_vector_step(
     orders = np.empty(m, dtype=np.int64)
     for c in range(m):
         orders[c] = int(p[V_BLOCKS + c * stride + P_ORDER])
-    model_free_vector_law(p, state, meas, ref, dt, u, m, stride, orders)
+    model_free_vector_law(p, state, meas, ref, dt, u, (m, stride, orders))
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
 def model_free_vector_law(
-    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, u: np.ndarray, m: int, stride: int,
-    orders: Any,
+    p: np.ndarray, state: np.ndarray, meas: np.ndarray, ref: np.ndarray, dt: float, u: np.ndarray, layout: Any
 ) -> None:
-    """The body of :func:`model_free_vector_step` with m, the block stride and the orders as arguments.
+    """The body of :func:`model_free_vector_step` with ``layout`` = (m, the block stride, the orders) an argument.
 
-    A loop that passes them as compile-time constants (``orders`` a tuple)
+    A loop that passes them as compile-time constants (the orders a tuple)
     gets the channel loops and each surface unrolled. They must agree with
     ``p[V_CHANNELS]``, ``p[V_STRIDE]`` and each block's ``P_ORDER``.
     """
+    m, stride, orders = layout
     size = STATE_SIZE
     o = 0
     for c in range(m):  # the brackets, held in u until the inputs are mixed

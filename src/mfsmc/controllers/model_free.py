@@ -167,8 +167,8 @@ class ModelFreeSMC(SlidingModeLaw):
     def _parameters(self) -> np.ndarray:
         sw = self.switching
         gain, k2 = (sw.k1, sw.k2) if isinstance(sw, SuperTwisting) else (self.K, 0.0)
-        return law.pack_parameters(self.order, self.lam, self.eta, gain, self.reaching_gain, self.input_gain,
-                                   sw.code, sw.initial_phi(self.lam, self.eta), self.u_limits, k2)  # fmt: skip
+        return law.SlidingParameters(self.order, self.lam, self.input_gain, sw.code, self.eta, gain, self.reaching_gain,
+                                     sw.initial_phi(self.lam, self.eta), self.u_limits, k2).packed()  # fmt: skip
 
     @property
     def compiled_step(self) -> Callable[..., float]:
@@ -298,6 +298,6 @@ def _sized_step(m: int, stride: int, orders: tuple[int, ...]) -> Callable[..., N
 
     @numba.njit(error_model="numpy", inline="always")
     def step(p, state, meas, ref, t, dt, u):  # type: ignore[no-untyped-def]
-        body(p, state, meas, ref, dt, u, m, stride, orders)
+        body(p, state, meas, ref, dt, u, (m, stride, orders))
 
     return step  # type: ignore[no-any-return]

@@ -182,8 +182,8 @@ class SlotineSMC(SlidingModeLaw):
     def _parameters(self) -> np.ndarray:
         sw = self.switching
         # K and k_s are unused: the switching gain is k = F + η, evaluated at each sample.
-        return law.pack_parameters(self.order, self.lam, self.eta, 0.0, 0.0, self.input_gain,
-                                   sw.code, sw.initial_phi(self.lam, self.eta), self.u_limits)  # fmt: skip
+        return law.SlidingParameters(self.order, self.lam, self.input_gain, sw.code, eta=self.eta,
+                                     phi=sw.initial_phi(self.lam, self.eta), u_limits=self.u_limits).packed()  # fmt: skip
 
     @property
     def compiled_step(self) -> Callable[..., float]:

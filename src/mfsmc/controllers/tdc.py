@@ -87,8 +87,8 @@ class TDC(SampledLaw):
         super().__init__()
 
     def _parameters(self) -> np.ndarray:
-        return law.pack_parameters(self.order, self.lam, 0.0, 0.0, self.reaching_gain, self.input_gain,
-                                   law.NO_SWITCHING, 0.0, self.u_limits)  # fmt: skip
+        return law.SlidingParameters(self.order, self.lam, self.input_gain, law.NO_SWITCHING,
+                                     reaching_gain=self.reaching_gain, u_limits=self.u_limits).packed()  # fmt: skip
 
     @property
     def variant(self) -> int:
