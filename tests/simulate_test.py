@@ -191,7 +191,7 @@ def test_exports_round_trip(tmp_path) -> None:
 
 
 def test_sample_count_handles_floating_point_ratios() -> None:
-    from mfsmc.simulation.simulate import sample_count
+    from mfsmc.simulation.grid import sample_count
 
     assert sample_count(30.0, 1e-4) == 300_001
     assert sample_count(0.3, 0.1) == 4

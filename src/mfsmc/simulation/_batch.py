@@ -47,7 +47,7 @@ import numba
 from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, SA_LAST, SA_RING, actuate_with_delay
 from mfsmc.controllers.law import surface
-from mfsmc.simulation._rk4 import rk4_step
+from mfsmc.simulation._rk4 import copy_into, rk4_step
 
 # Bound in each copy before its first call (the values here are placeholders).
 drift = None  # drift(t, x, p) -> f
@@ -110,189 +110,229 @@ def metric_columns(order: int) -> int:
 
 
 @numba.njit(cache=True, error_model="numpy", nogil=True)
-def batch_loop(P_plant, B, P_ctrl, MEM0, ref, X0, ts, substeps, bound, k_settle, band, eta, dist, P_act, decay, OUT):
+def batch_loop(cells, shared, grid, metrics, OUT):
     """Run every cell; ``OUT`` (cells × NCOL, initialised by the caller) receives the metrics.
 
-    ``MEM0`` is each law's memory at k = 0 (cells × MEMORY; the slots in
-    ``CARRIED`` are read), ``band`` and ``eta`` a sign law's quasi-sliding band
-    2·K·Ts and η per cell, ``dist`` the disturbance every
-    cell shares on the half-step grid (as in ``_loop.py``; empty: none).
-    With ``ACTUATED``, ``P_act`` holds each cell's actuator parameters and
-    ``decay`` its lag's decay over h/2 and h (0 for no lag); else both are unused.
+    ``cells`` = (P_plant, B, P_ctrl, MEM0, X0, P_act, decay), a row per cell:
+    the plant's parameters and input gain, the law's parameters, its memory at
+    k = 0 (the slots in ``CARRIED`` are read), the initial state and, with
+    ``ACTUATED``, the actuator's parameters and its lag's decay over h/2 and h
+    (0 for no lag; else both unused). ``shared`` = (ref, dist): the reference
+    and the disturbance every cell shares on the half-step grid (as in
+    ``_loop.py``; empty: none). ``grid`` = (ts, substeps, bound);
+    ``metrics`` = (k_settle, band, eta): the settling sample, and a sign law's
+    quasi-sliding band 2·K·Ts and η per cell.
     """
-    cells = X0.shape[0]
-    samples = ref.shape[0]
-    blocks = (cells + BLOCK - 1) // BLOCK
-    has_dist = dist.shape[0] > 0
-    for blk in range(blocks):
+    count = cells[4].shape[0]
+    for blk in range((count + BLOCK - 1) // BLOCK):
         c0 = blk * BLOCK
-        # The block, structure-of-arrays: item i of cell j at i·BLOCK + j.
-        X = stack_empty(BLOCK_X, 0)
-        PB = stack_empty(BLOCK_P, 0)
-        PPB = stack_empty(BLOCK_PP, 0)
-        M = stack_empty(BLOCK_M, 0)
-        BB = stack_empty(BLOCK, 0)
-        BAND = stack_empty(BLOCK, 0)
-        ETA = stack_empty(BLOCK, 0)
-        CM = stack_empty(BLOCK_C, 0)  # the carried memory of each law
-        UO = stack_empty(BLOCK, 0)  # the input acting at the sample
-        PAB = stack_empty(BLOCK_A, 0)  # the actuator: its parameters,
-        SAL = stack_empty(BLOCK, 0)  # its last command after the limits,
-        TARGET = stack_empty(BLOCK, 0)  # the command c the input relaxes to,
-        U0P = stack_empty(BLOCK, 0)  # the input applied at the last sample,
-        ULAW = stack_empty(BLOCK, 0)  # the law's own last output (its u_{k-1} when commands are fed back),
-        EH = stack_empty(BLOCK, 0)  # and the lag's decay over h/2
-        EF = stack_empty(BLOCK, 0)  # and over h
-        # One cell's values, gathered for the law, the drift and the RK4 step.
-        xs = stack_empty(ORDER, 0)
-        p = stack_empty(PC, 0)
-        pp = stack_empty(PP, 0)
-        st = stack_empty(MEMORY, 0)
-        pa = stack_empty(PA_SIZE, 0)
-        sa = stack_empty(SA_RING, 1)  # the actuator's memory, without a delay line
-        meas = stack_empty(ORDER, 1)
-        ref_k = stack_empty(ORDER, 1)
-        xt = stack_empty(ORDER, 0)
-        k1 = stack_empty(ORDER, 0)
-        k2 = stack_empty(ORDER, 0)
-        k3 = stack_empty(ORDER, 0)
-        k4 = stack_empty(ORDER, 0)
-        lanes = min(BLOCK, cells - c0)  # the cells of this block
+        lanes = min(BLOCK, count - c0)  # the cells of this block
+        block = (stack_empty(BLOCK_X, 0), stack_empty(BLOCK_P, 0), stack_empty(BLOCK_PP, 0), stack_empty(BLOCK_M, 0),
+                 stack_empty(BLOCK, 0), stack_empty(BLOCK, 0), stack_empty(BLOCK, 0), stack_empty(BLOCK_C, 0),
+                 stack_empty(BLOCK, 0), stack_empty(BLOCK_A, 0), stack_empty(BLOCK, 0), stack_empty(BLOCK, 0),
+                 stack_empty(BLOCK, 0), stack_empty(BLOCK, 0), stack_empty(BLOCK, 0), stack_empty(BLOCK, 0))  # fmt: skip
+        stages = (stack_empty(ORDER, 0), stack_empty(ORDER, 0), stack_empty(ORDER, 0), stack_empty(ORDER, 0),
+                  stack_empty(ORDER, 0))  # fmt: skip
+        one = (stack_empty(ORDER, 0), stack_empty(PC, 0), stack_empty(PP, 0), stack_empty(MEMORY, 0),
+               stack_empty(PA_SIZE, 0), stack_empty(SA_RING, 1), stack_empty(ORDER, 1), stack_empty(ORDER, 1), stages)
+        _load(block, one, cells, metrics, (c0, lanes), OUT)
+        _run_block(block, one, shared, grid, metrics[0], lanes)
         for j in range(lanes):
-            c = c0 + j
-            for i in range(ORDER):
-                X[i * BLOCK + j] = X0[c, i]
-            for i in range(PC):
-                PB[i * BLOCK + j] = P_ctrl[c, i]
-            for i in range(PP):
-                PPB[i * BLOCK + j] = P_plant[c, i]
             for i in range(NCOL):
-                M[i * BLOCK + j] = OUT[c, i]
-            BB[j] = B[c]
-            BAND[j] = band[c]
-            ETA[j] = eta[c]
-            for i in range(MEMORY):
-                st[i] = MEM0[c, i]
-            store_carried(st, CM, j)
-            UO[j] = 0.0  # u_{-1} = 0
-            if ACTUATED:
-                for i in range(PA_SIZE):
-                    PAB[i * BLOCK + j] = P_act[c, i]
-                SAL[j] = 0.0
-                U0P[j] = 0.0
-                ULAW[j] = 0.0
-                EH[j] = decay[c, 0]
-                EF[j] = decay[c, 1]
-        for i in range(MEMORY):
-            st[i] = 0.0
-        for i in range(SA_RING + 1):
-            sa[i] = 0.0
-        h = ts / substeps
-        after = False
-        for k in range(samples):
-            t = k * ts
-            for i in range(ORDER + 1):
-                ref_k[i] = ref[k, i]
-            after = k >= k_settle
-            if k == k_settle:
-                _settle(M, lanes)
-            alive = 0
-            j0 = 2 * substeps * k  # the disturbance at t_k, t_k + h/2, t_k + h (none past the last sample)
-            d0 = dist[j0] if has_dist else 0.0
-            dh = dist[j0 + 1] if has_dist and k < samples - 1 else 0.0
-            de = dist[j0 + 2] if has_dist and k < samples - 1 else 0.0
+                OUT[c0 + j, i] = block[3][i * BLOCK + j]
+
+
+# The block, structure-of-arrays (item i of cell j at i·BLOCK + j), in this order: X (state), PB (the law's
+# parameters), PPB (the plant's), M (metrics), BB (input gain), BAND, ETA, CM (the carried memory of each law),
+# UO (the input acting at the sample), and the actuator's: PAB (parameters), SAL (its last command after the
+# limits), TARGET (the command c the input relaxes to), U0P (the input applied at the last sample), ULAW (the
+# law's own last output: its u_{k-1} when commands are fed back), EH and EF (the lag's decay over h/2 and h).
+# One cell's values, gathered for the law, the drift and the RK4 step: xs, p, pp, st (the law's memory), pa, sa
+# (the actuator's memory, without a delay line), meas, ref_k and the RK4 stages.
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _load(block, one, cells, metrics, span, OUT):
+    """Cells c0 … c0 + lanes − 1 (``span``) into the block: their values, metrics so far and memories."""
+    X, PB, PPB, M, BB, BAND, ETA, CM, UO, PAB, SAL, _, U0P, ULAW, EH, EF = block
+    P_plant, B, P_ctrl, MEM0, X0, P_act, decay = cells
+    _, band, eta = metrics
+    st, sa = one[3], one[5]
+    c0, lanes = span
+    for j in range(lanes):
+        c = c0 + j
+        for i in range(ORDER):
+            X[i * BLOCK + j] = X0[c, i]
+        for i in range(PC):
+            PB[i * BLOCK + j] = P_ctrl[c, i]
+        for i in range(PP):
+            PPB[i * BLOCK + j] = P_plant[c, i]
+        for i in range(NCOL):
+            M[i * BLOCK + j] = OUT[c, i]
+        BB[j], BAND[j], ETA[j] = B[c], band[c], eta[c]
+        copy_into(MEM0[c], st, MEMORY)
+        store_carried(st, CM, j)
+        UO[j] = 0.0  # u_{-1} = 0
+        if ACTUATED:
+            for i in range(PA_SIZE):
+                PAB[i * BLOCK + j] = P_act[c, i]
+            SAL[j], U0P[j], ULAW[j] = 0.0, 0.0, 0.0
+            EH[j], EF[j] = decay[c, 0], decay[c, 1]
+    for i in range(MEMORY):
+        st[i] = 0.0
+    for i in range(SA_RING + 1):
+        sa[i] = 0.0
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _run_block(block, one, shared, grid, k_settle, lanes):
+    """The block's cells over the run, sample by sample, the cells the innermost loop; stops when all diverged."""
+    ref, dist = shared
+    ts, substeps, bound = grid
+    ref_k = one[7]
+    samples = ref.shape[0]
+    has_dist = dist.shape[0] > 0
+    h = ts / substeps
+    after = False
+    for k in range(samples):
+        copy_into(ref[k], ref_k, ORDER + 1)
+        after = k >= k_settle
+        if k == k_settle:
+            _settle(block[3], lanes)
+        j0 = 2 * substeps * k  # the disturbance at t_k, t_k + h/2, t_k + h (none past the last sample)
+        forcing = (dist[j0] if has_dist else 0.0, dist[j0 + 1] if has_dist and k < samples - 1 else 0.0,
+                   dist[j0 + 2] if has_dist and k < samples - 1 else 0.0)  # fmt: skip
+        alive = 0
+        for j in range(lanes):
+            alive += _sample(block, one, j, (k, k * ts, ts, h, after), forcing, bound)
+        if alive == 0 or k == samples - 1:
+            break
+        for m in range(1, substeps):  # the other RK4 steps of the interval
+            jm = j0 + 2 * m
+            forcing = (dist[jm] if has_dist else 0.0, dist[jm + 1] if has_dist else 0.0, dist[jm + 2] if has_dist else 0.0)
             for j in range(lanes):
-                for i in range(ORDER):
-                    xs[i] = X[i * BLOCK + j]
-                for i in range(PC):
-                    p[i] = PB[i * BLOCK + j]
-                for i in range(PP):
-                    pp[i] = PPB[i * BLOCK + j]
-                b = BB[j]
-                u_prev = UO[j]
-                # 1. the sample, and the law (as in _loop.py)
-                f0 = drift(t, xs, pp)
-                for i in range(ORDER):
-                    meas[i] = xs[i]
-                meas[ORDER] = f0 + (b * u_prev + d0)
-                st[0] = u_prev  # u_{k-1}: the input that produced the measurement
-                if ACTUATED:
-                    st[0] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
-                load_carried(st, CM, j)
-                u_cmd = law_step(p, st, meas, ref_k, t, ts, ORDER, VARIANT)
-                store_carried(st, CM, j)
-                # 2. the actuator (as in _loop.py): the input starts at u and relaxes to c
-                u, c, eh, ef, u_last = u_cmd, u_cmd, 0.0, 0.0, u_prev
-                if ACTUATED:
-                    ULAW[j] = st[0]
-                    for i in range(PA_SIZE):
-                        pa[i] = PAB[i * BLOCK + j]
-                    sa[SA_LAST] = SAL[j]
-                    u, c = actuate_with_delay(pa, sa, k, u_cmd, u_prev, ts, 0)
-                    SAL[j] = sa[SA_LAST]
-                    TARGET[j] = c
-                    eh, ef, u_last = EH[j], EF[j], U0P[j]
-                    U0P[j] = u
-                hd = f0 + (b * u + d0)  # x^(n) at t_k⁺
-                ok = (abs(hd) <= bound) & (abs(u) <= bound) & (abs(u_cmd) <= bound)
-                for i in range(ORDER):
-                    ok = ok & (abs(xs[i]) <= bound)
-                live = (M[j] == k) & ok  # recorded: every sample so far was, and this one is in bound
-                alive += live
-                M[j] += 1.0 if live else 0.0
-                # 3. the metrics (columns: see the module docstring)
-                meas[ORDER] = hd
-                rec = live & after
-                # Running extrema by _larger/_smaller (a compare and a masked store each), not
-                # np.fmax/np.fmin, whose NaN handling adds compares and blends (the loop took 20-25 %
-                # longer with them on an AVX-512 machine). The extrema run over every sample recorded;
-                # at settling, _settle takes max |x̃| before it from them and restarts them (four
-                # columns streamed a sample for each derivative, not five).
-                for i in range(ORDER + 1):
-                    e = meas[i] - ref_k[i]
-                    a = abs(e)
-                    col = (1 + 5 * i) * BLOCK + j
-                    M[col + BLOCK] += e * e if rec else 0.0
-                    M[col + 2 * BLOCK] += a if rec else 0.0
-                    M[col + 3 * BLOCK] = _smaller(M[col + 3 * BLOCK], e if live else math.inf)
-                    M[col + 4 * BLOCK] = _larger(M[col + 4 * BLOCK], e if live else -math.inf)
-                col = (NCOL - 3) * BLOCK + j
-                M[col] = _larger(M[col], abs(u) if live else 0.0)
-                M[col + BLOCK] += abs(u - u_last) if live & (k > 0) else 0.0
-                if SLIDING:
-                    s, sd = surface(p, SURFACE_AT, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
-                    if SIGN_BAND:
-                        held = (abs(s) <= BAND[j]) | (s * sd <= -ETA[j] * abs(s))
-                    else:
-                        held = abs(s) <= st[PHI_SLOT]  # |s| ≤ φ
-                    M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
-                # 4. the first RK4 step of the interval (after the last sample too: never read)
-                UO[j] = rk4_step(drift, xs, pp, t, h, ORDER, b, u, c, eh, ef, d0, dh, de, f0, xt, k1, k2, k3, k4)
-                for i in range(ORDER):
-                    X[i * BLOCK + j] = xs[i]
-            if alive == 0 or k == samples - 1:
-                break
-            for m in range(1, substeps):  # the other RK4 steps of the interval
-                tm = t + m * h
-                jm = j0 + 2 * m
-                da = dist[jm] if has_dist else 0.0
-                dh = dist[jm + 1] if has_dist else 0.0
-                de = dist[jm + 2] if has_dist else 0.0
-                for j in range(lanes):
-                    for i in range(ORDER):
-                        xs[i] = X[i * BLOCK + j]
-                    for i in range(PP):
-                        pp[i] = PPB[i * BLOCK + j]
-                    u = UO[j]
-                    c, eh, ef = u, 0.0, 0.0
-                    if ACTUATED:
-                        c, eh, ef = TARGET[j], EH[j], EF[j]
-                    fa = drift(tm, xs, pp)
-                    UO[j] = rk4_step(drift, xs, pp, tm, h, ORDER, BB[j], u, c, eh, ef, da, dh, de, fa, xt, k1, k2, k3, k4)
-                    for i in range(ORDER):
-                        X[i * BLOCK + j] = xs[i]
-        if not after:  # the block stopped before settling
-            _settle(M, lanes)
-        for j in range(lanes):
-            for i in range(NCOL):
-                OUT[c0 + j, i] = M[i * BLOCK + j]
+                _substep(block, one, j, k * ts + m * h, h, forcing)
+    if not after:  # the block stopped before settling
+        _settle(block[3], lanes)
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _sample(block, one, j, at, forcing, bound):
+    """Cell j at sample k (``at`` = (k, t, ts, h, after)): sample, law, actuator, metrics, first RK4 step.
+
+    Returns whether the sample is recorded (every sample so far was, and this one is in bound).
+    """
+    X, PB, PPB, M, BB, _, _, CM, UO, PAB, _, _, _, _, _, _ = block
+    xs, p, pp, st, _, _, meas, ref_k, stages = one
+    k, t, ts, h, after = at
+    d0 = forcing[0]
+    for i in range(ORDER):
+        xs[i] = X[i * BLOCK + j]
+    for i in range(PC):
+        p[i] = PB[i * BLOCK + j]
+    for i in range(PP):
+        pp[i] = PPB[i * BLOCK + j]
+    b = BB[j]
+    u_prev = UO[j]
+    # 1. the sample, and the law (as in _loop.py)
+    f0 = drift(t, xs, pp)
+    copy_into(xs, meas, ORDER)
+    meas[ORDER] = f0 + (b * u_prev + d0)
+    st[0] = u_prev  # u_{k-1}: the input that produced the measurement
+    if ACTUATED:
+        st[0] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else block[13][j]
+    load_carried(st, CM, j)
+    u_cmd = law_step(p, st, meas, ref_k, t, ts, ORDER, VARIANT)
+    store_carried(st, CM, j)
+    # 2. the actuator (as in _loop.py): the input starts at u and relaxes to c
+    u, c, eh, ef, u_last = _actuate(block, one, j, k, u_cmd, u_prev, ts)
+    hd = f0 + (b * u + d0)  # x^(n) at t_k⁺
+    ok = (abs(hd) <= bound) & (abs(u) <= bound) & (abs(u_cmd) <= bound)
+    for i in range(ORDER):
+        ok = ok & (abs(xs[i]) <= bound)
+    live = (M[j] == k) & ok
+    M[j] += 1.0 if live else 0.0
+    # 3. the metrics
+    meas[ORDER] = hd
+    _stream(block, one, j, (live, after, k > 0), (u, u_last))
+    # 4. the first RK4 step of the interval (after the last sample too: never read)
+    UO[j] = rk4_step(drift, (pp, ORDER, b), xs, (t, h), (u, c, eh, ef), (f0, d0, forcing[1], forcing[2]), stages)
+    for i in range(ORDER):
+        X[i * BLOCK + j] = xs[i]
+    return live
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _actuate(block, one, j, k, u_cmd, u_prev, ts):
+    """Cell j's actuator on the command: (u, c, e_half, e_full, the input applied at the last sample).
+
+    Without ``ACTUATED`` the command is applied as it is, held.
+    """
+    if not ACTUATED:
+        return u_cmd, u_cmd, 0.0, 0.0, u_prev
+    _, _, _, _, _, _, _, _, _, PAB, SAL, TARGET, U0P, ULAW, EH, EF = block
+    pa, sa = one[4], one[5]
+    ULAW[j] = one[3][0]
+    for i in range(PA_SIZE):
+        pa[i] = PAB[i * BLOCK + j]
+    sa[SA_LAST] = SAL[j]
+    u, c = actuate_with_delay(pa, sa, k, u_cmd, u_prev, ts, 0)
+    SAL[j] = sa[SA_LAST]
+    TARGET[j] = c
+    u_last = U0P[j]
+    U0P[j] = u
+    return u, c, EH[j], EF[j], u_last
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _stream(block, one, j, flags, inputs):
+    """Cell j's sample into its metrics (columns: see the module docstring); ``flags`` = (live, after, k > 0).
+
+    Running extrema by _larger/_smaller (a compare and a masked store each), not np.fmax/np.fmin,
+    whose NaN handling adds compares and blends (the loop took 20-25 % longer with them on an
+    AVX-512 machine). The extrema run over every sample recorded; at settling, _settle takes
+    max |x̃| before it from them and restarts them (four columns streamed a sample for each
+    derivative, not five).
+    """
+    M, BAND, ETA = block[3], block[5], block[6]
+    p, st, meas, ref_k = one[1], one[3], one[6], one[7]
+    live, after, later = flags
+    u, u_last = inputs
+    rec = live & after
+    for i in range(ORDER + 1):
+        e = meas[i] - ref_k[i]
+        a = abs(e)
+        col = (1 + 5 * i) * BLOCK + j
+        M[col + BLOCK] += e * e if rec else 0.0
+        M[col + 2 * BLOCK] += a if rec else 0.0
+        M[col + 3 * BLOCK] = _smaller(M[col + 3 * BLOCK], e if live else math.inf)
+        M[col + 4 * BLOCK] = _larger(M[col + 4 * BLOCK], e if live else -math.inf)
+    col = (NCOL - 3) * BLOCK + j
+    M[col] = _larger(M[col], abs(u) if live else 0.0)
+    M[col + BLOCK] += abs(u - u_last) if live & later else 0.0
+    if SLIDING:
+        s, sd = surface(p, SURFACE_AT, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
+        if SIGN_BAND:
+            held = (abs(s) <= BAND[j]) | (s * sd <= -ETA[j] * abs(s))
+        else:
+            held = abs(s) <= st[PHI_SLOT]  # |s| ≤ φ
+        M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
+
+
+@numba.njit(inline="always", error_model="numpy")
+def _substep(block, one, j, tm, h, forcing):
+    """A further RK4 step of cell j's interval, from tm (``forcing``: the disturbance at tm, tm + h/2, tm + h)."""
+    X, PPB, BB, UO, TARGET, EH, EF = block[0], block[2], block[4], block[8], block[11], block[14], block[15]
+    xs, pp, stages = one[0], one[2], one[8]
+    for i in range(ORDER):
+        xs[i] = X[i * BLOCK + j]
+    for i in range(PP):
+        pp[i] = PPB[i * BLOCK + j]
+    u = UO[j]
+    c, eh, ef = u, 0.0, 0.0
+    if ACTUATED:
+        c, eh, ef = TARGET[j], EH[j], EF[j]
+    fa = drift(tm, xs, pp)
+    UO[j] = rk4_step(drift, (pp, ORDER, BB[j]), xs, (tm, h), (u, c, eh, ef), (fa, forcing[0], forcing[1], forcing[2]), stages)
+    for i in range(ORDER):
+        X[i * BLOCK + j] = xs[i]

@@ -42,14 +42,12 @@ the memories of the law, sensor and actuator carry over in place. One call
 over the whole run (k0 = 0) is the plain loop.
 """
 
-import math
-
 import numba
 
 from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
 from mfsmc.controllers.law import surface
-from mfsmc.simulation._rk4 import rk4_interval
+from mfsmc.simulation._rk4 import copy_into, lag_decay, rk4_interval
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
@@ -64,19 +62,57 @@ PARAMETERS = 1  # the size of the law's parameter array, copied to the stack (0:
 SLIDING = False  # whether the law has a sliding variable: then s and ṡ are recorded
 
 
+@numba.njit(inline="always", error_model="numpy")
+def read(sensing, k, true_meas, u_out, noise_row, meas, ts):
+    """The sensor and estimator steps at sample k: what the law reads into ``meas``; returns the input fed back.
+
+    ``sensing`` = (ps, ss, pe, se): the sensor's and the estimator's parameters and memories.
+    """
+    ps, ss, pe, se = sensing
+    u_fb = sense(ps, ss, k, true_meas, u_out, noise_row, meas)
+    return estimate(pe, se, k, meas, u_fb, ts)
+
+
+@numba.njit(inline="always", error_model="numpy")
+def in_bound(bound, x, n, hd, u0, u_cmd):
+    """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN)."""
+    ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
+    for i in range(n):
+        ok = ok and abs(x[i]) <= bound
+    return ok
+
+
+@numba.njit(inline="always", error_model="numpy")
+def record(records, k, t, x, hd, u0, u_cmd):
+    """Row k of the records: t_k, the state with x^(n) at t_k⁺, the applied and the commanded input."""
+    T, X, U, UC = records[0], records[1], records[2], records[3]
+    T[k] = t
+    copy_into(x, X[k], ORDER)
+    X[k, ORDER] = hd
+    U[k] = u0
+    UC[k] = u_cmd
+
+
 @numba.njit(cache=True, error_model="numpy")
-def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps, bound,  # noqa: PLR0913
-                ps, ss, noise, pe, se, pa, sa, dist, k0, last, carry,
-                T, X, U, UC, S, SD, TERMS):  # fmt: skip
+def closed_loop(plant, law, sensing, actuation, grid, piece, records):
+    """Samples k0 … k0 + len(ref) − 1 of the run, recorded into ``records``; returns the samples recorded.
+
+    ``plant`` = (p_plant, b); ``law`` = (p_ctrl, variant, memory, coef): the
+    law's parameters, variant, memory (changed in place) and surface
+    coefficients; ``sensing`` = (ps, ss, pe, se); ``actuation`` = (pa, sa);
+    ``grid`` = (ts, substeps, bound, last); ``piece`` = (k0, ref, noise,
+    dist, x0, carry); ``records`` = (T, X, U, UC, S, SD, TERMS).
+    """
+    p_plant, b = plant
+    p_ctrl, variant, memory, coef = law
+    pa, sa = actuation
+    ts, substeps, bound, last = grid
+    k0, ref, noise, dist, x0, carry = piece
     n = ORDER
-    samples = ref.shape[0]
     # Work vectors on the stack, so that they live in registers.
     x = stack_empty(ORDER, 0)
-    xt = stack_empty(ORDER, 0)
-    k1 = stack_empty(ORDER, 0)
-    k2 = stack_empty(ORDER, 0)
-    k3 = stack_empty(ORDER, 0)
-    k4 = stack_empty(ORDER, 0)
+    stages = (stack_empty(ORDER, 0), stack_empty(ORDER, 0), stack_empty(ORDER, 0), stack_empty(ORDER, 0),
+              stack_empty(ORDER, 0))  # fmt: skip
     true_meas = stack_empty(ORDER, 1)
     meas = stack_empty(ORDER, 1)
     ref_k = stack_empty(ORDER, 1)
@@ -86,63 +122,43 @@ def closed_loop(p_plant, b, p_ctrl, variant, memory, coef, ref, x0, ts, substeps
     # counts (with a sensor: three increments and three decrements a sample, each an atomic
     # operation behind a call); a copy on the stack has no count.
     params = stack_empty(PARAMETERS, 0) if PARAMETERS > 0 else p_ctrl
-    for i in range(n):
-        x[i] = x0[i]
-    for i in range(MEMORY):
-        state[i] = memory[i]
-    for i in range(PARAMETERS):
-        params[i] = p_ctrl[i]
+    copy_into(x0, x, n)
+    copy_into(memory, state, MEMORY)
+    copy_into(p_ctrl, params, PARAMETERS)
     h = ts / substeps
-    tau = pa[PA_TAU]
-    e_half = math.exp(-0.5 * h / tau) if tau > 0.0 else 0.0  # lag decay over h/2 and h
-    e_full = e_half * e_half
+    e_half, e_full = lag_decay(pa[PA_TAU], h)
     feedback_applied = pa[PA_FEEDBACK_APPLIED] > 0.0
     has_dist = dist.shape[0] > 0
     u_out = carry[0]  # the input acting at t_k; u_{-1} = 0 at the start of a run
+    samples = ref.shape[0]
     for k in range(samples):
         kg = k0 + k  # the sample's index in the run
         t = kg * ts
         f0 = drift(t, x, p_plant)
         d0 = dist[2 * substeps * k] if has_dist else 0.0
-        for i in range(n):
-            true_meas[i] = x[i]
+        copy_into(x, true_meas, n)
         true_meas[n] = f0 + (b * u_out + d0)  # x^(n) as a sensor reads it, under the input acting
-        u_fb = sense(ps, ss, kg, true_meas, u_out, noise[k], meas)
-        u_fb = estimate(pe, se, kg, meas, u_fb, ts)
+        u_fb = read(sensing, kg, true_meas, u_out, noise[k], meas, ts)
         if feedback_applied:
             state[0] = u_fb  # u_{k-1}: the input that produced the measurement
-        for i in range(n + 1):
-            ref_k[i] = ref[k, i]
+        copy_into(ref[k], ref_k, n + 1)
         u_cmd = control(params, state, meas, ref_k, t, ts, ORDER, variant)  # the surface unrolled, meas in registers
         u0, c = actuate(pa, sa, kg, u_cmd, u_out, ts)
         hd = f0 + (b * u0 + d0)  # x^(n) at t_k⁺
-        ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
-        for i in range(n):
-            ok = ok and abs(x[i]) <= bound
-        T[k] = t
-        for i in range(n):
-            X[k, i] = x[i]
-        X[k, n] = hd
-        U[k] = u0
-        UC[k] = u_cmd
-        if not ok:  # row k holds the failing sample's values, for the caller to tell why; it is not recorded
-            for i in range(MEMORY):
-                memory[i] = state[i]
+        record(records, k, t, x, hd, u0, u_cmd)
+        if not in_bound(bound, x, n, hd, u0, u_cmd):  # row k holds the failing sample, for the caller to tell why
+            copy_into(state, memory, MEMORY)
             return k
         if SLIDING:
             true_meas[n] = hd
-            s, sd = surface(coef, 0, true_meas, ref_k, n)  # the true s, and ṡ during the interval (eq. 41)
-            S[k] = s
-            SD[k] = sd
-        record_terms(state, TERMS, k)
+            records[4][k], records[5][k] = surface(coef, 0, true_meas, ref_k, n)  # the true s, ṡ during the interval (eq. 41)
+        record_terms(state, records[6], k)
         if kg == last:
             break
         # Classic RK4 over the sample interval; input and disturbance at each stage time.
-        u_out = rk4_interval(drift, x, p_plant, t, h, substeps, n, b, u0, c, e_half, e_full, dist,
-                             2 * substeps * k, f0, xt, k1, k2, k3, k4)  # fmt: skip
-    for i in range(MEMORY):
-        memory[i] = state[i]
-    for i in range(n):
-        x0[i] = x[i]
+        u_out = rk4_interval(drift, (p_plant, ORDER, b), x, (t, h, substeps), (u0, c, e_half, e_full),
+                             (f0, dist, 2 * substeps * k), stages)  # fmt: skip
+    copy_into(state, memory, MEMORY)
+    copy_into(x, x0, n)
     carry[0] = u_out
     return samples

@@ -13,7 +13,7 @@ import numpy as np
 from mfsmc._internals import NumbaError
 from mfsmc._jit import fingerprint, python_function
 from mfsmc._resources import check_fits
-from mfsmc._validation import check_count, check_positive, check_vector
+from mfsmc._validation import check_count, check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.model_free import ModelFreeSMC
@@ -25,7 +25,7 @@ from mfsmc.plants.plant import Plant
 from mfsmc.references.reference import Reference
 from mfsmc.simulation._batch import metric_columns
 from mfsmc.simulation.channels import simulate_channels_batch
-from mfsmc.simulation.grid import available_cpus, batch_metrics, checked_settle, run_on_threads, sample_count
+from mfsmc.simulation.grid import RunGrid, available_cpus, batch_metrics, run_on_threads, sample_count
 from mfsmc.simulation.kernels import batch_kernel
 from mfsmc.simulation.result import check_tolerance, column_tolerance
 from mfsmc.simulation.simulate import simulate
@@ -106,13 +106,12 @@ def simulate_batch(
         raise ValueError(f"give one controller per plant, at least one cell; got {cells} plants, {len(controllers)} controllers")
     tolerance = check_tolerance(tolerance)
     if not compiled:
-        return _one_by_one(plants, controllers, reference, t_final, ts, x0, substeps, settle, disturbance, actuators,
-                           bound, tolerance=tolerance)  # fmt: skip
+        return _one_by_one(plants, controllers, reference, RunGrid(t_final, ts, substeps, settle, bound, tolerance=tolerance),
+                           disturbance, (x0, actuators), compiled=False)  # fmt: skip
     threads = available_cpus() if threads is None else check_count("threads", threads)
-    grid = _BatchGrid.checked(t_final, ts, substeps, settle, bound)
+    grid = RunGrid(t_final, ts, substeps, settle, bound, tolerance=tolerance).checked()
     if isinstance(plants[0], MultiChannelPlant):  # references, disturbances and x0 as simulate takes them for it
-        return simulate_channels_batch(plants, controllers, reference, grid.t_final, grid.ts, x0, grid.substeps,
-                                       grid.settle, disturbance, actuators, grid.bound, threads, tolerance)  # fmt: skip
+        return simulate_channels_batch(plants, controllers, reference, grid, disturbance, (x0, actuators), threads)
     _check_cells(plants, controllers)
     _warn_if_unstable(plants, controllers)
     if disturbance is not None and not isinstance(disturbance, Disturbance):
@@ -122,9 +121,8 @@ def simulate_batch(
     if out is None:  # a drift Numba cannot compile: simulate runs it in Python, and says so
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TDEStabilityWarning)  # warned above already
-            return _one_by_one(plants, controllers, reference, grid.t_final, grid.ts, arrays.starts, grid.substeps,
-                               grid.settle, disturbance, arrays.actuators, grid.bound, compiled=True,
-                               tolerance=tolerance)  # fmt: skip
+            return _one_by_one(plants, controllers, reference, grid, disturbance, (arrays.starts, arrays.actuators),
+                               compiled=True)  # fmt: skip
     tol = column_tolerance(arrays.ref[:, 0], tolerance)
     metrics = [batch_metrics(out[i], arrays.n, grid.ts, arrays.samples, arrays.k_settle, arrays.sliding, tol)
                for i in range(cells)]  # fmt: skip
@@ -132,23 +130,6 @@ def simulate_batch(
         for m, c, bw in zip(metrics, controllers, arrays.band, strict=True):
             m["quasi_sliding_band"] = float(bw) if c.switching.name in BAND_CONDITION else None  # type: ignore[attr-defined]
     return metrics
-
-
-@dataclass(frozen=True)
-class _BatchGrid:
-    """The checked time grid of a batch: horizon, sample period, RK4 substeps, settling time, divergence bound."""
-
-    t_final: float
-    ts: float
-    substeps: int
-    settle: float
-    bound: float
-
-    @staticmethod
-    def checked(t_final: float, ts: float, substeps: int, settle: float | None, bound: float) -> _BatchGrid:
-        t_final, ts = check_positive("t_final", t_final), check_positive("ts", ts)
-        return _BatchGrid(t_final, ts, check_count("substeps", substeps), checked_settle(settle, t_final),
-                          check_positive("bound", bound))  # fmt: skip
 
 
 def _check_cells(plants: Sequence[Plant], controllers: Sequence[SampledLaw]) -> None:
@@ -189,7 +170,7 @@ class _Cells:
     eta: np.ndarray
 
     @staticmethod
-    def of(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Reference, grid: _BatchGrid,
+    def of(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Reference, grid: RunGrid,
            x0: Sequence[Any] | None, disturbance: Disturbance | None, actuators: Sequence[Any] | None) -> _Cells:  # fmt: skip
         """The cells' arrays, once it is known that they fit in memory."""
         cells, first, ts = len(plants), plants[0], grid.ts
@@ -228,7 +209,7 @@ class _Cells:
         )  # fmt: skip
 
 
-def _run_cells(a: _Cells, first: Plant, controllers: Sequence[SampledLaw], grid: _BatchGrid,
+def _run_cells(a: _Cells, first: Plant, controllers: Sequence[SampledLaw], grid: RunGrid,
                threads: int) -> np.ndarray | None:  # fmt: skip
     """The cells' metric columns (layout: ``_batch.py``), one compiled loop per law variant with or without an
     actuator, spans of cells on threads; None when Numba cannot compile the drift."""
@@ -246,8 +227,8 @@ def _run_cells(a: _Cells, first: Plant, controllers: Sequence[SampledLaw], grid:
         part = OUT[rows]
 
         def run(lo: int, hi: int) -> None:
-            loop(pl[lo:hi], b[lo:hi], pc[lo:hi], mem[lo:hi], a.ref, x[lo:hi], grid.ts, grid.substeps, grid.bound,  # noqa: B023
-                 a.k_settle, bw[lo:hi], et[lo:hi], a.dist, pa[lo:hi], dc[lo:hi], part[lo:hi])  # fmt: skip  # noqa: B023
+            loop((pl[lo:hi], b[lo:hi], pc[lo:hi], mem[lo:hi], x[lo:hi], pa[lo:hi], dc[lo:hi]), (a.ref, a.dist),  # noqa: B023
+                 (grid.ts, grid.substeps, grid.bound), (a.k_settle, bw[lo:hi], et[lo:hi]), part[lo:hi])  # fmt: skip  # noqa: B023
 
         try:
             run_on_threads(run, len(rows), threads)
@@ -257,18 +238,19 @@ def _run_cells(a: _Cells, first: Plant, controllers: Sequence[SampledLaw], grid:
     return OUT
 
 
-def _one_by_one(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Any, t_final: float, ts: float,
-                x0: Sequence[Any] | None, substeps: int, settle: float | None, disturbance: Any,
-                actuators: Sequence[Any] | None, bound: float, compiled: bool = False,
-                tolerance: float | None = None) -> list[dict[str, Any]]:  # fmt: skip
-    """Each cell's metrics from its own ``simulate`` (in pure Python unless ``compiled``)."""
+def _one_by_one(plants: Sequence[Plant], controllers: Sequence[SampledLaw], reference: Any, grid: RunGrid,
+                disturbance: Any, per_cell: tuple[Sequence[Any] | None, Sequence[Any] | None],
+                compiled: bool) -> list[dict[str, Any]]:  # fmt: skip
+    """Each cell's metrics from its own ``simulate`` (in pure Python unless ``compiled``); ``per_cell`` = (x0,
+    actuators), each None or one entry per cell."""
     cells = len(plants)
+    x0, actuators = per_cell
     for name, given in (("x0", x0), ("actuators", actuators)):
         if given is not None and len(given) != cells:
             raise ValueError(f"{name} must hold one entry per cell ({cells}), got {len(given)}")
-    return [simulate(p, c, reference, t_final, ts, None if x0 is None else x0[i], substeps, settle, bound=bound,
-                     disturbance=disturbance, actuator=None if actuators is None else actuators[i], compiled=compiled,
-                     tolerance=tolerance).metrics
+    return [simulate(p, c, reference, grid.t_final, grid.ts, None if x0 is None else x0[i], grid.substeps, grid.settle,
+                     bound=grid.bound, disturbance=disturbance, actuator=None if actuators is None else actuators[i],
+                     compiled=compiled, tolerance=grid.tolerance).metrics
             for i, (p, c) in enumerate(zip(plants, controllers, strict=True))]  # fmt: skip
 
 

@@ -24,7 +24,16 @@ from mfsmc.plants.channels import MultiChannelPlant
 from mfsmc.references.reference import Reference
 from mfsmc.sensors.sensor import Sensor, ideal_setup
 from mfsmc.simulation.failure import Failure, function_name, likely_causes, stop_reason, stop_values, watched
-from mfsmc.simulation.grid import SEGMENT, batch_metrics, join_pieces, run_on_threads, sample_count
+from mfsmc.simulation.grid import (
+    SEGMENT,
+    Ending,
+    Parts,
+    RunGrid,
+    batch_metrics,
+    join_pieces,
+    run_on_threads,
+    sample_count,
+)
 from mfsmc.simulation.kernels import Pieces, channels_kernel, checked, run_kernel
 from mfsmc.simulation.result import (
     MetricStream,
@@ -39,50 +48,49 @@ TDE_CHECKS = 64  # states of a run at which ρ(I − B·B̄⁻¹) is checked, wh
 REPLAY_SAMPLES = 20_000  # a run that turned non-finite before this sample is replayed in Python to name the function
 
 
-def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
-                      x0: object, substeps: int, settle: float, bound: float, compiled: bool, sensor: Any,
-                      actuator: Any, disturbance: Any, delay: int, every: int,
-                      tolerance: float | None = None) -> MultiChannelResult:  # fmt: skip
-    """The many-channel run of :func:`mfsmc.simulate`, its arguments already checked where they are shared: the law
-    checked against the plant, the run's grid, the start and its TDE check, the segments run, the result."""
+def simulate_channels(plant: MultiChannelPlant, controller: Any, reference: Any, x0: object, grid: RunGrid,
+                      parts: Parts, compiled: bool) -> MultiChannelResult:  # fmt: skip
+    """The many-channel run of :func:`mfsmc.simulate`, its ``grid`` checked: the law checked against the plant, the
+    run's samples, the start and its TDE check, the segments run, the result."""
     _check_law(plant, controller)
-    grid = _ChannelGrid.of(plant, controller, reference, disturbance, t_final, ts, substeps, every)
-    start = check_vector("x0", x0, plant.state_size) if x0 is not None else grid.ref_table(1, 0)[0, _state_columns(plant)]
+    ts, settle, every, bound, tolerance = grid.ts, grid.settle, grid.every, grid.bound, grid.tolerance
+    sensor, actuator = parts.sensor, parts.actuator
+    table = _ChannelGrid.of(plant, controller, reference, parts.disturbance, grid)
+    start = check_vector("x0", x0, plant.state_size) if x0 is not None else table.ref_table(1, 0)[0, _state_columns(plant)]
     f_start, b_start = _check_functions(plant, start)
     warned = False  # one warning a run
     if isinstance(controller, MultiChannelModelFreeSMC):
         warned = not warn_if_unstable_matrix(b_start, controller.input_gain, "at the initial state").stable
     meas0 = [np.append(start[o : o + n], f_start[i]) for i, (o, n) in enumerate(zip(plant.offsets, plant.order, strict=True))]
     sense, estimate, ps, ss, pe, se, draws = _sensors(sensor, plant.order, ts, meas0)
-    actuate, pa, sa = _actuators(actuator, plant.channels, delay)
+    actuate, pa, sa = _actuators(actuator, plant.channels, grid.delay)
     pieces = Pieces(sense, estimate, actuate)
     kernel = channels_kernel(plant, controller, pieces, compiled=compiled)
     streams = [_stream(controller, i, n, ts, settle) for i, n in enumerate(plant.order)] if every != 1 else None
-    run = _Segments(grid, (ps, ss, pe, se, pa, sa), draws, streams, kernel, pieces)
+    run = _Segments(table, (ps, ss, pe, se, pa, sa), draws, streams, kernel, pieces)
     run.go(plant, controller, start, bound, every)
     tolerances = [tolerance] * plant.channels
     failure = None
-    if run.done < grid.samples:
+    if run.done < table.samples:
         if tolerance is None:  # each reference's range over the whole run, not over the samples run
-            tolerances = [reference_tolerance(r, ts, grid.samples, n) for r, n in zip(grid.refs, plant.order, strict=True)]
+            tolerances = [reference_tolerance(r, ts, table.samples, n) for r, n in zip(table.refs, plant.order, strict=True)]
         failure = _channels_failure(plant, controller, run.done * ts, ts, run.stop, bound)
         if failure.kind == "non-finite" and compiled and checked(plant) and run.done < REPLAY_SAMPLES:
             # A checked function may have raised: the pure-Python loop up to the failing sample names it.
-            simulate_channels(plant, controller, reference, (run.done + 1) * ts, ts, x0, substeps,
-                              min(settle, run.done * ts), bound, False, sensor, actuator, disturbance, delay, 0)  # fmt: skip
+            replay = dataclasses.replace(grid, t_final=(run.done + 1) * ts, settle=min(settle, run.done * ts), every=0)
+            simulate_channels(plant, controller, reference, x0, replay, parts, False)
     names = (("s", "sdot") if controller.kind.sliding else ()) + controller.kind.terms
-    m, width = plant.channels, grid.width
+    m, width = plant.channels, table.width
     t_, x_, xd_, u_, uc_, *term_arrays = join_pieces(run.kept, [(0,), (0, width), (0, width), *[(0, m)] * (2 + len(names))])
     if plant.gain_function is not None and isinstance(controller, MultiChannelModelFreeSMC) and not warned:
         _warn_along_the_run(plant, controller, run.b_states, x_)
-    info = {"plant": plant.name, "controller": repr(controller), "law": controller.kind.name, "substeps": substeps,
-            "compiled": run.kernel.compiled, "specialised": run.kernel.compiled and run.kernel.specialised,
-            "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(disturbance),
-            "computation_delay": delay, "settle": settle, "t_end": (grid.samples - 1) * ts, "channels": m}  # fmt: skip
-    diverged = run.done < grid.samples
-    return many_channel_result(controller, plant.order, (t_, x_, xd_, u_, uc_), dict(zip(names, term_arrays, strict=True)),
-                               ts, settle, diverged, run.done * ts if diverged else None, info, every, streams,
-                               tolerances, failure)  # fmt: skip
+    info = {"plant": plant.name, "controller": repr(controller), "law": controller.kind.name,
+            "substeps": grid.substeps, "compiled": run.kernel.compiled,
+            "specialised": run.kernel.compiled and run.kernel.specialised, "sensor": repr(sensor),
+            "actuator": repr(actuator), "disturbance": repr(parts.disturbance), "computation_delay": grid.delay,
+            "settle": settle, "t_end": (table.samples - 1) * ts, "channels": m}  # fmt: skip
+    return many_channel_result(controller, plant.order, ((t_, x_, xd_, u_, uc_), dict(zip(names, term_arrays, strict=True))),
+                               grid, Ending(run.done, table.samples, ts, failure), info, (streams, tolerances))  # fmt: skip
 
 
 def _check_law(plant: MultiChannelPlant, controller: Any) -> None:
@@ -107,14 +115,14 @@ class _ChannelGrid:
     dists: list[Any]
 
     @classmethod
-    def of(cls, plant: MultiChannelPlant, controller: Any, reference: Any, disturbance: Any, t_final: float, ts: float,
-           substeps: int, every: int) -> _ChannelGrid:  # fmt: skip
-        """The grid, once it is known to fit in memory."""
-        m = plant.channels
+    def of(cls, plant: MultiChannelPlant, controller: Any, reference: Any, disturbance: Any,
+           grid: RunGrid) -> _ChannelGrid:  # fmt: skip
+        """The run's samples on ``grid``, once they are known to fit in memory."""
+        m, ts, substeps, every = plant.channels, grid.ts, grid.substeps, grid.every
         width = plant.state_size + m
         refs = _per_channel_objects("reference", reference, m, Reference, allow_none=False)
         dists = _per_channel_objects("disturbance", disturbance, m, Disturbance)
-        samples = sample_count(t_final, ts)
+        samples = grid.samples
         n_terms = 2 * controller.kind.sliding + len(controller.kind.terms)
         row = 8.0 * (2 * width + 1 + m * (2 + n_terms))
         kept = samples if every == 1 else (0 if every == 0 else -(-samples // every))
@@ -167,9 +175,9 @@ class _Segments:
             dist = _disturbance_rows(grid.dists, whole, ts, rows + (k0 + rows < samples), grid.substeps, k0)
             if plant.gain_function is not None:
                 self.b_states.append(x.copy())
-            args = (plant.param_array, bmat, p_ctrl, state, coef, ref, x, ts, grid.substeps, bound,
-                    ps, ss, noise, pe, se, pa, sa, dist, k0, samples - 1, carry,
-                    T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows])  # fmt: skip
+            args = ((plant.param_array, bmat), (p_ctrl, state, coef), (ps, ss, pe, se), (pa, sa),
+                    (ts, grid.substeps, bound, samples - 1), (k0, ref, noise, dist, x, carry),
+                    (T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows]))  # fmt: skip
             count, self.kernel = run_kernel(self.kernel, plant, controller, args, self.pieces)  # type: ignore[arg-type]
             self.done += count
             columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, :, j] for j in range(len(kind.terms))]
@@ -214,13 +222,16 @@ def _channels_failure(plant: MultiChannelPlant, controller: Any, t: float, ts: f
     return Failure(kind, t, message, hints=likely_causes(None, controller, ts, False))
 
 
-def many_channel_result(controller: Any, orders: tuple[int, ...], signals: tuple[np.ndarray, ...],  # noqa: PLR0913
-                        terms: dict[str, np.ndarray], ts: float, settle: float, diverged: bool, t_diverged: float | None,
-                        info: dict[str, Any], every: int, streams: list[MetricStream] | None,
-                        tolerances: list[float | None] | None = None, failure: Any = None) -> MultiChannelResult:  # fmt: skip
-    """The result of a many-channel run from its recorded ``signals`` (t, X, X_d, U, U_cmd) and terms, with each
-    channel's own result (and its metrics, from ``streams`` when the run streamed them; ``tolerances`` those of
-    each channel's ``tracked``, None for the default)."""
+def many_channel_result(controller: Any, orders: tuple[int, ...], recorded: tuple[tuple[np.ndarray, ...], dict[str, np.ndarray]],
+                        grid: RunGrid, ending: Ending, info: dict[str, Any],
+                        metrics: tuple[list[MetricStream] | None, list[float | None] | None]) -> MultiChannelResult:  # fmt: skip
+    """The result of a many-channel run from what it recorded, ``recorded`` = (signals, terms): the signals (t, X,
+    X_d, U, U_cmd) and the law's terms, with each channel's own result. ``metrics`` = (streams, tolerances): the
+    channels' metric streams when the run streamed them, and the tolerance of each channel's ``tracked`` (None:
+    the default)."""
+    (signals, terms), (streams, tolerances) = recorded, metrics
+    ts, settle, every = grid.ts, grid.settle, grid.every
+    diverged, t_diverged, failure = ending.diverged, ending.t_diverged, ending.failure
     t_, x_, xd_, u_, uc_ = signals
     tolerances = tolerances or [None] * len(orders)
     channels = []
@@ -382,10 +393,9 @@ def _disturbance_rows(dists: list[Any], whole: list[Any], ts: float, rows: int, 
     return out
 
 
-def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Sequence[Any], reference: Any,  # noqa: PLR0913
-                            t_final: float, ts: float, x0: Any, substeps: int, settle: float, disturbance: Any,
-                            actuators: Any, bound: float, threads: int,
-                            tolerance: float | None = None) -> list[dict[str, Any]]:  # fmt: skip
+def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Sequence[Any], reference: Any,
+                            grid: RunGrid, disturbance: Any, per_cell: tuple[Any, Any],
+                            threads: int) -> list[dict[str, Any]]:  # fmt: skip
     """:func:`mfsmc.simulation.batch.simulate_batch` for plants of many channels: each cell's metrics, per channel.
 
     The cells share the plant's drift and gain functions, the law's step and
@@ -395,8 +405,12 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
     cells, each through the very loop :func:`mfsmc.simulate` runs, into
     scratch records whose metrics it streams (the cells one after another,
     spans on threads): each cell's metrics are those ``simulate`` gives it.
+    ``per_cell`` = (x0, actuators), each None or one entry per cell.
     """
     from mfsmc.simulation.kernels import channels_module
+
+    x0, actuators = per_cell
+    t_final, ts, substeps, settle, bound, tolerance = grid.t_final, grid.ts, grid.substeps, grid.settle, grid.bound, grid.tolerance
 
     first, law0 = plants[0], controllers[0]
     _check_cells(plants, controllers)
@@ -425,8 +439,9 @@ def simulate_channels_batch(plants: Sequence[MultiChannelPlant], controllers: Se
     phi_term = law0.kind.terms.index("phi") if law0.kind.sliding else 0
 
     def run(lo: int, hi: int) -> None:
-        module.batch_cells(P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], law0.coefficients, ref, starts[lo:hi], ts, substeps, bound, PA[lo:hi], SA[lo:hi], dist, k_settle,
-                           band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term, OUT[lo:hi])  # fmt: skip
+        module.batch_cells((P_plant[lo:hi], bmat[lo:hi], P_ctrl[lo:hi], MEM0[lo:hi], starts[lo:hi], PA[lo:hi], SA[lo:hi]),
+                           (law0.coefficients, ref, dist), (ts, substeps, bound),
+                           (k_settle, band[lo:hi], eta[lo:hi], sign[lo:hi], phi_term), OUT[lo:hi])  # fmt: skip
 
     run_on_threads(run, len(plants), threads)
     tolerances = [column_tolerance(ref[:, first.offsets[i] + i], tolerance) for i in range(m)]

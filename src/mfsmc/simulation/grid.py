@@ -11,13 +11,14 @@ import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mfsmc._validation import check_real
+from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_real
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.simulation.result import verdict
+from mfsmc.simulation.result import check_tolerance, verdict
 
 VECTOR = 4  # cells per AVX2 instruction on float64: threads get spans of whole vectors
 
@@ -27,6 +28,79 @@ def sample_count(t_final: float, ts: float) -> int:
     ratio = t_final / ts
     steps = round(ratio) if abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio) else math.floor(ratio)
     return int(steps) + 1
+
+
+@dataclass(frozen=True)
+class RunGrid:
+    """The time grid of a run and how it is recorded, as :func:`mfsmc.simulate` takes them.
+
+    ``t_final`` and ``ts`` (s), RK4 ``substeps`` per sample, the start of the
+    steady-state metrics ``settle`` (None: the default), the divergence
+    ``bound``, the computation ``delay`` (samples), ``every`` (record every
+    k-th sample; 0: none) and the ``tolerance`` of ``tracked`` (None: the
+    default). :meth:`checked` checks them all.
+
+    Examples
+    --------
+    >>> RunGrid(2.0, 1e-3).checked().settle
+    1.0
+    >>> RunGrid(2.0, 0.0).checked()
+    Traceback (most recent call last):
+    ...
+    ValueError: ts must be > 0, got 0.0
+    """
+
+    t_final: float
+    ts: float
+    substeps: int = 1
+    settle: float | None = None
+    bound: float = 1e10
+    delay: int = 0
+    every: int = 1
+    tolerance: float | None = None
+
+    def checked(self) -> RunGrid:
+        """This grid with every number checked (a ValueError naming the argument) and ``settle`` resolved."""
+        ts = check_positive("ts", self.ts)
+        t_final = check_positive("t_final", self.t_final)
+        if t_final < ts:
+            raise ValueError(f"t_final must be >= ts = {ts}, got {t_final}")
+        return RunGrid(t_final, ts, check_count("substeps", self.substeps), checked_settle(self.settle, t_final),
+                       check_positive("bound", self.bound), check_nonnegative_int("computation_delay", self.delay),
+                       check_nonnegative_int("record_every", self.every), check_tolerance(self.tolerance))  # fmt: skip
+
+    @property
+    def samples(self) -> int:
+        """The samples t_k = k·Ts of the run (:func:`sample_count`)."""
+        return sample_count(self.t_final, self.ts)
+
+
+@dataclass(frozen=True)
+class Parts:
+    """What stands between the law and the plant in a run: its sensor, actuator and disturbance (None: ideal, none)."""
+
+    sensor: Any = None
+    actuator: Any = None
+    disturbance: Any = None
+
+
+@dataclass(frozen=True)
+class Ending:
+    """How a run of ``samples`` samples ended: ``done`` of them recorded and, when fewer, why (``failure``)."""
+
+    done: int
+    samples: int
+    ts: float
+    failure: Any = None
+
+    @property
+    def diverged(self) -> bool:
+        return self.done < self.samples
+
+    @property
+    def t_diverged(self) -> float | None:
+        """The time of the first sample not recorded; None for a run that went to the end."""
+        return self.done * self.ts if self.diverged else None
 
 
 SEGMENT = 1 << 16  # samples per call of the loop when not every sample is kept (a multiple of 64)

@@ -12,7 +12,7 @@ import numpy as np
 
 from mfsmc._jit import python_function
 from mfsmc._resources import check_fits
-from mfsmc._validation import check_count, check_nonnegative_int, check_positive, check_vector
+from mfsmc._validation import check_vector
 from mfsmc.actuators.actuator import Actuator, ideal_parameters
 from mfsmc.actuators.steps import PA_HI, PA_LO
 from mfsmc.controllers.base import SampledLaw
@@ -35,9 +35,9 @@ from mfsmc.simulation.failure import (
     stop_values,
     watched,
 )
-from mfsmc.simulation.grid import SEGMENT, checked_settle, join_pieces, sample_count, switching_name
+from mfsmc.simulation.grid import SEGMENT, Parts, RunGrid, join_pieces, switching_name
 from mfsmc.simulation.kernels import Kernel, Pieces, compiled_kernel, python_kernel, run_kernel
-from mfsmc.simulation.result import MetricStream, SimulationResult, check_tolerance, reference_tolerance
+from mfsmc.simulation.result import MetricStream, SimulationResult, reference_tolerance
 from mfsmc.simulation.simulator import simulate_simulator
 
 
@@ -159,42 +159,23 @@ def simulate(
     >>> len(thin.t), thin.metrics["max_abs_error"] == r.metrics["max_abs_error"]
     (201, True)
     """
-    grid = _checked_grid(plant, controller, reference, t_final, ts, substeps, settle, bound, computation_delay,
-                         record_every, tolerance)  # fmt: skip
+    _check_kinds(plant, controller, reference)
+    grid = RunGrid(t_final, ts, substeps, settle, bound, computation_delay, record_every, tolerance).checked()
+    parts = Parts(sensor, actuator, disturbance)
     if isinstance(plant, SimulatorPlant):  # the simulator integrates itself, in Python
         if grid.substeps != 1:
             raise ValueError(f"substeps must be 1 for a simulator plant, which integrates itself; got {grid.substeps}")
-        return simulate_simulator(plant, controller, reference, grid.t_final, grid.ts, x0, grid.settle, grid.bound,  # type: ignore[no-any-return]
-                                  sensor, actuator, disturbance, grid.delay, grid.every, grid.tolerance)  # fmt: skip
+        return simulate_simulator(plant, controller, reference, x0, grid, parts)  # type: ignore[no-any-return]
     if isinstance(plant, MultiChannelPlant):  # sensors, actuators, disturbances and references one per channel
-        return simulate_channels(plant, controller, reference, grid.t_final, grid.ts, x0, grid.substeps,  # type: ignore[return-value]
-                                 grid.settle, grid.bound, compiled, sensor, actuator, disturbance, grid.delay,
-                                 grid.every, grid.tolerance)  # fmt: skip
-    _check_pieces(plant, controller, sensor, actuator, disturbance)
-    run = _prepare(plant, controller, reference, grid.t_final, grid.ts, x0, grid.substeps, grid.settle, grid.bound,
-                   sensor, actuator, disturbance, grid.delay, grid.every)  # fmt: skip
+        return simulate_channels(plant, controller, reference, x0, grid, parts, compiled)  # type: ignore[return-value]
+    _check_pieces(plant, controller, parts)
+    run = _prepare(plant, controller, reference, x0, grid, parts)
     kernel = compiled_kernel(plant, controller, run.pieces) if compiled else python_kernel(plant, controller, run.pieces)
-    return _recorded(run, kernel, grid, (sensor, actuator, disturbance))
+    return _recorded(run, kernel, grid, parts)
 
 
-@dataclass(frozen=True)
-class _Grid:
-    """The checked time grid and run settings of :func:`simulate`."""
-
-    t_final: float
-    ts: float
-    substeps: int
-    settle: float
-    bound: float
-    delay: int
-    every: int
-    tolerance: float | None
-
-
-def _checked_grid(plant: Any, controller: Any, reference: Any, t_final: float, ts: float, substeps: int,
-                  settle: float | None, bound: float, delay: int, every: int, tolerance: float | None) -> _Grid:  # fmt: skip
-    """The kinds of the plant, law and reference, and the grid's numbers, checked (a TypeError or ValueError
-    naming the argument)."""
+def _check_kinds(plant: Any, controller: Any, reference: Any) -> None:
+    """The plant, law and reference are of mfsmc's kinds (a TypeError naming the argument)."""
     channels, simulator = isinstance(plant, MultiChannelPlant), isinstance(plant, SimulatorPlant)
     if not isinstance(plant, Plant) and not channels and not simulator:
         raise TypeError(f"plant must be an mfsmc.Plant or a SimulatorPlant, got {type(plant).__name__}")
@@ -202,29 +183,22 @@ def _checked_grid(plant: Any, controller: Any, reference: Any, t_final: float, t
         raise TypeError(f"controller must be an mfsmc controller (ModelFreeSMC, SlotineSMC), got {type(controller).__name__}")
     if not isinstance(reference, Reference) and not channels and not simulator:
         raise TypeError(f"reference must be an mfsmc reference (e.g. mfsmc.Sine), got {type(reference).__name__}")
-    ts = check_positive("ts", ts)
-    t_final = check_positive("t_final", t_final)
-    if t_final < ts:
-        raise ValueError(f"t_final must be >= ts = {ts}, got {t_final}")
-    return _Grid(t_final, ts, check_count("substeps", substeps), checked_settle(settle, t_final), check_positive("bound", bound),
-                 check_nonnegative_int("computation_delay", delay), check_nonnegative_int("record_every", every),
-                 check_tolerance(tolerance))  # fmt: skip
 
 
-def _check_pieces(plant: Plant, controller: SampledLaw, sensor: Any, actuator: Any, disturbance: Any) -> None:
+def _check_pieces(plant: Plant, controller: SampledLaw, parts: Parts) -> None:
     """A single-channel run's law matches its plant's order and its pieces are mfsmc's; warns when the time-delay
     estimate is unstable for the model-free law's b̄."""
     if plant.order != controller.order:
         raise ValueError(f"plant order {plant.order} and controller order {controller.order} differ")
-    for name, obj, kind in (("sensor", sensor, Sensor), ("actuator", actuator, Actuator),
-                            ("disturbance", disturbance, Disturbance)):  # fmt: skip
+    for name, obj, kind in (("sensor", parts.sensor, Sensor), ("actuator", parts.actuator, Actuator),
+                            ("disturbance", parts.disturbance, Disturbance)):  # fmt: skip
         if obj is not None and not isinstance(obj, kind):
             raise TypeError(f"{name} must be an mfsmc.{kind.__name__} or None, got {type(obj).__name__}")
     if isinstance(controller, ModelFreeSMC):
         warn_if_unstable(plant.gain, controller.input_gain)
 
 
-def _recorded(run: _Run, kernel: Kernel, grid: _Grid, pieces: tuple[Any, Any, Any]) -> SimulationResult:
+def _recorded(run: _Run, kernel: Kernel, grid: RunGrid, parts: Parts) -> SimulationResult:
     """Run the loop over the whole grid, keeping every ``every``-th sample and streaming the metrics when not every
     one is kept, then build the result (with why the run stopped, if it did)."""
     plant, controller, ts, every = run.plant, run.controller, run.ts, run.every
@@ -258,10 +232,9 @@ def _recorded(run: _Run, kernel: Kernel, grid: _Grid, pieces: tuple[Any, Any, An
     gain = None
     if kind.sliding:
         gain = controller.quasi_sliding_gain(terms["w"] if stream is None else np.array([stream.w_max]))
-    sensor, actuator, disturbance = pieces
     info = {"plant": plant.name, "controller": repr(controller), "law": kind.name, "substeps": run.substeps,
             "compiled": kernel.compiled, "specialised": kernel.compiled and kernel.specialised,
-            "sensor": repr(sensor), "actuator": repr(actuator), "disturbance": repr(disturbance),
+            "sensor": repr(parts.sensor), "actuator": repr(parts.actuator), "disturbance": repr(parts.disturbance),
             "computation_delay": grid.delay, "settle": grid.settle, "t_end": (run.samples - 1) * ts}  # fmt: skip
     return SimulationResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, ts=ts, settle=grid.settle,
                             eta=run.eta, switching=switching_name(controller), quasi_sliding_gain=gain,
@@ -299,12 +272,13 @@ class _Run:
         return self.samples if self.every == 1 else min(SEGMENT, self.samples)
 
 
-def _prepare(plant: Plant, controller: SampledLaw, reference: Reference, t_final: float, ts: float, x0: object,
-             substeps: int, settle: float, bound: float, sensor: Sensor | None, actuator: Actuator | None,
-             disturbance: Disturbance | None, delay: int, every: int) -> _Run:  # fmt: skip
+def _prepare(plant: Plant, controller: SampledLaw, reference: Reference, x0: object, grid: RunGrid,
+             parts: Parts) -> _Run:  # fmt: skip
     """Check that the run fits in memory, then resolve its initial state, sensor, actuator and disturbance."""
+    sensor, actuator, disturbance = parts.sensor, parts.actuator, parts.disturbance
+    ts, substeps, every, delay = grid.ts, grid.substeps, grid.every, grid.delay
     n = plant.order
-    samples = sample_count(t_final, ts)
+    samples = grid.samples
     check_fits(f"simulate: {samples:,} samples of an order-{n} plant", _bytes_needed(samples, n, substeps, every, sensor,
                disturbance, controller), "record every k-th sample or none (record_every=k or 0; on the command line "
                "--record-every K), the metrics still taken from every sample")  # fmt: skip
@@ -319,7 +293,7 @@ def _prepare(plant: Plant, controller: SampledLaw, reference: Reference, t_final
     if disturbance is not None and not disturbance.pointwise:  # shaped over the whole run: tabulated once
         whole = disturbance.table(ts, samples, substeps)
     eta = controller.eta if controller.kind.sliding else None  # type: ignore[attr-defined]
-    return _Run(plant, controller, reference, ts, samples, substeps, bound, start, sensor, sens,
+    return _Run(plant, controller, reference, ts, samples, substeps, grid.bound, start, sensor, sens,
                 Pieces(sens.sense, sens.estimate, actuate), pa, sa, disturbance, whole, every, eta)  # fmt: skip
 
 
@@ -365,6 +339,10 @@ class _Buffers:
         return _Buffers(block[0], np.empty((span, run.plant.order + 1)), block[1], block[2], S, SD,
                         block[3 + 2 * kind.sliding :].T)  # fmt: skip
 
+    def rows(self, m: int) -> tuple[np.ndarray, ...]:
+        """The first m rows of each array, in the loop's order (T, X, U, UC, S, SD, TERMS)."""
+        return self.T[:m], self.X[:m], self.U[:m], self.UC[:m], self.S[:m], self.SD[:m], self.TERMS[:m]
+
 
 def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
              take: Callable[[int, tuple[np.ndarray, ...]], None] | None = None,
@@ -391,9 +369,9 @@ def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
             dist = run.whole_dist[2 * run.substeps * k0 : 2 * run.substeps * (k0 + m) + 1]
         else:
             dist = np.zeros(0) if run.disturbance is None else run.disturbance.table(ts, m + more, run.substeps, k0)
-        args = (plant.param_array, plant.gain, p_ctrl, controller.variant, mem.law, controller.coefficients, ref, mem.x,
-                ts, run.substeps, run.bound, sens.ps, mem.ss, noise, sens.pe, mem.se, run.pa, mem.sa, dist, k0,
-                run.samples - 1, mem.carry, b.T[:m], b.X[:m], b.U[:m], b.UC[:m], b.S[:m], b.SD[:m], b.TERMS[:m])  # fmt: skip
+        args = ((plant.param_array, plant.gain), (p_ctrl, controller.variant, mem.law, controller.coefficients),
+                (sens.ps, mem.ss, sens.pe, mem.se), (run.pa, mem.sa), (ts, run.substeps, run.bound, run.samples - 1),
+                (k0, ref, noise, dist, mem.x, mem.carry), b.rows(m))  # fmt: skip
         count, kernel = run_kernel(kernel, plant, controller, args, run.pieces)
         done += count
         if take is not None:

@@ -41,28 +41,28 @@ from mfsmc.simulation.channels import (
     many_channel_result,
 )
 from mfsmc.simulation.failure import Failure, UserFunctionError, function_name, likely_causes, stop_reason, stop_values
-from mfsmc.simulation.grid import sample_count, switching_name
+from mfsmc.simulation.grid import Ending, Parts, RunGrid, switching_name
 from mfsmc.simulation.result import MetricStream, SimulationResult, column_tolerance
 
 
-def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, t_final: float, ts: float,  # noqa: PLR0913
-                       x0: object, settle: float, bound: float, sensor: Any, actuator: Any, disturbance: Any,
-                       delay: int, every: int, tolerance: float | None = None) -> Any:  # fmt: skip
+def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, x0: object, grid: RunGrid,
+                       parts: Parts) -> Any:  # fmt: skip
     """The run of :func:`mfsmc.simulate` for a :class:`~mfsmc.plants.simulator.SimulatorPlant`: the pieces checked,
     the simulator reset, the loop of the module docstring, the result."""
-    refs = _checked_pieces(plant, controller, reference, disturbance)
-    grid = _Grid.of(plant, controller, refs, t_final, ts)
-    start = _reset(plant, x0, grid)
-    io = _Io.of(plant, sensor, actuator, delay, grid, ts)
-    rec = _Records.empty(grid.samples, grid.width, plant.channels, len(controller.kind.terms))
-    done, last = _run(plant, controller, grid, io, rec, ts, bound)
-    failure = _failure(controller, grid, last, done, ts, bound)
-    _check_tde(plant, controller, [start, *rec.X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, grid.state_cols]])
+    refs = _checked_pieces(plant, controller, reference, parts.disturbance)
+    ts = grid.ts
+    table = _Table.of(plant, controller, refs, grid)
+    start = _reset(plant, x0, table)
+    io = _Io.of(plant, parts.sensor, parts.actuator, grid.delay, table, ts)
+    rec = _Records.empty(table.samples, table.width, plant.channels, len(controller.kind.terms))
+    done, last = _run(plant, controller, table, io, rec, ts, grid.bound)
+    ending = Ending(done, table.samples, ts, _failure(controller, table, last, done, ts, grid.bound))
+    _check_tde(plant, controller, [start, *rec.X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, table.state_cols]])
     info = {"plant": plant.name, "controller": repr(controller), "law": controller.kind.name, "substeps": 1,
-            "compiled": False, "sensor": repr(io.sensor), "actuator": repr(actuator), "disturbance": repr(None),
-            "computation_delay": delay, "settle": settle, "t_end": (grid.samples - 1) * ts, "simulator": repr(plant),
-            "highest_derivative": "measured" if io.given else "estimated"}  # fmt: skip
-    return _result(controller, grid, rec, done, failure, info, ts, settle, every, tolerance)
+            "compiled": False, "sensor": repr(io.sensor), "actuator": repr(parts.actuator), "disturbance": repr(None),
+            "computation_delay": grid.delay, "settle": grid.settle, "t_end": (table.samples - 1) * ts,
+            "simulator": repr(plant), "highest_derivative": "measured" if io.given else "estimated"}  # fmt: skip
+    return _result(controller, table, rec, ending, info, grid)
 
 
 def _checked_pieces(plant: SimulatorPlant, controller: Any, reference: Any, disturbance: Any) -> list[Reference]:
@@ -80,7 +80,7 @@ def _checked_pieces(plant: SimulatorPlant, controller: Any, reference: Any, dist
 
 
 @dataclass(frozen=True)
-class _Grid:
+class _Table:
     """The samples and the reference: a sample of all channels is x_i … x_i^(n_i) of each, channel i from ``lows[i]``."""
 
     samples: int
@@ -92,8 +92,8 @@ class _Grid:
     ref: np.ndarray
 
     @classmethod
-    def of(cls, plant: SimulatorPlant, controller: Any, refs: list[Reference], t_final: float, ts: float) -> _Grid:
-        samples, orders, m = sample_count(t_final, ts), plant.orders, plant.channels
+    def of(cls, plant: SimulatorPlant, controller: Any, refs: list[Reference], grid: RunGrid) -> _Table:
+        samples, orders, m, ts = grid.samples, plant.orders, plant.channels, grid.ts
         width = plant.state_size + m
         check_fits(f"simulate: {samples:,} samples of the simulator plant {plant.name!r}",
                    8.0 * samples * (3 * width + 1 + m * (4 + len(controller.kind.terms))),
@@ -106,7 +106,7 @@ class _Grid:
         return cls(samples, orders, isinstance(controller, MultiChannelLaw), width, lows, state_cols, ref)
 
 
-def _reset(plant: SimulatorPlant, x0: object, grid: _Grid) -> np.ndarray:
+def _reset(plant: SimulatorPlant, x0: object, grid: _Table) -> np.ndarray:
     """Reset the simulator (at ``x0``, or the reference's start where it can be set); returns the state it started at."""
     if x0 is not None and not plant.can_set_state:
         raise ValueError(f"x0 cannot be given for plant {plant.name!r}: it starts at its own initial state")
@@ -134,7 +134,7 @@ class _Io:
     sa: Any
 
     @classmethod
-    def of(cls, plant: SimulatorPlant, sensor: Any, actuator: Any, delay: int, grid: _Grid, ts: float) -> _Io:
+    def of(cls, plant: SimulatorPlant, sensor: Any, actuator: Any, delay: int, grid: _Table, ts: float) -> _Io:
         orders, m = grid.orders, plant.channels
         x = _measured(plant, plant.state_size, 0.0)
         given = _call(plant, "highest", 0.0, np.zeros(m)) is not None
@@ -169,7 +169,7 @@ class _Records:
                    np.zeros((samples, m)), np.zeros((samples, m)), np.empty((samples, m, n_terms)))  # fmt: skip
 
 
-def _run(plant: SimulatorPlant, controller: Any, grid: _Grid, io: _Io, rec: _Records, ts: float,
+def _run(plant: SimulatorPlant, controller: Any, grid: _Table, io: _Io, rec: _Records, ts: float,
          bound: float) -> tuple[int, tuple[Any, ...]]:  # fmt: skip
     """The loop (the module docstring's steps 1–5); returns the samples done and the last sample's (x, highest
     derivatives, inputs applied, inputs commanded)."""
@@ -220,7 +220,7 @@ def _run(plant: SimulatorPlant, controller: Any, grid: _Grid, io: _Io, rec: _Rec
     return done, (x, hd_after, u0, u_cmd)
 
 
-def _failure(controller: Any, grid: _Grid, last: tuple[Any, ...], done: int, ts: float, bound: float) -> Failure | None:
+def _failure(controller: Any, grid: _Table, last: tuple[Any, ...], done: int, ts: float, bound: float) -> Failure | None:
     """Why the run stopped early (``None`` when it ran to the end)."""
     if done >= grid.samples:
         return None
@@ -232,33 +232,33 @@ def _failure(controller: Any, grid: _Grid, last: tuple[Any, ...], done: int, ts:
     return Failure(kind_, t_diverged, message, hints=likely_causes(None, controller, ts, False))
 
 
-def _result(controller: Any, grid: _Grid, rec: _Records, done: int, failure: Failure | None, info: dict[str, Any],
-            ts: float, settle: float, every: int, tolerance: float | None) -> Any:  # noqa: PLR0913  # fmt: skip
+def _result(controller: Any, table: _Table, rec: _Records, ending: Ending, info: dict[str, Any],
+            grid: RunGrid) -> Any:  # fmt: skip
     """The result of the samples done: every ``every``-th kept, the metrics of all of them."""
-    kind, orders, ref = controller.kind, grid.orders, grid.ref
-    diverged = done < grid.samples
-    t_diverged = done * ts if diverged else None
-    tolerances = [column_tolerance(ref[:, lo], tolerance) for lo in grid.lows]
+    done, diverged, t_diverged, failure = ending.done, ending.diverged, ending.t_diverged, ending.failure
+    ts, settle, every, tolerance = grid.ts, grid.settle, grid.every, grid.tolerance
+    kind, orders, ref = controller.kind, table.orders, table.ref
+    tolerances = [column_tolerance(ref[:, lo], tolerance) for lo in table.lows]
     names = (("s", "sdot") if kind.sliding else ()) + kind.terms
     columns = ([rec.S[:done], rec.SD[:done]] if kind.sliding else []) + [rec.TERMS[:done, :, j] for j in range(len(kind.terms))]
     signals = (rec.T[:done], rec.X[:done], ref[:done], rec.U[:done], rec.UC[:done])
     terms = dict(zip(names, columns, strict=True))
     streams = None
     if every != 1:  # the metrics of every sample; then only every k-th is kept
-        streams = [_stream(controller, i, n, ts, settle) if grid.many else
+        streams = [_stream(controller, i, n, ts, settle) if table.many else
                    MetricStream(n, ts, settle, getattr(controller, "eta", None), switching_name(controller),
                                 lambda w_max: controller.quasi_sliding_gain(np.array([w_max])), True)
                    for i, n in enumerate(orders)]  # fmt: skip
-        for i, (n, lo) in enumerate(zip(orders, grid.lows, strict=True)):
+        for i, (n, lo) in enumerate(zip(orders, table.lows, strict=True)):
             cols = slice(lo, lo + n + 1)
             streams[i].add(rec.T[:done], rec.X[:done, cols] - ref[:done, cols], rec.U[:done, i],
                            {k: v[:, i] for k, v in terms.items()}, ref[:, lo])  # fmt: skip
         keep = slice(0, done, every) if every else slice(0, 0)
         signals = tuple(a[keep] for a in signals)
         terms = {k: v[keep] for k, v in terms.items()}
-    if grid.many:
-        return many_channel_result(controller, orders, signals, terms, ts, settle, diverged, t_diverged,
-                                   {**info, "channels": len(orders)}, every, streams, tolerances, failure)  # fmt: skip
+    if table.many:
+        return many_channel_result(controller, orders, (signals, terms), grid, ending, {**info, "channels": len(orders)},
+                                   (streams, tolerances))  # fmt: skip
     t_, x_, xd_, u_, uc_ = signals
     one = {k: v[:, 0] for k, v in terms.items()}
     gain = None

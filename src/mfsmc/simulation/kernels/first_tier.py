@@ -153,10 +153,10 @@ def _first_tier_kernel(key: str, first_tier: Callable[[], tuple[tuple[int, ...],
     addresses, loop = found
     extra = np.array(addresses, dtype=np.int64).view(np.float64)
 
-    def run(p_plant: np.ndarray, *rest: Any) -> int:
+    def run(plant: tuple[Any, ...], *rest: Any) -> int:
         running = bool(loop.signatures)  # a call that compiles (or loads) the shared loop is not time on it
         start = time.perf_counter()
-        count = loop(np.concatenate((p_plant, extra)), *rest)
+        count = loop((np.concatenate((plant[0], extra)), *plant[1:]), *rest)
         if running:
             _SECONDS[key] += time.perf_counter() - start
         return count  # type: ignore[no-any-return]

@@ -11,7 +11,6 @@ and by :mod:`.first_tier` (the many-channel constants).
 from __future__ import annotations
 
 import functools
-import inspect
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -157,10 +156,9 @@ def _python_twin(template: Path, bindings: dict[str, Any], pieces: Pieces, reaso
         if isinstance(value, CPUDispatcher) and name != "closed_loop":
             namespace[name] = pure_python(value)
     loop = namespace["closed_loop"].py_func
-    u_arg = list(inspect.signature(loop).parameters).index("U")
 
     def run(*args: Any) -> int:
-        U = args[u_arg]
+        U = args[-1][2]  # the records (T, X, U, …), the loop's last argument
         U[:] = np.nan  # a recorded input is always finite: the first NaN marks the end
         with np.errstate(all="ignore"):
             try:
