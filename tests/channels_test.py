@@ -425,7 +425,7 @@ def test_carved_arrays_do_not_overlap_and_start_staggered_in_their_pages() -> No
     from hypothesis import given
     from hypothesis import strategies as st
 
-    from mfsmc.simulation.channels import carve
+    from mfsmc.simulation.grid import carve
 
     @given(st.lists(st.tuples(st.integers(1, 3000), st.integers(1, 4)), min_size=1, max_size=8))
     def check(dims: list[tuple[int, int]]) -> None:

@@ -28,6 +28,7 @@ from mfsmc.simulation.grid import (
     SEGMENT,
     Ending,
     Parts,
+    Records,
     RunGrid,
     batch_metrics,
     join_pieces,
@@ -157,9 +158,8 @@ class _Segments:
         grid, m = self.grid, plant.channels
         kind, span, samples, ts = controller.kind, grid.span, grid.samples, grid.ts
         names = (("s", "sdot") if kind.sliding else ()) + kind.terms
-        rows_s = span if kind.sliding else 0
-        T, X, U, UC, S, SD, TERMS = carve([(span,), (span, grid.width), (span, m), (span, m), (rows_s, m), (rows_s, m),
-                                           (span, m, len(kind.terms))])  # fmt: skip
+        rec = Records.for_channels(span, grid.width, m, kind)
+        T, X, U, UC, S, SD, TERMS = rec.head(span)
         bmat = plant.B(0.0, start) if plant.gain_function is None else np.zeros((m, m))
         state, p_ctrl, coef = controller.initial_state(), controller.parameters.copy(), controller.coefficients
         x, carry = start.copy(), np.zeros(m)
@@ -177,7 +177,7 @@ class _Segments:
                 self.b_states.append(x.copy())
             args = ((plant.param_array, bmat), (p_ctrl, state, coef), (ps, ss, pe, se), (pa, sa),
                     (ts, grid.substeps, bound, samples - 1), (k0, ref, noise, dist, x, carry),
-                    (T[:rows], X[:rows], U[:rows], UC[:rows], S[:rows], SD[:rows], TERMS[:rows]))  # fmt: skip
+                    rec.head(rows))  # fmt: skip
             count, self.kernel = run_kernel(self.kernel, plant, controller, args, self.pieces)  # type: ignore[arg-type]
             self.done += count
             columns = ([S[:count], SD[:count]] if kind.sliding else []) + [TERMS[:count, :, j] for j in range(len(kind.terms))]
@@ -255,24 +255,6 @@ def many_channel_result(controller: Any, orders: tuple[int, ...], recorded: tupl
     return MultiChannelResult(t=t_, x=x_, x_d=xd_, u=u_, u_commanded=uc_, terms=terms, channels=tuple(channels), ts=ts,
                               settle=settle, diverged=diverged, t_diverged=t_diverged, info=info, record_every=every,
                               failure=failure)  # fmt: skip
-
-
-def carve(shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
-    """Float arrays of these shapes, cut from one block, each starting 320 bytes further into a 4 KiB page.
-
-    The loop writes all of them at every sample. Arrays allocated apart start
-    at the same offset in their pages, and stores to many addresses 4 KiB apart
-    stall each other on x86 (4K aliasing): one block, staggered, avoids that.
-    """
-    sizes = [int(np.prod(shape)) for shape in shapes]
-    stagger = 40  # float64s: 320 bytes
-    out, at = [], 0
-    block = np.empty(sum(sizes) + 512 * len(sizes))
-    for i, (shape, size) in enumerate(zip(shapes, sizes, strict=True)):
-        at += (stagger * (i + 1) - at) % 512  # the start of array i is i·320 bytes past a 4 KiB boundary, mod 4 KiB
-        out.append(block[at : at + size].reshape(shape))
-        at += size
-    return out
 
 
 def _state_columns(plant: MultiChannelPlant) -> np.ndarray:

@@ -1,5 +1,6 @@
-"""The sampled grid and what every loop of a run shares: sample counts, the default settling time,
-segments, joining recorded pieces, spans of cells on threads, and the batched loop's metrics.
+"""The sampled grid and what every loop of a run shares: the run's grid (:class:`RunGrid`), its parts and how it
+ended, sample counts, the default settling time, the records a loop writes (:class:`Records`), joining recorded
+pieces, spans of cells on threads, and the batched loop's metrics.
 
 The lowest module of :mod:`mfsmc.simulation` after the kernels and results: the entry points
 (``simulate.py``, ``channels.py``, ``simulator.py``, ``batch.py``) import it, it imports none of them.
@@ -188,3 +189,54 @@ def batch_metrics(row: np.ndarray, n: int, ts: float, samples: int, k_settle: in
     m["diverged"] = diverged
     m["t_diverged"] = count * ts if diverged else None
     return verdict(m, tolerance)
+
+
+@dataclass(frozen=True)
+class Records:
+    """The arrays a loop writes, row k for sample k: t_k, the sample (x_i … x_i^(n_i) of each channel), the applied
+    and the commanded inputs, the true s and ṡ (a law with a sliding variable), the law's terms."""
+
+    T: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    UC: np.ndarray
+    S: np.ndarray
+    SD: np.ndarray
+    TERMS: np.ndarray
+
+    @staticmethod
+    def for_one_channel(rows: int, order: int, kind: Any) -> Records:
+        """The records of the single-channel loop: one input column, the scalar signals rows of one block, large
+        enough for transparent huge pages, which spares most of the page faults of new arrays."""
+        block = np.empty((3 + 2 * kind.sliding + len(kind.terms), rows))
+        S, SD = block[3:5] if kind.sliding else np.empty((2, 0))
+        return Records(block[0], np.empty((rows, order + 1)), block[1], block[2], S, SD, block[3 + 2 * kind.sliding :].T)
+
+    @staticmethod
+    def for_channels(rows: int, width: int, m: int, kind: Any) -> Records:
+        """The records of m channels (samples ``width`` wide), cut from one staggered block (:func:`carve`)."""
+        rows_s = rows if kind.sliding else 0
+        return Records(*carve([(rows,), (rows, width), (rows, m), (rows, m), (rows_s, m), (rows_s, m),
+                               (rows, m, len(kind.terms))]))  # fmt: skip
+
+    def head(self, m: int) -> tuple[np.ndarray, ...]:
+        """The first m rows of each array, in the loops' order (T, X, U, UC, S, SD, TERMS)."""
+        return self.T[:m], self.X[:m], self.U[:m], self.UC[:m], self.S[:m], self.SD[:m], self.TERMS[:m]
+
+
+def carve(shapes: list[tuple[int, ...]]) -> list[np.ndarray]:
+    """Float arrays of these shapes, cut from one block, each starting 320 bytes further into a 4 KiB page.
+
+    The loop writes all of them at every sample. Arrays allocated apart start
+    at the same offset in their pages, and stores to many addresses 4 KiB apart
+    stall each other on x86 (4K aliasing): one block, staggered, avoids that.
+    """
+    sizes = [int(np.prod(shape)) for shape in shapes]
+    stagger = 40  # float64s: 320 bytes
+    out, at = [], 0
+    block = np.empty(sum(sizes) + 512 * len(sizes))
+    for i, (shape, size) in enumerate(zip(shapes, sizes, strict=True)):
+        at += (stagger * (i + 1) - at) % 512  # the start of array i is i·320 bytes past a 4 KiB boundary, mod 4 KiB
+        out.append(block[at : at + size].reshape(shape))
+        at += size
+    return out

@@ -35,7 +35,7 @@ from mfsmc.simulation.failure import (
     stop_values,
     watched,
 )
-from mfsmc.simulation.grid import SEGMENT, Parts, RunGrid, join_pieces, switching_name
+from mfsmc.simulation.grid import SEGMENT, Parts, Records, RunGrid, join_pieces, switching_name
 from mfsmc.simulation.kernels import Kernel, Pieces, compiled_kernel, python_kernel, run_kernel
 from mfsmc.simulation.result import MetricStream, SimulationResult, reference_tolerance
 from mfsmc.simulation.simulator import simulate_simulator
@@ -317,36 +317,9 @@ def _fresh(run: _Run) -> _Memory:
                    run.sa.copy(), draw)  # fmt: skip
 
 
-@dataclass(frozen=True)
-class _Buffers:
-    """The arrays a piece of the loop writes: t, x, u, u_cmd, the true s and ṡ, the law's terms."""
-
-    T: np.ndarray
-    X: np.ndarray
-    U: np.ndarray
-    UC: np.ndarray
-    S: np.ndarray
-    SD: np.ndarray
-    TERMS: np.ndarray
-
-    @staticmethod
-    def of(run: _Run, span: int) -> _Buffers:
-        kind = run.controller.kind
-        # One block for the scalar signals: large enough for transparent huge pages, which spares most of the
-        # page faults of new arrays.
-        block = np.empty((3 + 2 * kind.sliding + len(kind.terms), span))
-        S, SD = block[3:5] if kind.sliding else np.empty((2, 0))
-        return _Buffers(block[0], np.empty((span, run.plant.order + 1)), block[1], block[2], S, SD,
-                        block[3 + 2 * kind.sliding :].T)  # fmt: skip
-
-    def rows(self, m: int) -> tuple[np.ndarray, ...]:
-        """The first m rows of each array, in the loop's order (T, X, U, UC, S, SD, TERMS)."""
-        return self.T[:m], self.X[:m], self.U[:m], self.UC[:m], self.S[:m], self.SD[:m], self.TERMS[:m]
-
-
 def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
              take: Callable[[int, tuple[np.ndarray, ...]], None] | None = None,
-             buffers: _Buffers | None = None) -> tuple[int, Kernel, tuple[float, ...]]:  # fmt: skip
+             buffers: Records | None = None) -> tuple[int, Kernel, tuple[float, ...]]:  # fmt: skip
     """Run samples ``first`` … ``stop − 1`` from ``mem``, piece by piece, handing each piece's signals to ``take``.
 
     Returns the samples run, the kernel (a compiled one that Numba could not
@@ -356,7 +329,7 @@ def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
     plant, controller, n, ts = run.plant, run.controller, run.plant.order, run.ts
     kind = controller.kind
     span = min(run.span, stop - first)
-    b = _Buffers.of(run, span) if buffers is None else buffers
+    b = Records.for_one_channel(span, run.plant.order, run.controller.kind) if buffers is None else buffers
     p_ctrl = controller.parameters.copy()
     sens = run.sens
     done = 0
@@ -371,7 +344,7 @@ def _execute(run: _Run, mem: _Memory, kernel: Kernel, first: int, stop: int,
             dist = np.zeros(0) if run.disturbance is None else run.disturbance.table(ts, m + more, run.substeps, k0)
         args = ((plant.param_array, plant.gain), (p_ctrl, controller.variant, mem.law, controller.coefficients),
                 (sens.ps, mem.ss, sens.pe, mem.se), (run.pa, mem.sa), (ts, run.substeps, run.bound, run.samples - 1),
-                (k0, ref, noise, dist, mem.x, mem.carry), b.rows(m))  # fmt: skip
+                (k0, ref, noise, dist, mem.x, mem.carry), b.head(m))  # fmt: skip
         count, kernel = run_kernel(kernel, plant, controller, args, run.pieces)
         done += count
         if take is not None:
@@ -407,7 +380,7 @@ def _replay(run: _Run, kernel: Kernel, k: int) -> Failure | None:
         _execute(run, mem, kernel, 0, first)
     name = function_name(run.plant.drift)
     stop = min(k + 1, run.samples)
-    buffers = _Buffers.of(run, stop - first)
+    buffers = Records.for_one_channel(stop - first, run.plant.order, run.controller.kind)
     acting = float(mem.carry[0])  # the input acting at the first replayed sample
     try:
         _execute(run, mem, python_kernel(run.plant, run.controller, run.pieces, replay=True), first, stop, None, buffers)

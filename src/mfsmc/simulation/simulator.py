@@ -41,7 +41,7 @@ from mfsmc.simulation.channels import (
     many_channel_result,
 )
 from mfsmc.simulation.failure import Failure, UserFunctionError, function_name, likely_causes, stop_reason, stop_values
-from mfsmc.simulation.grid import Ending, Parts, RunGrid, switching_name
+from mfsmc.simulation.grid import Ending, Parts, Records, RunGrid, switching_name
 from mfsmc.simulation.result import MetricStream, SimulationResult, column_tolerance
 
 
@@ -54,7 +54,7 @@ def simulate_simulator(plant: SimulatorPlant, controller: Any, reference: Any, x
     table = _Table.of(plant, controller, refs, grid)
     start = _reset(plant, x0, table)
     io = _Io.of(plant, parts.sensor, parts.actuator, grid.delay, table, ts)
-    rec = _Records.empty(table.samples, table.width, plant.channels, len(controller.kind.terms))
+    rec = Records.for_channels(table.samples, table.width, plant.channels, controller.kind)
     done, last = _run(plant, controller, table, io, rec, ts, grid.bound)
     ending = Ending(done, table.samples, ts, _failure(controller, table, last, done, ts, grid.bound))
     _check_tde(plant, controller, [start, *rec.X[np.linspace(0, max(done - 1, 0), min(TDE_CHECKS, done)).astype(int)][:, table.state_cols]])
@@ -151,25 +151,7 @@ class _Io:
         return cls(given, x, sensor, sense, estimate, ps, ss, pe, se, noise, actuate, pa, sa)
 
 
-@dataclass(frozen=True)
-class _Records:
-    """What the loop records, sample by sample."""
-
-    T: np.ndarray
-    X: np.ndarray
-    U: np.ndarray
-    UC: np.ndarray
-    S: np.ndarray
-    SD: np.ndarray
-    TERMS: np.ndarray
-
-    @classmethod
-    def empty(cls, samples: int, width: int, m: int, n_terms: int) -> _Records:
-        return cls(np.empty(samples), np.empty((samples, width)), np.empty((samples, m)), np.empty((samples, m)),
-                   np.zeros((samples, m)), np.zeros((samples, m)), np.empty((samples, m, n_terms)))  # fmt: skip
-
-
-def _run(plant: SimulatorPlant, controller: Any, grid: _Table, io: _Io, rec: _Records, ts: float,
+def _run(plant: SimulatorPlant, controller: Any, grid: _Table, io: _Io, rec: Records, ts: float,
          bound: float) -> tuple[int, tuple[Any, ...]]:  # fmt: skip
     """The loop (the module docstring's steps 1–5); returns the samples done and the last sample's (x, highest
     derivatives, inputs applied, inputs commanded)."""
@@ -232,7 +214,7 @@ def _failure(controller: Any, grid: _Table, last: tuple[Any, ...], done: int, ts
     return Failure(kind_, t_diverged, message, hints=likely_causes(None, controller, ts, False))
 
 
-def _result(controller: Any, table: _Table, rec: _Records, ending: Ending, info: dict[str, Any],
+def _result(controller: Any, table: _Table, rec: Records, ending: Ending, info: dict[str, Any],
             grid: RunGrid) -> Any:  # fmt: skip
     """The result of the samples done: every ``every``-th kept, the metrics of all of them."""
     done, diverged, t_diverged, failure = ending.done, ending.diverged, ending.t_diverged, ending.failure
