@@ -32,7 +32,7 @@ import numpy as np
 from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
 from mfsmc.controllers.law import surface
-from mfsmc.simulation._rk4 import channel_rates, copy_into, lag_decay
+from mfsmc.simulation._rk4 import channel_rates, copy_into, lag_decay, within
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, X, p) -> m values f_i
@@ -83,12 +83,7 @@ def read(sensing, k, x, highest_i, u_out, noise_row, views):
 @numba.njit(inline="always", error_model="numpy")
 def in_bound(bound, x, hd, u0, u_cmd):
     """Whether every |x^(i)|, |x_i^(n_i)|, |u_i| and |u_cmd,i| is within ``bound`` (False for a NaN)."""
-    ok = True
-    for i in range(M):
-        ok = ok and abs(hd[i]) <= bound and abs(u0[i]) <= bound and abs(u_cmd[i]) <= bound
-    for i in range(NX):
-        ok = ok and abs(x[i]) <= bound
-    return ok
+    return within(bound, hd, M) and within(bound, u0, M) and within(bound, u_cmd, M) and within(bound, x, NX)
 
 
 @numba.njit(inline="always", error_model="numpy")

@@ -47,7 +47,7 @@ import numba
 from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
 from mfsmc.controllers.law import surface
-from mfsmc.simulation._rk4 import copy_into, lag_decay, rk4_interval
+from mfsmc.simulation._rk4 import copy_into, lag_decay, rk4_interval, within
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
@@ -76,10 +76,7 @@ def read(sensing, k, true_meas, u_out, noise_row, meas, ts):
 @numba.njit(inline="always", error_model="numpy")
 def in_bound(bound, x, n, hd, u0, u_cmd):
     """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN)."""
-    ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
-    for i in range(n):
-        ok = ok and abs(x[i]) <= bound
-    return ok
+    return abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound and within(bound, x, n)
 
 
 @numba.njit(inline="always", error_model="numpy")

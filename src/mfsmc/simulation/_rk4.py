@@ -110,3 +110,12 @@ def lag_decay(tau, h):
     """The decay (e^{−h/2τ}, e^{−h/τ}) of an input relaxing with time constant τ over h/2 and h (0: held)."""
     e_half = math.exp(-0.5 * h / tau) if tau > 0.0 else 0.0
     return e_half, e_half * e_half
+
+
+@numba.njit(inline="always", error_model="numpy")
+def within(bound, x, size):
+    """Whether |x[i]| ≤ ``bound`` for every i < size (False for a NaN)."""
+    ok = True
+    for i in range(size):
+        ok = ok and abs(x[i]) <= bound
+    return ok
