@@ -116,19 +116,22 @@ def record_law(records, k, state, true_meas, ref_k, coef, hd):
 
 
 @numba.njit(inline="always", error_model="numpy")
-def rk4_channels(plant, x, interval, inputs, forcing, stages):
+def rk4_channels(drift, gain, plant, x, span, inputs, stages):
     """:func:`~mfsmc.simulation._rk4.rk4_interval` for the m channels; the inputs ``u`` become those at the end.
 
-    ``plant`` = (p_plant, bmat); ``interval`` = (t, h, substeps); ``inputs`` =
-    (u, c, e_half, e_full): the inputs start at u and relax towards c, channel
-    by channel; ``forcing`` = (f0, B0, dist, j0): the drift and input matrix at
-    the start, already known, and one row of the half-step grid per channel
-    (no columns: none); ``stages`` = (xt, k1, k2, k3, k4, ut, dv).
+    ``drift`` and ``gain`` come as arguments, not as the copy's globals: so the
+    inliner meets their calls once this body is in the loop, not before
+    (inlining a body that already holds four drifts and four gains costs the
+    arm's loop seconds of compile time). ``plant`` = (p_plant, bmat); ``span``
+    = (t, h, substeps, f0, B0, dist, j0): the interval, the drift and input
+    matrix at its start, already known, and one row of the half-step grid per
+    channel (no columns: none) from column j0; ``inputs`` = (u, c, e_half,
+    e_full): the inputs start at u and relax towards c, channel by channel;
+    ``stages`` = (xt, k1, k2, k3, k4, ut, dv).
     """
     p_plant, bmat = plant
-    t, h, substeps = interval
+    t, h, substeps, f0, B0, dist, j0 = span
     u, c, e_half, e_full = inputs
-    f0, B0, dist, j0 = forcing
     xt, k1, k2, k3, k4, ut, dv = stages
     layout = (OFFSETS, ORDERS, M)
     has_dist = dist.shape[1] > 0
@@ -217,7 +220,8 @@ def closed_loop(plant, law, sensing, actuation, grid, piece, records):
         if kg == last:
             break
         copy_into(u0, u_out, M)
-        rk4_channels(plant, x, (t, h, substeps), (u_out, c, e_half, e_full), (f0, B0, dist, 2 * substeps * k), stages)
+        rk4_channels(drift, gain, plant, x, (t, h, substeps, f0, B0, dist, 2 * substeps * k), (u_out, c, e_half, e_full),
+                     stages)  # fmt: skip
     copy_into(state, memory, LAW_MEMORY)
     copy_into(x, x0, NX)
     copy_into(u_out, carry, M)
