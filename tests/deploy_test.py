@@ -193,6 +193,100 @@ def test_the_applied_input_set_in_c_is_the_one_set_in_python(tmp_path: Path) -> 
         np.testing.assert_allclose(list(u), expected, rtol=0, atol=1e-15)
 
 
+def _object(law, tmp: Path, real: str, flags=()) -> Path:  # type: ignore[no-untyped-def]
+    export_c(law, tmp / real, 1e-3, name="ctrl", real=real)
+    obj = tmp / real / "ctrl.o"
+    subprocess.run([GCC, *STRICT, *flags, "-c", str(tmp / real / "ctrl.c"), "-o", str(obj)], check=True, capture_output=True)
+    return obj
+
+
+def _symbols(obj: Path, *options: str) -> list[tuple[str, str]]:
+    """(type, name) of each symbol nm lists for ``obj``."""
+    out = subprocess.run(["nm", *options, str(obj)], check=True, capture_output=True, text=True).stdout
+    return [(line.split()[-2], line.split()[-1]) for line in out.splitlines() if line.strip()]
+
+
+NM = shutil.which("nm")
+
+
+@pytest.mark.skipif(NM is None, reason="needs nm (binutils) to list the object's symbols")
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_step_calls_no_libm_function_but_sqrt_and_fabs(case: str, tmp_path: Path) -> None:
+    """Compiled with -fno-builtin, so that every call stays a call: what the object needs from outside is at most
+    sqrt and fabs (their float forms in a float build); the boundary layer's exp is a constant of the file."""
+    _, law, _ = CASES[case]()
+    for real, allowed in (("double", {"sqrt", "fabs"}), ("float", {"sqrtf", "fabsf"})):
+        needed = {name for kind, name in _symbols(_object(law, tmp_path, real, ("-O2", "-fno-builtin")), "-u")}
+        assert needed <= allowed, f"{case} ({real}) calls {sorted(needed - allowed)}"
+        if "super_twisting" in case:
+            assert {"sqrt", "sqrtf"} & needed  # the check sees calls: super-twisting's sqrt|s| is one
+
+
+@pytest.mark.skipif(NM is None, reason="needs nm (binutils) to list the object's symbols")
+@pytest.mark.parametrize("case", ["model_free-boundary_layer-order3", "arm-model_free", "arm-per_channel_pid"])
+def test_the_files_hold_no_mutable_global(case: str, tmp_path: Path) -> None:
+    """Every datum of the object is read-only (nm's r/R) or the caller's: instances in separate structs share nothing."""
+    _, law, _ = CASES[case]()
+    symbols = _symbols(_object(law, tmp_path, "double", ("-O0",)))
+    writable = [(kind, name) for kind, name in symbols if kind in "BbDdCGgSsVv"]
+    assert not writable, writable
+    assert any(kind in "rR" for kind, _ in symbols)  # the constant tables are there, read-only (-O0 keeps them)
+
+
+def test_no_loop_of_the_step_depends_on_the_data() -> None:
+    """Every loop of every exported law runs to a bound fixed by the files (the channels, an order, a length):
+    no while, no goto, no for whose bound is a value the step computes."""
+    bounds = re.compile(r"^(n|MFSMC_M|M_SIZE|\d+|[A-Z_]+_LENGTH)$")
+    for case, make in CASES.items():
+        _, law, _ = make()
+        _, body = c_code(law, 1e-3)
+        assert not re.search(r"\b(while|goto)\b", body), case
+        loops = re.findall(r"for \((\w+) = [^;]+; \1 < ([^;]+);", body)
+        assert loops and len(loops) == body.count("for ("), case
+        assert all(bounds.match(bound.strip()) for _, bound in loops), (case, loops)
+    assert "int n = (int)p[P_order]" in c_code(IntelligentPID(2, 0.5, 100.0, 10.0, 20.0), 1e-3)[1]  # n: a constant
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_a_non_finite_input_holds_the_last_input_and_says_so(real: str, tmp_path: Path) -> None:
+    """A NaN or an infinite value in meas or ref: the step returns NAME_HELD with the last u and leaves the law's memory as
+    it was; the next finite sample is the Python law's step as if the held ones had not come."""
+    law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=[0.2, 0.3], switching=["sign", "boundary_layer"],
+                       input_gain=arm_bbar(), u_limits=(-40.0, 40.0))  # fmt: skip
+    lib = build(law, tmp_path, 1e-3, real=real)
+    c_real, np_real = (ctypes.c_double, np.float64) if real == "double" else (ctypes.c_float, np.float32)
+
+    class State(ctypes.Structure):
+        _fields_ = [("memory", c_real * law.initial_state().size), ("k", ctypes.c_ulong)]
+
+    state, u = State(), (c_real * 2)()
+    lib.ctrl_init(ctypes.byref(state))
+    rng = np.random.default_rng(7)
+    good = [np_real(rng.normal(size=6)) for _ in range(3)]
+    zero = np.zeros(6, dtype=np_real)
+    bad = [np.where(np.arange(6) == i, v, zero).astype(np_real) for i, v in ((2, np.nan), (5, np.inf), (0, -np.inf))]
+
+    def step(meas, ref):  # type: ignore[no-untyped-def]
+        m, r = (c_real * 6)(*map(float, meas)), (c_real * 6)(*map(float, ref))
+        return lib.ctrl_step(ctypes.byref(state), m, r, u), np.array(list(u))
+
+    python = law.replace()
+    status, first = step(good[0], zero)
+    assert status == 0 and np.abs(first).max() > 0
+    python.step(good[0].astype(float), zero.astype(float), dt=1e-3)
+    memory = list(state.memory)
+    for meas, ref in [(bad[0], zero), (good[1], bad[1]), (bad[2], bad[2])]:
+        status, held = step(meas, ref)
+        assert status == 1 and list(state.memory) == memory  # HELD, nothing of the law moved
+        np.testing.assert_array_equal(held, first)
+    assert state.k == 4
+    status, after = step(good[1], zero)
+    expected = np.atleast_1d(python.step(good[1].astype(float), zero.astype(float), dt=1e-3))
+    assert status == 0
+    np.testing.assert_allclose(after, expected, rtol=0, atol=1e-12 if real == "double" else 1e-4 * np.abs(expected).max())
+    assert "#define CTRL_HELD 1" in (tmp_path / "src" / "ctrl.h").read_text()
+
+
 def test_two_controllers_link_into_one_program(tmp_path: Path) -> None:
     """Names keep two exported laws apart: one double, one float, in one program, each as in Python."""
     export_c(ModelFreeSMC(2, 20.0, 0.1, input_gain=0.5), tmp_path / "a", 1e-3, name="pitch")
@@ -224,7 +318,7 @@ int main(void)
 def test_generated_files_name_their_source_and_constants(tmp_path: Path) -> None:
     header, body = c_code(TDC(2, 20.0, input_gain=0.5), 1e-4, name="axis", source="pitch.toml")
     assert "generated by mfsmc" in header and "from pitch.toml" in body
-    assert "#define AXIS_TS 0.0001" in header and "void axis_step(axis_t *c, const axis_real_t *meas" in header
+    assert "#define AXIS_TS 0.0001" in header and "int axis_step(axis_t *c, const axis_real_t *meas" in header
     assert re.search(r"2\.0 /\* \[5\] inv_bbar \*/", body)  # 1/b̄, named by its slot
     assert "malloc" not in body and "static mfsmc_real_t" not in body.replace("static inline mfsmc_real_t", "")
 
@@ -265,6 +359,37 @@ def test_cli_export_writes_both_files_and_refuses_bad_input(tmp_path: Path) -> N
         bad = runner.invoke(cli, ["export-c", *args, "--out", str(out)])
         assert bad.exit_code == 2 and bad.output.startswith("mfsmc: error:") and message in bad.output, bad.output
         assert "Traceback" not in bad.output and not out.exists()  # nothing half-written
+
+
+@pytest.mark.parametrize("target", ["host", "cortex-m4f", "cortex-m7"])
+def test_a_target_sets_the_precision_and_its_makefile_fragment_builds_the_law(target: str, tmp_path: Path) -> None:
+    """--target: the precision (float on the M4F), and NAME.mk whose compiler and flags build the law (with make,
+    where the target's compiler is installed)."""
+    runner = CliRunner()
+    done = runner.invoke(cli, ["export-c", "mf-lin2-bl", "--out", str(tmp_path / "c"), "--name", "pitch", "--target", target])
+    assert done.exit_code == 0, done.output
+    header, fragment = (tmp_path / "c" / "pitch.h").read_text(), (tmp_path / "c" / "pitch.mk").read_text()
+    assert ("typedef float" in header) == (target == "cortex-m4f")
+    assert "-ffp-contract=off" in fragment and ("-mfpu=fpv4-sp-d16" in fragment) == (target == "cortex-m4f")
+    compiler = re.search(r"^PITCH_CC \?= (\S+)$", fragment, re.M).group(1)  # type: ignore[union-attr]
+    if shutil.which("make") is None or shutil.which(compiler) is None:
+        pytest.skip(f"needs make and {compiler} to build with the fragment")
+    (tmp_path / "Makefile").write_text("include c/pitch.mk\npitch.o: $(PITCH_SRC)\n\t$(PITCH_CC) $(PITCH_CFLAGS) "
+                                       "$(PITCH_INCLUDE) -Wall -Werror -c $(PITCH_SRC) -o $@\n")  # fmt: skip
+    subprocess.run(["make", "-s", "pitch.o"], cwd=tmp_path, check=True, capture_output=True, text=True)
+    assert (tmp_path / "pitch.o").stat().st_size > 0
+
+
+def test_export_refuses_a_target_it_does_not_know_or_a_precision_the_target_lacks(tmp_path: Path) -> None:
+    runner = CliRunner()
+    bad = runner.invoke(cli, ["export-c", "mf-lin2-bl", "--out", str(tmp_path / "x"), "--target", "cortex-m0"])
+    assert bad.exit_code == 2 and "target must be one of ('host', 'cortex-m4f', 'cortex-m7')" in bad.output
+    assert "Traceback" not in bad.output and len(bad.output.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+    with pytest.raises(ValueError, match="single precision only"):
+        export_c(TDC(2, 5.0), tmp_path / "y", 1e-3, real="double", target="cortex-m4f")
+    assert not (tmp_path / "y").exists()
+    float_m7 = export_c(TDC(2, 5.0), tmp_path / "z", 1e-3, real="float", target="cortex-m7")  # fpv5-d16 runs float too
+    assert [p.name for p in float_m7] == ["mfsmc_controller.h", "mfsmc_controller.c", "mfsmc_controller.mk"]
 
 
 def test_export_never_writes_over_a_file_it_did_not_write(tmp_path: Path) -> None:

@@ -537,9 +537,11 @@ def sweep(sweep_file: Path, out: Path | None, jobs: int, dask_local: int | None,
 @click.option("--name", default="mfsmc_controller", show_default=True,
               help="A C identifier: the files, the type NAME_t and the functions NAME_init, NAME_step.")  # fmt: skip
 @click.option("--float", "single", is_flag=True, help="A float build, for processors without a double-precision unit.")
+@click.option("--target", default=None, metavar="host|cortex-m4f|cortex-m7",
+              help="The processor: its precision (float on a Cortex-M4F) and a Makefile fragment NAME.mk with its flags.")  # fmt: skip
 @FORCE
 @user_errors
-def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> None:
+def export_c(scenario: str, out: Path, name: str, single: bool, target: str | None, force: bool) -> None:
     """Write the scenario's law as C99, with its gains and sample time as constants.
 
     \b
@@ -551,13 +553,14 @@ def export_c(scenario: str, out: Path, name: str, single: bool, force: bool) -> 
     of the scenario stay behind: the C is the law alone.
     """
     from mfsmc.deploy import export_c as write_c
+    from mfsmc.deploy.c import target_real
     from mfsmc.scenarios import load_scenario_or_case
 
+    real = target_real(target or "host", "float" if single else None)  # an unknown target: refused before any work
     case = load_scenario_or_case(scenario)
     source = Path(scenario).name if Path(scenario).suffix == ".toml" else case.id
-    paths = write_c(case.controller, out, case.ts, name=name, real="float" if single else "double", source=source,
-                    force=force)  # fmt: skip
-    click.echo(f"wrote {paths[0]} and {paths[1]} ({case.controller!r}, Ts = {case.ts:g} s)")
+    paths = write_c(case.controller, out, case.ts, name=name, real=real, target=target, source=source, force=force)
+    click.echo(f"wrote {', '.join(map(str, paths[:-1]))} and {paths[-1]} ({real}; {case.controller!r}, Ts = {case.ts:g} s)")
 
 
 @cli.command()

@@ -49,7 +49,8 @@ static inline void mfsmc_surface(const mfsmc_real_t *coef, const mfsmc_real_t *m
     }
 }
 
-/* The switching term w(s); writes the layer rate and the next width (eq. 47, 54-56). */
+/* The switching term w(s); writes the layer rate and the next width (eq. 47, 54-56); the layer's decay over the
+   sample is the file's constant (mfsmc_layer_decay). */
 static inline mfsmc_real_t mfsmc_switching_term(mfsmc_real_t mode, mfsmc_real_t s, mfsmc_real_t K, mfsmc_real_t lam,
                                                 mfsmc_real_t drive, mfsmc_real_t phi, mfsmc_real_t dt,
                                                 mfsmc_real_t *phidot, mfsmc_real_t *phi_next)
@@ -69,6 +70,6 @@ static inline mfsmc_real_t mfsmc_switching_term(mfsmc_real_t mode, mfsmc_real_t 
     *phidot = -lam * phi + drive; /* eq. 55 */
     w = (K - *phidot) * mfsmc_sat(s / phi); /* eq. 54 */
     phi_inf = drive / lam;
-    *phi_next = phi_inf + (phi - phi_inf) * MFSMC_EXP(-lam * dt);
+    *phi_next = phi_inf + (phi - phi_inf) * mfsmc_layer_decay(lam, dt);
     return w;
 }
