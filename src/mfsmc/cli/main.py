@@ -843,9 +843,12 @@ def list_() -> None:
 @click.option("--sweep", "sweep_cells", type=click.IntRange(1, 1_000_000), default=None, metavar="CELLS",
               help="Instead: the batched sweep loop on CELLS cells × 300,000 steps (1024 is the reference case), "
                    "and the same work in C, built with mfsmc's arithmetic and with fused multiply-adds.")  # fmt: skip
+@click.option("--cores", is_flag=True,
+              help="Instead: each exported law on an emulated Cortex-M4F (float) and Cortex-M7 (double): instructions per "
+                   "step, flash and RAM (needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm).")  # fmt: skip
 @user_errors
 def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: bool, no_first_run: bool,
-          sweep_cells: int | None) -> None:  # fmt: skip
+          sweep_cells: int | None, cores: bool) -> None:  # fmt: skip
     """Time the mf-lin2-sign case: 300,000 steps, every signal recorded.
 
     Prints ns per step for mfsmc.simulate (compiled, plant written as a plain Python
@@ -858,6 +861,15 @@ def bench(repeats: int, python_steps: int, no_c: bool, cc: str | None, as_json: 
     """
     from mfsmc.bench import benchmark, c_compiler, format_report, format_sweep_report
 
+    if cores:
+        from mfsmc.deploy.emulated import cost_table, format_cost_table, missing
+
+        absent = missing("cortex-m4f") or missing("cortex-m7")
+        if absent:
+            raise UserError(f"bench --cores {absent}")
+        rows = cost_table()
+        click.echo(json.dumps(rows) if as_json else format_cost_table(rows))
+        return
     if not no_c:
         c_compiler(cc)  # a compiler that is not there is said now, not after the timing runs
     if sweep_cells is not None:

@@ -80,6 +80,7 @@ class Scenario:
     variation: VariationTable | None = None
     tolerance: float | None = None  # of metrics["tracked"]; None: 10 % of x_d's peak-to-peak range
     imported: dict[str, Callable[..., Any]] = field(default_factory=dict)  # the user functions the law imported
+    law_precision: str = "float64"  # "float32": the law's float32 twin steps (mfsmc.deploy.float32_twin)
 
     def run(self, t_final: float | None = None, plant: Plant | None = None, record_every: int = 1) -> SimulationResult:
         """Simulate the scenario, optionally over another horizon (settle shrinks to fit) or another plant.
@@ -91,7 +92,7 @@ class Scenario:
             self.plant if plant is None else plant, self.controller, self.reference, horizon, self.ts,
             x0=self.x0, substeps=self.substeps, settle=settle, sensor=self.sensor, actuator=self.actuator,
             disturbance=self.disturbance, computation_delay=self.computation_delay, record_every=record_every,
-            tolerance=self.tolerance,
+            tolerance=self.tolerance, law_precision=self.law_precision,
         )  # fmt: skip
 
     def _horizon(self, t_final: float | None) -> tuple[float, float]:
@@ -116,8 +117,10 @@ class Scenario:
 
     @property
     def batchable(self) -> bool:
-        """Whether the scenario can run in the batched loop: no sensor, no computation delay, a band known in advance."""
-        return not (self.sensor or self.computation_delay or self.controller.band_follows_w)
+        """Whether the scenario can run in the batched loop: no sensor, no computation delay, a band known in advance,
+        the law in float64."""
+        return not (self.sensor or self.computation_delay or self.controller.band_follows_w
+                    or self.law_precision != "float64")  # fmt: skip
 
     def run_variation(self, t_final: float | None = None) -> MonteCarloResult | None:
         """The ``[variation]`` Monte Carlo runs (None when the scenario has none).
@@ -269,6 +272,7 @@ def _parse_scenario(data: Mapping[str, Any], source: str, default_id: str) -> Sc
         variation=spec.variation,
         tolerance=sim.tolerance,
         imported=imported,
+        law_precision=sim.law_precision,
     )
 
 

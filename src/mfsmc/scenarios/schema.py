@@ -10,7 +10,7 @@ to run::
                    # [[reference]], one table per channel, for a plant of many channels
     [controller]   # law = a registered law ("model_free", "slotine", …) and its own keys
                    # (each law's table: mfsmc.controllers.registry)
-    [simulation]   # t_final, ts, substeps, settle, x0, computation_delay, tolerance
+    [simulation]   # t_final, ts, substeps, settle, x0, computation_delay, tolerance, law_precision
     [sensor]       # noise_std, seed, bias, quantization, delay_samples, measured_up_to,
                    # estimator = "difference" | "filtered" (cutoff) | "levant" (L)
     [actuator]     # limits, rate_limit, lag, feedback = "applied" | "commanded"
@@ -93,6 +93,7 @@ class SimulationTable(Table):
     x0: list[float] | None = None
     computation_delay: Annotated[int, Field(ge=0)] = 0
     tolerance: Positive | None = None  # of "tracked": default 10 % of x_d's peak-to-peak range
+    law_precision: Literal["float64", "float32"] = "float64"  # float32: the law's exported float C steps (its twin)
 
 
 PerChannel = NonNegative | list[NonNegative]

@@ -74,6 +74,7 @@ def simulate(
     computation_delay: int = 0,
     record_every: int = 1,
     tolerance: float | None = None,
+    law_precision: str = "float64",
 ) -> SimulationResult:
     """Simulate the sampled closed loop and record every signal.
 
@@ -123,6 +124,12 @@ def simulate(
         The largest max |x − x_d| after ``settle`` of a run that tracks
         (``metrics["tracked"]``); default 10 % of the peak-to-peak range of
         x_d over the run (of |x_d| where x_d is constant).
+    law_precision : {"float64", "float32"}, optional
+        ``"float32"`` steps the law's float32 twin in its place
+        (:func:`mfsmc.deploy.float32_twin`): its exported float C, compiled
+        for this computer, the arithmetic a Cortex-M4F does, while the plant,
+        sensor and actuator stay in float64. It runs on the loop's Python
+        twin (tens of µs a sample) and needs a C compiler.
 
     Returns
     -------
@@ -161,6 +168,8 @@ def simulate(
     """
     _check_kinds(plant, controller, reference)
     grid = RunGrid(t_final, ts, substeps, settle, bound, computation_delay, record_every, tolerance).checked()
+    if law_precision != "float64":
+        controller, compiled = _law_in(law_precision, controller, grid.ts), False
     parts = Parts(sensor, actuator, disturbance)
     if isinstance(plant, SimulatorPlant):  # the simulator integrates itself, in Python
         if grid.substeps != 1:
@@ -172,6 +181,15 @@ def simulate(
     run = _prepare(plant, controller, reference, x0, grid, parts)
     kernel = compiled_kernel(plant, controller, run.pieces) if compiled else python_kernel(plant, controller, run.pieces)
     return _recorded(run, kernel, grid, parts)
+
+
+def _law_in(precision: str, controller: SampledLaw, ts: float) -> SampledLaw:
+    """The law in ``precision``: its float32 twin (its exported float C, stepped on the loop's Python twin)."""
+    from mfsmc.deploy.twin import PRECISIONS, float32_twin
+
+    if precision not in PRECISIONS:
+        raise ValueError(f"law_precision must be one of {PRECISIONS}, got {precision!r}")
+    return float32_twin(controller, ts)
 
 
 def _check_kinds(plant: Any, controller: Any, reference: Any) -> None:
