@@ -174,4 +174,6 @@ def test_the_float32_study_finds_where_float32_breaks_and_the_fix() -> None:
     assert all(0.5 < c["error_ratio"] < 2.0 for c in cases.values() if c["exported"])  # the thesis's cases hold
     sign100 = next(r for r in result.data["errors_in"] if r["switching"] == "sign")
     assert sign100["error_ratio"] > 1.3 and sign100["errors_ratio"] < 1.05  # the floor at ulp(100), and the fix
+    layer = {r["load"]: r for r in result.data["loads"] if r["switching"] == "boundary_layer"}
+    assert abs(layer[100.0]["error_ratio"] - 1.0) < 0.05  # a steady u ≈ 200: its increments are not lost
     assert "breaks" in result.finding and set(result.figures) == {"float32"}

@@ -79,7 +79,7 @@ def cli() -> None:
     \b
     mfsmc reproduce           run the thesis's ten cases, write ./mfsmc-report/
     mfsmc run FILE.toml       run one scenario file
-    mfsmc study NAME          gain | noise | sampling | delay | saturation
+    mfsmc study NAME          gain | noise | sampling | delay | saturation | float32
     mfsmc sweep FILE.toml     a parameter sweep and its boundary map
     mfsmc list                the shipped cases and built-in plants
     mfsmc compare             the league: the laws you would otherwise pick, tuned alike
@@ -347,7 +347,7 @@ def _spread_table(spread: dict[str, Any]) -> str:
 
 
 @cli.command()
-@click.argument("name", type=click.Choice(["gain", "noise", "sampling", "delay", "saturation"]))
+@click.argument("name", type=click.Choice(["gain", "noise", "sampling", "delay", "saturation", "float32"]))
 @click.option("--out", type=click.Path(path_type=Path), default=None,
               help="Directory for study.json and the figures (default ./mfsmc-studies/NAME).")  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object {study, finding, data} on stdout.")
@@ -364,6 +364,7 @@ def study(name: str, out: Path | None, as_json: bool, quick: bool, figure_format
     sampling    against the sample period Ts, with the log–log slope
     delay       with and without one sample of computation delay
     saturation  actuator limits, with the applied or the commanded input fed back
+    float32     the law in float32 (its exported C, as on a Cortex-M4F): the thesis's cases, the arm, where it breaks
 
     Writes OUT/study.json and ``OUT/*.png`` and prints the study's finding in one line.
     """

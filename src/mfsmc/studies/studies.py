@@ -1,8 +1,10 @@
-"""Five studies on the thesis's second-order linear case, each a few figures, a JSON and one finding.
+"""Studies of where the law breaks, each a few figures, a JSON and one finding.
 
-Every study runs the mf-lin2 plant (2ẍ + 0.8ẋ + 2x = u) at λ = 20, η = K = 0.1,
-x_d = sin(πt/2), changing one thing. ``quick`` runs fewer points over shorter
-horizons, for a smoke check.
+Five run the mf-lin2 plant (2ẍ + 0.8ẋ + 2x = u) at λ = 20, η = K = 0.1,
+x_d = sin(πt/2), changing one thing; the float32 study runs the law's float32
+twin (its exported C) on the thesis's model-free cases, the two-link arm and a
+grid of Ts and |x|. ``quick`` runs fewer points over shorter horizons, for a
+smoke check.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from mfsmc.reporting import style
 from mfsmc.actuators.actuator import Actuator
 from mfsmc.controllers.model_free import ModelFreeSMC
 from mfsmc.controllers.tde import TDEStabilityWarning
-from mfsmc.disturbances.disturbance import FunctionDisturbance
+from mfsmc.disturbances.disturbance import FunctionDisturbance, StepDisturbance
 from mfsmc.plants.builtin import mck_linear
 from mfsmc.references.reference import Sine
 from mfsmc.reporting.decimate import minmax_decimate
@@ -232,12 +234,117 @@ def saturation_study(quick: bool = False) -> StudyResult:
     return StudyResult("saturation", finding, data, figs)
 
 
+def _pair(plant: Any, law: Any, reference: Any, horizon: float, ts: float, **kw: Any) -> dict[str, Any]:
+    """The run in float64 and with the law's float32 twin: max |x − x_d| after settle and TV(u) of each."""
+    out: dict[str, Any] = {}
+    for precision in ("float64", "float32"):
+        r = simulate(plant, law, reference, horizon, ts, law_precision=precision, **kw)
+        err = None if r.diverged else float(np.max(r.metrics["max_abs_error"][0] if r.u.ndim == 1 else
+                                                   [row[0] for row in r.metrics["max_abs_error"]]))  # fmt: skip
+        out[precision] = {"max_abs_error": err, "u_total_variation": None if r.diverged else
+                          float(np.sum(r.metrics["u_total_variation"])), "failed": bool(np.any(r.metrics["failed"]))}  # fmt: skip
+    e64, e32 = out["float64"]["max_abs_error"], out["float32"]["max_abs_error"]
+    out["error_ratio"] = None if not (e64 and e32) else e32 / e64
+    return out
+
+
+BREAKS = 2.0  # float32 "breaks" a run whose error is more than this many times the float64 run's
+
+
+def float32_study(quick: bool = False) -> StudyResult:
+    """The law in float32 (its exported C, as on a Cortex-M4F) against float64: the thesis's model-free cases and the
+    two-link arm, then where float32 breaks as Ts shrinks and |x| grows against the error it must resolve."""
+    import warnings
+
+    from mfsmc.deploy.twin import float32_twin
+    from mfsmc.plants.builtin import two_link_arm
+    from mfsmc.scenarios import THESIS_CASES, thesis_case
+
+    cases: list[dict[str, Any]] = []
+    for case_id in THESIS_CASES:
+        case = thesis_case(case_id)
+        if case_id.startswith("mb-"):
+            cases.append({"case": case_id, "exported": False})  # a model-based law calls Python: it has no C
+            continue
+        horizon, settle = case._horizon(2.0 if quick else None)
+        cases.append({"case": case_id, "exported": True, "ts": case.ts, "horizon": horizon,
+                      **_pair(case.plant, case.controller, case.reference, horizon, case.ts, x0=case.x0, settle=settle)})  # fmt: skip
+    arm = two_link_arm()
+    arm_law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=[0.2, 0.3], switching=["sign", "boundary_layer"],
+                           input_gain=arm.B(0.0, np.array([0.0, 0.0, math.pi / 2, 0.0])), u_limits=(-40.0, 40.0))  # fmt: skip
+    arm_horizon = 2.0 if quick else 10.0
+    cases.append({"case": "two-link-arm", "exported": True, "ts": 1e-3, "horizon": arm_horizon,
+                  **_pair(arm, arm_law, [Sine(0.5), Sine(0.5, offset=math.pi / 2)], arm_horizon, 1e-3)})  # fmt: skip
+    periods = [1e-3, 1e-4] if quick else [1e-3, 1e-4, 1e-5, 1e-6]
+    offsets = [0.0, 100.0] if quick else [0.0, 1.0, 10.0, 100.0, 1000.0]
+    grid = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TDEStabilityWarning)
+        for switching in ("sign", "boundary_layer"):
+            for ts in periods:
+                for offset in offsets:  # a spring-less plant: x_d = offset + sin(πt/2) asks nothing more of u
+                    horizon = min(2.0, 2e4 * ts) if quick else min(2.0, 2e5 * ts)
+                    pair = _pair(mck_linear(k=0.0), _law(switching), Sine(offset=offset), horizon, ts, settle=horizon / 2)
+                    grid.append({"switching": switching, "ts": ts, "offset": offset, "horizon": horizon, **pair})
+    for switching in ("sign", "boundary_layer"):
+        for lam in [] if quick else [5.0, 20.0, 80.0]:  # λ at the grid's breaking edge: Ts = 1e-5, |x| ≈ 10
+            pair = _pair(mck_linear(k=0.0), _law(switching).replace(lam=lam), Sine(offset=10.0), 2.0, 1e-5, settle=1.0)
+            grid.append({"switching": switching, "ts": 1e-5, "offset": 10.0, "lam": lam, "horizon": 2.0, **pair})
+    loads = []
+    for switching in ("sign", "boundary_layer"):
+        for load in (0.0, 100.0):  # a constant push u must hold (u ≈ 2·load): u_{k-1} + Δu with Δu ≪ |u|
+            ts, horizon = (1e-4, 1.0) if quick else (1e-5, 1.0)
+            pair = _pair(mck_linear(), _law(switching), Sine(), horizon, ts, settle=horizon / 2,
+                         disturbance=StepDisturbance(-load))  # fmt: skip
+            loads.append({"switching": switching, "ts": ts, "load": load, "horizon": horizon, **pair})
+    fixed = []
+    for switching in ("sign", "boundary_layer"):
+        for offset in [100.0] if quick else [10.0, 100.0, 1000.0]:  # the errors handed in, not x and x_d
+            horizon, ts = (0.5, 1e-4) if quick else (2.0, 1e-4)
+            pair = _pair(mck_linear(k=0.0), _law(switching), Sine(offset=offset), horizon, ts, settle=horizon / 2)
+            errors = simulate(mck_linear(k=0.0), float32_twin(_law(switching), ts, errors=True), Sine(offset=offset), horizon,
+                              ts, settle=horizon / 2, compiled=False)  # fmt: skip
+            e = float(errors.metrics["max_abs_error"][0])
+            fixed.append({"switching": switching, "ts": ts, "offset": offset, **pair, "float32_errors": {"max_abs_error": e},
+                          "errors_ratio": e / pair["float64"]["max_abs_error"]})  # fmt: skip
+    grid = [{"lam": 20.0, **row} for row in grid]
+    broken = [row for row in grid if row["error_ratio"] and row["error_ratio"] > BREAKS]
+    ratios = [c["error_ratio"] for c in cases if c.get("error_ratio")]
+    tv = [c["float32"]["u_total_variation"] / c["float64"]["u_total_variation"] for c in cases if c.get("error_ratio")]
+    where = []
+    for switching in ("sign", "boundary_layer"):
+        mine = [r for r in broken if r["switching"] == switching and r["lam"] == 20.0]
+        edges = [f"Ts = {ts:g} s from |x| ≈ {min(r['offset'] for r in mine if r['ts'] == ts):g}"
+                 for ts in periods if any(r["ts"] == ts for r in mine)]  # fmt: skip
+        worst = max(r["error_ratio"] for r in grid if r["switching"] == switching and r["error_ratio"])
+        where.append(f"the {switching} law " + (f"at {', '.join(edges)}" if edges else f"nowhere (at most {worst:.3g}×)"))
+    finding = (f"on the thesis's model-free cases and the arm, max |x − x_d| in float32 is {min(ratios):.3g}–"
+               f"{max(ratios):.3g}× float64's and TV(u) {min(tv):.3g}–{max(tv):.3g}×; float32 breaks (error > {BREAKS:g}× "
+               f"float64's) for {'; for '.join(where)}; handing the law the errors instead of x and x_d brings it back "
+               f"to {max(r['errors_ratio'] for r in fixed):.3g}× float64's or better")  # fmt: skip
+    fig, ax = _figure()
+    for switching, marker in (("sign", "o"), ("boundary_layer", "s")):
+        for ts in periods:
+            rows = [r for r in grid if r["switching"] == switching and r["ts"] == ts and r["lam"] == 20.0 and r["error_ratio"]]
+            ax.semilogy([max(r["offset"], 0.1) for r in rows], [r["error_ratio"] for r in rows], marker + "-",
+                        linewidth=0.8, label=f"{switching}, Ts = {ts:g} s")  # fmt: skip
+    ax.set_xscale("log")
+    ax.axhline(BREAKS, color=style.VERMILION, linewidth=0.8, linestyle="--", label=f"breaks: {BREAKS:g}×")
+    ax.set_xlabel(r"$|x|$ (the reference's offset; 0 drawn at 0.1)")
+    ax.set_ylabel(r"$\max|\tilde{x}|$, float32 / float64")
+    ax.set_title("The law in float32: where it loses accuracy")
+    style.legend_outside(ax)
+    return StudyResult("float32", finding, {"breaks": BREAKS, "cases": cases, "grid": grid, "loads": loads,
+                                            "errors_in": fixed}, {"float32": fig})  # fmt: skip
+
+
 STUDIES: dict[str, Callable[[bool], StudyResult]] = {
     "gain": gain_study,
     "noise": noise_study,
     "sampling": sampling_study,
     "delay": delay_study,
     "saturation": saturation_study,
+    "float32": float32_study,
 }
 
 
