@@ -169,3 +169,13 @@ def test_the_arms_example_runs() -> None:
                          timeout=300).stdout.splitlines()  # fmt: skip
     rows = [line for line in out if line.startswith("| reacher") or line.startswith("| Pusher")]
     assert len(rows) == 8 and not any("diverged" in row for row in rows)
+
+
+def test_the_simulators_computed_torque_cannot_be_exported(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Its step asks the physics engine for the model at every sample: no C form; one clear error, nothing written."""
+    from mfsmc.deploy import export_c
+
+    law = InverseDynamics(reacher(), kp=100.0, kd=20.0)
+    with pytest.raises(ValueError, match="has no C form"):
+        export_c(law, tmp_path / "c", 1e-3, target="cortex-m4f")
+    assert not (tmp_path / "c").exists()

@@ -93,6 +93,8 @@ def target_real(target: str, real: str | None) -> str:
         raise ValueError(f"real={real!r} does not suit target {target!r}, {spec.about}; export it in "
                          f"{' or '.join(spec.reals)}")  # fmt: skip
     return real
+
+
 C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int long "
     "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile while "
