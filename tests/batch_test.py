@@ -28,6 +28,26 @@ def _same(single: dict, batched: dict) -> None:
             assert other == value, key
 
 
+def test_cells_of_three_kinds_equal_single_runs() -> None:
+    """The default suite's share of the test below: a sign cell from its own x0, a saturated cell with limits and a
+    reaching gain, and a cell whose b/b̄ = 5 diverges (warned), two substeps a sample."""
+    laws = [mfsmc.ModelFreeSMC(2, 10.0, 0.1),
+            mfsmc.ModelFreeSMC(2, 30.0, 0.2, K=0.5, switching="sat", phi=0.01, reaching_gain=3.0, u_limits=(-3.0, 3.0)),
+            mfsmc.ModelFreeSMC(2, 20.0, 0.1)]  # fmt: skip
+    plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(c=2.0), mfsmc.mck_nonlinear().with_gain(5.0)]
+    x0 = [(0.1, 1.0), None, None]
+    with pytest.warns(mfsmc.TDEStabilityWarning, match=r"1 of 3 cells have b/b̄ outside \(0, 2\) \(5 to 5\)"):
+        batched = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, x0=x0, settle=0.5, substeps=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
+        singles = [mfsmc.simulate(p, c, mfsmc.Sine(), 1.0, 1e-4, x0=x, settle=0.5, substeps=2).metrics
+                   for p, c, x in zip(plants, laws, x0, strict=True)]  # fmt: skip
+    assert singles[-1]["diverged"] and not singles[0]["diverged"]
+    for single, b in zip(singles, batched, strict=True):
+        _same(single, b)
+
+
+@pytest.mark.slow
 def test_cells_of_every_kind_equal_single_runs() -> None:
     laws = [
         mfsmc.ModelFreeSMC(2, 10.0, 0.1),
@@ -148,6 +168,7 @@ def _spring(t: float, x: np.ndarray) -> float:
     return -2.0 * x[0]
 
 
+@pytest.mark.slow  # the single loop's (kernels_test) runs in the default suite
 def test_a_drift_numba_cannot_compile_still_runs_with_a_warning() -> None:
     plants = [mfsmc.Plant(1, _uncompilable, gain=g) for g in (0.8, 1.2)]
     laws = [mfsmc.ModelFreeSMC(1, 20.0, 0.1, reaching_gain=20.0)] * 2

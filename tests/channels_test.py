@@ -462,17 +462,20 @@ def test_each_channel_reads_through_its_own_sensor() -> None:
 
 
 # -- single-channel laws, one on each channel --------------------------------------------------------------------------
-def test_per_channel_laws_on_a_decoupled_plant_equal_their_single_runs() -> None:
+PER_CHANNEL = [
+    pytest.param(lambda: [mfsmc.PID(kp=300.0, ki=20.0, kd=30.0, order=2), mfsmc.PID(kp=100.0, ki=5.0, order=1)], id="pid"),
+    pytest.param(lambda: [mfsmc.TDC(2, lam=20.0, reaching_gain=5.0, input_gain=0.6), mfsmc.TDC(1, lam=20.0, reaching_gain=20.0)],
+                 marks=pytest.mark.slow, id="tdc"),
+    pytest.param(lambda: [mfsmc.IntelligentPID(2, alpha=0.5, kp=100.0, kd=20.0), mfsmc.IntelligentPID(1, alpha=1.0, kp=20.0, ki=5.0)],
+                 marks=pytest.mark.slow, id="ipid"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("make", PER_CHANNEL)
+def test_per_channel_laws_on_a_decoupled_plant_equal_their_single_runs(make) -> None:  # type: ignore[no-untyped-def]
     plant = mfsmc.Plant(order=(2, 1), drift=mck_and_first, gain=[0.5, 1.0])
     refs = [mfsmc.Sine(), mfsmc.Sine(amplitude=0.5, omega=3.0)]
-    cases = [
-        ([mfsmc.PID(kp=300.0, ki=20.0, kd=30.0, order=2), mfsmc.PID(kp=100.0, ki=5.0, order=1)],
-         [mfsmc.mck_linear(), mfsmc.first_order_linear()]),
-        ([mfsmc.TDC(2, lam=20.0, reaching_gain=5.0, input_gain=0.6), mfsmc.TDC(1, lam=20.0, reaching_gain=20.0)],
-         [mfsmc.mck_linear(), mfsmc.first_order_linear()]),
-        ([mfsmc.IntelligentPID(2, alpha=0.5, kp=100.0, kd=20.0), mfsmc.IntelligentPID(1, alpha=1.0, kp=20.0, ki=5.0)],
-         [mfsmc.mck_linear(), mfsmc.first_order_linear()]),
-    ]  # fmt: skip
+    cases = [(make(), [mfsmc.mck_linear(), mfsmc.first_order_linear()])]
     for laws, singles in cases:
         ctrl = mfsmc.PerChannel(laws)
         both = mfsmc.simulate(plant, ctrl, refs, 1.0, TS)

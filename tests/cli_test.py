@@ -282,6 +282,7 @@ def test_bench_json_runs(tmp_path: Path) -> None:
     assert report["exported_c_step_ns"] is None  # --no-c: no compiler is used
 
 
+@pytest.mark.slow  # bench_test's test of both C sweep yardsticks runs in the default suite
 def test_bench_sweep_times_the_batched_loop_beside_both_c_builds(tmp_path: Path) -> None:
     proc = run_mfsmc("bench", "--sweep", "16", "--json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

@@ -241,6 +241,7 @@ def test_a_tolerance_that_is_not_a_positive_number_is_refused_by_name(bad: objec
         simulate(mfsmc.mck_linear(), ModelFreeSMC(2, 20.0, 0.1), Sine(), 0.1, 1e-3, tolerance=bad)  # type: ignore[arg-type]
 
 
+@pytest.mark.slow  # batch_test's cells with actuators compare every metric, tracked and failed among them
 def test_the_batched_loop_judges_each_cell_as_simulate_does() -> None:
     from mfsmc.simulation.batch import simulate_batch
 

@@ -266,13 +266,13 @@ def float32_study(quick: bool = False) -> StudyResult:
         if case_id.startswith("mb-"):
             cases.append({"case": case_id, "exported": False})  # a model-based law calls Python: it has no C
             continue
-        horizon, settle = case._horizon(2.0 if quick else None)
+        horizon, settle = case._horizon(0.5 if quick else None)
         cases.append({"case": case_id, "exported": True, "ts": case.ts, "horizon": horizon,
                       **_pair(case.plant, case.controller, case.reference, horizon, case.ts, x0=case.x0, settle=settle)})  # fmt: skip
     arm = two_link_arm()
     arm_law = ModelFreeSMC(order=(2, 2), lam=20.0, eta=0.1, K=[0.2, 0.3], switching=["sign", "boundary_layer"],
                            input_gain=arm.B(0.0, np.array([0.0, 0.0, math.pi / 2, 0.0])), u_limits=(-40.0, 40.0))  # fmt: skip
-    arm_horizon = 2.0 if quick else 10.0
+    arm_horizon = 0.5 if quick else 10.0
     cases.append({"case": "two-link-arm", "exported": True, "ts": 1e-3, "horizon": arm_horizon,
                   **_pair(arm, arm_law, [Sine(0.5), Sine(0.5, offset=math.pi / 2)], arm_horizon, 1e-3)})  # fmt: skip
     periods = [1e-3, 1e-4] if quick else [1e-3, 1e-4, 1e-5, 1e-6]
@@ -283,7 +283,7 @@ def float32_study(quick: bool = False) -> StudyResult:
         for switching in ("sign", "boundary_layer"):
             for ts in periods:
                 for offset in offsets:  # a spring-less plant: x_d = offset + sin(πt/2) asks nothing more of u
-                    horizon = min(2.0, 2e4 * ts) if quick else min(2.0, 2e5 * ts)
+                    horizon = min(0.5, 5e3 * ts) if quick else min(2.0, 2e5 * ts)
                     pair = _pair(mck_linear(k=0.0), _law(switching), Sine(offset=offset), horizon, ts, settle=horizon / 2)
                     grid.append({"switching": switching, "ts": ts, "offset": offset, "horizon": horizon, **pair})
     for switching in ("sign", "boundary_layer"):
@@ -293,7 +293,7 @@ def float32_study(quick: bool = False) -> StudyResult:
     loads = []
     for switching in ("sign", "boundary_layer"):
         for load in (0.0, 100.0):  # a constant push u must hold (u ≈ 2·load): u_{k-1} + Δu with Δu ≪ |u|
-            ts, horizon = (1e-4, 1.0) if quick else (1e-5, 1.0)
+            ts, horizon = (1e-4, 0.5) if quick else (1e-5, 1.0)
             pair = _pair(mck_linear(), _law(switching), Sine(), horizon, ts, settle=horizon / 2,
                          disturbance=StepDisturbance(-load))  # fmt: skip
             loads.append({"switching": switching, "ts": ts, "load": load, "horizon": horizon, **pair})
@@ -322,9 +322,17 @@ def float32_study(quick: bool = False) -> StudyResult:
                f"{max(ratios):.3g}× float64's and TV(u) {min(tv):.3g}–{max(tv):.3g}×; float32 breaks (error > {BREAKS:g}× "
                f"float64's) for {'; for '.join(where)}; handing the law the errors instead of x and x_d brings it back "
                f"to {max(r['errors_ratio'] for r in fixed):.3g}× float64's or better")  # fmt: skip
+    fig = float32_figure(grid)
+    return StudyResult("float32", finding, {"breaks": BREAKS, "cases": cases, "grid": grid, "loads": loads,
+                                            "errors_in": fixed}, {"float32": fig})  # fmt: skip
+
+
+def float32_figure(grid: list[dict[str, Any]]) -> Figure:
+    """The float32 study's figure from its grid rows (``study.json``'s ``data.grid``): float32's error over
+    float64's against |x|, a line per law and Ts (λ = 20)."""
     fig, ax = _figure()
     for switching, marker in (("sign", "o"), ("boundary_layer", "s")):
-        for ts in periods:
+        for ts in sorted({r["ts"] for r in grid}, reverse=True):
             rows = [r for r in grid if r["switching"] == switching and r["ts"] == ts and r["lam"] == 20.0 and r["error_ratio"]]
             ax.semilogy([max(r["offset"], 0.1) for r in rows], [r["error_ratio"] for r in rows], marker + "-",
                         linewidth=0.8, label=f"{switching}, Ts = {ts:g} s")  # fmt: skip
@@ -332,10 +340,9 @@ def float32_study(quick: bool = False) -> StudyResult:
     ax.axhline(BREAKS, color=style.VERMILION, linewidth=0.8, linestyle="--", label=f"breaks: {BREAKS:g}×")
     ax.set_xlabel(r"$|x|$ (the reference's offset; 0 drawn at 0.1)")
     ax.set_ylabel(r"$\max|\tilde{x}|$, float32 / float64")
-    ax.set_title("The law in float32: where it loses accuracy")
+    ax.set_title("mf-lin2, no spring: float32 against float64")
     style.legend_outside(ax)
-    return StudyResult("float32", finding, {"breaks": BREAKS, "cases": cases, "grid": grid, "loads": loads,
-                                            "errors_in": fixed}, {"float32": fig})  # fmt: skip
+    return fig
 
 
 STUDIES: dict[str, Callable[[bool], StudyResult]] = {
