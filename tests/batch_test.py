@@ -28,46 +28,37 @@ def _same(single: dict, batched: dict) -> None:
             assert other == value, key
 
 
-def test_cells_of_three_kinds_equal_single_runs() -> None:
-    """The default suite's share of the test below: a sign cell from its own x0, a saturated cell with limits and a
-    reaching gain, and a cell whose b/b̄ = 5 diverges (warned), two substeps a sample."""
-    laws = [mfsmc.ModelFreeSMC(2, 10.0, 0.1),
-            mfsmc.ModelFreeSMC(2, 30.0, 0.2, K=0.5, switching="sat", phi=0.01, reaching_gain=3.0, u_limits=(-3.0, 3.0)),
-            mfsmc.ModelFreeSMC(2, 20.0, 0.1)]  # fmt: skip
-    plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(c=2.0), mfsmc.mck_nonlinear().with_gain(5.0)]
-    x0 = [(0.1, 1.0), None, None]
-    with pytest.warns(mfsmc.TDEStabilityWarning, match=r"1 of 3 cells have b/b̄ outside \(0, 2\) \(5 to 5\)"):
-        batched = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, x0=x0, settle=0.5, substeps=2)
+def _cells_equal_single_runs(plants, laws, x0, t_final: float) -> None:  # type: ignore[no-untyped-def]
+    """Batched and one by one, two substeps a sample, the last cell's b/b̄ = 5 diverging (and warned of)."""
+    with pytest.warns(mfsmc.TDEStabilityWarning, match=rf"1 of {len(laws)} cells have b/b̄ outside \(0, 2\) \(5 to 5\)"):
+        batched = simulate_batch(plants, laws, mfsmc.Sine(), t_final, 1e-4, x0=x0, settle=0.5, substeps=2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
-        singles = [mfsmc.simulate(p, c, mfsmc.Sine(), 1.0, 1e-4, x0=x, settle=0.5, substeps=2).metrics
+        singles = [mfsmc.simulate(p, c, mfsmc.Sine(), t_final, 1e-4, x0=x, settle=0.5, substeps=2).metrics
                    for p, c, x in zip(plants, laws, x0, strict=True)]  # fmt: skip
-    assert singles[-1]["diverged"] and not singles[0]["diverged"]
+    assert singles[-1]["diverged"] and not any(single["diverged"] for single in singles[:-1])
     for single, b in zip(singles, batched, strict=True):
         _same(single, b)
+
+
+SAT = mfsmc.ModelFreeSMC(2, 30.0, 0.2, K=0.5, switching="sat", phi=0.01, reaching_gain=3.0, u_limits=(-3.0, 3.0))
+
+
+def test_cells_of_three_kinds_equal_single_runs() -> None:
+    """The default suite's share of the test below: a sign cell from its own x0, a saturated cell with limits and a
+    reaching gain, and the diverging cell."""
+    laws = [mfsmc.ModelFreeSMC(2, 10.0, 0.1), SAT, mfsmc.ModelFreeSMC(2, 20.0, 0.1)]
+    plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(c=2.0), mfsmc.mck_nonlinear().with_gain(5.0)]
+    _cells_equal_single_runs(plants, laws, [(0.1, 1.0), None, None], 1.0)
 
 
 @pytest.mark.slow
 def test_cells_of_every_kind_equal_single_runs() -> None:
-    laws = [
-        mfsmc.ModelFreeSMC(2, 10.0, 0.1),
-        mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"),
-        mfsmc.ModelFreeSMC(2, 30.0, 0.2, K=0.5, switching="sat", phi=0.01, reaching_gain=3.0, u_limits=(-3.0, 3.0)),
-        mfsmc.ModelFreeSMC(2, 20.0, 0.1, input_gain=2.0),
-        mfsmc.ModelFreeSMC(2, 20.0, 0.1),
-    ]
+    laws = [mfsmc.ModelFreeSMC(2, 10.0, 0.1), mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching="boundary_layer"), SAT,
+            mfsmc.ModelFreeSMC(2, 20.0, 0.1, input_gain=2.0), mfsmc.ModelFreeSMC(2, 20.0, 0.1)]  # fmt: skip
     plants = [mfsmc.mck_nonlinear(m=1.5), mfsmc.mck_nonlinear(), mfsmc.mck_nonlinear(c=2.0),
               mfsmc.mck_nonlinear(m=1.0), mfsmc.mck_nonlinear().with_gain(5.0)]  # fmt: skip
-    x0 = [None, (0.1, 1.0), None, None, None]
-    with pytest.warns(mfsmc.TDEStabilityWarning, match=r"1 of 5 cells have b/b̄ outside \(0, 2\) \(5 to 5\)"):
-        batched = simulate_batch(plants, laws, mfsmc.Sine(), 2.0, 1e-4, x0=x0, settle=0.5, substeps=2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", mfsmc.TDEStabilityWarning)
-        singles = [mfsmc.simulate(p, c, mfsmc.Sine(), 2.0, 1e-4, x0=x, settle=0.5, substeps=2).metrics
-                   for p, c, x in zip(plants, laws, x0, strict=True)]  # fmt: skip
-    assert singles[-1]["diverged"]  # the last cell diverges (b/b̄ = 5), the others do not
-    for single, b in zip(singles, batched, strict=True):
-        _same(single, b)
+    _cells_equal_single_runs(plants, laws, [None, (0.1, 1.0), None, None, None], 2.0)
 
 
 def test_first_order_cells_and_more_cells_than_a_block() -> None:
