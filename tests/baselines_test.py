@@ -70,9 +70,9 @@ def test_pid_measured_derivative_and_filter() -> None:
 
 
 LAWS = [
-    pytest.param(mfsmc.TDC(2, 20.0, 5.0), marks=pytest.mark.slow, id="TDC"),  # the model-free law's step, w = 0
+    pytest.param(mfsmc.TDC(2, 20.0, 5.0), marks=pytest.mark.slow, id="TDC"),  # the default suite: the filtered PID
     pytest.param(mfsmc.IntelligentPID(2, alpha=1.0, kp=100.0, ki=50.0, kd=25.0), marks=pytest.mark.slow, id="IntelligentPID"),
-    pytest.param(mfsmc.PID(kp=60.0, ki=30.0, kd=12.0, output_limits=(-20.0, 20.0)), id="PID0"),
+    pytest.param(mfsmc.PID(kp=60.0, ki=30.0, kd=12.0, output_limits=(-20.0, 20.0)), marks=pytest.mark.slow, id="PID0"),
     pytest.param(mfsmc.PID(kp=60.0, ki=30.0, kd=12.0, derivative="difference", derivative_filter=50.0), id="PID1"),
 ]
 

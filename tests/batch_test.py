@@ -194,21 +194,21 @@ def test_any_cell_equals_its_single_run(lam, eta, extra_k, gain, switching, x0, 
     _same(single, batched)
 
 
-def test_cells_with_actuators_equal_single_runs() -> None:
+@pytest.mark.parametrize("sw", ["sign", pytest.param("boundary_layer", marks=pytest.mark.slow)])
+def test_cells_with_actuators_equal_single_runs(sw: str) -> None:
     acts = [None, mfsmc.Actuator(limits=(-1.5, 1.5)), mfsmc.Actuator(rate_limit=40.0), mfsmc.Actuator(lag=2e-3),
             mfsmc.Actuator(limits=(-1.2, 1.2), rate_limit=60.0, lag=1e-3),
             mfsmc.Actuator(limits=(-1.2, 1.2), feedback="commanded")]  # fmt: skip
-    for sw in ("sign", "boundary_layer"):
-        laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching=sw)] * len(acts)
-        plants = [mfsmc.mck_nonlinear()] * len(acts)
-        push = mfsmc.StepDisturbance(amplitude=2.0, time=0.3)
-        batched = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=2, disturbance=push,
-                                 actuators=acts)  # fmt: skip
-        for p, c, a, b in zip(plants, laws, acts, batched, strict=True):
-            single = mfsmc.simulate(p, c, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=2, disturbance=push, actuator=a)
-            _same(single.metrics, b)
-        assert batched[1]["u_max"] == 1.5 and batched[-1]["u_max"] == 1.2  # the limits hold
-        assert len({b["max_abs_error"][0] for b in batched}) == len(acts)  # each actuator shows
+    laws = [mfsmc.ModelFreeSMC(2, 20.0, 0.1, switching=sw)] * len(acts)
+    plants = [mfsmc.mck_nonlinear()] * len(acts)
+    push = mfsmc.StepDisturbance(amplitude=2.0, time=0.3)
+    batched = simulate_batch(plants, laws, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=2, disturbance=push,
+                             actuators=acts)  # fmt: skip
+    for p, c, a, b in zip(plants, laws, acts, batched, strict=True):
+        single = mfsmc.simulate(p, c, mfsmc.Sine(), 1.0, 1e-4, settle=0.2, substeps=2, disturbance=push, actuator=a)
+        _same(single.metrics, b)
+    assert batched[1]["u_max"] == 1.5 and batched[-1]["u_max"] == 1.2  # the limits hold
+    assert len({b["max_abs_error"][0] for b in batched}) == len(acts)  # each actuator shows
 
 
 def test_batch_rejects_actuators_of_the_wrong_count() -> None:

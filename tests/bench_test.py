@@ -51,7 +51,9 @@ def test_a_new_drift_leaves_nothing_in_the_users_cache(tmp_path: Path, monkeypat
     assert os.environ["MFSMC_CACHE_DIR"] == str(tmp_path)
 
 
-def test_the_first_run_benchmark_times_pairs_of_reproduce_runs_and_leaves_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("pairs", [1, pytest.param(2, marks=pytest.mark.slow)])
+def test_the_first_run_benchmark_times_pairs_of_reproduce_runs_and_leaves_nothing(pairs: int,
+                                                                                 monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
     import mfsmc.bench
     from mfsmc.bench import first_run
 
@@ -64,11 +66,12 @@ def test_the_first_run_benchmark_times_pairs_of_reproduce_runs_and_leaves_nothin
     real = mfsmc.bench.run_child
     monkeypatch.setattr(mfsmc.bench, "run_child", run_child)
     shared = Path(tempfile.gettempdir())  # this test's own (conftest): another process's runs leave nothing here
-    figures = first_run(["mf-lin1-sign", "--no-figures"], t_final=0.2, pairs=2)
-    assert all(Path(c[0]).is_relative_to(shared) for c in caches)  # the runs' caches were made in it
-    (cold1, warm1, cold2, warm2) = caches
-    assert cold1[:2] == warm1[:2] and cold2[:2] == warm2[:2] and cold1[:2] != cold2[:2]  # a pair shares its caches
-    assert not cold1[2] and warm1[2] and not cold2[2] and warm2[2]  # each cold run starts from nothing
+    figures = first_run(["mf-lin1-sign", "--no-figures"], t_final=0.2, pairs=pairs)
+    assert len(caches) == 2 * pairs and all(Path(c[0]).is_relative_to(shared) for c in caches)  # made in it
+    colds, warms = caches[0::2], caches[1::2]
+    assert all(cold[:2] == warm[:2] for cold, warm in zip(colds, warms, strict=True))  # a pair shares its caches
+    assert len({cold[:2] for cold in colds}) == pairs  # and no other pair's
+    assert not any(cold[2] for cold in colds) and all(warm[2] for warm in warms)  # each cold run starts from nothing
     assert set(figures) == {"reproduce_cold_s", "reproduce_warm_s", "cold_over_warm"}
     assert figures["cold_over_warm"] == pytest.approx(figures["reproduce_cold_s"] / figures["reproduce_warm_s"])
     assert not list(shared.glob("mfsmc-first-run-*"))  # and removed

@@ -108,6 +108,7 @@ def test_the_same_drift_runs_as_before_where_it_stays_in_bounds() -> None:
     np.testing.assert_array_equal(checked.u, right.u)
 
 
+@pytest.mark.slow  # the single loops' (above) run in the default suite
 def test_a_drift_that_reads_past_its_state_fails_in_the_batched_loop_too() -> None:
     plants = [Plant(2, late_reader, gain=g) for g in (1.5, 2.0)]
     for m in mfsmc.simulation.batch.simulate_batch(plants, [LAW, LAW], Sine(amplitude=0.5), 1.0, TS):
