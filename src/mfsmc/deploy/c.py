@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,6 +79,11 @@ TARGETS = {
                                                            "-mfloat-abi=hard", *COMMON_FLAGS), ("double", "float"),  # fmt: skip
                         "a Cortex-M7 with the double-precision FPU (fpv5-d16), which runs float too"),
 }
+
+
+def host_compiler() -> str | None:
+    """The path of this computer's C compiler (``cc``, else ``gcc``), or None."""
+    return shutil.which(TARGETS["host"].compiler) or shutil.which("gcc")
 
 
 def target_real(target: str, real: str | None) -> str:
@@ -366,11 +372,10 @@ def _layer_decay(controller: SampledLaw, kind: Any, ts: float, lit) -> str:  # t
         starts = [c * _stride(controller) for c in range(controller.channels)]
     else:
         starts = [0]
-    lams = sorted({float(p[o + at]) for o in starts})
-    lines = [f"    if (lam == {lit(v)}) {{\n        return {lit(math.exp(-v * ts))};\n    }}" for v in lams[:-1]]
-    lines.append(f"    (void)lam;\n    return {lit(math.exp(-lams[-1] * ts))}; /* lambda = {lit(lams[-1])} */" if len(lams) == 1
-                 else f"    return {lit(math.exp(-lams[-1] * ts))}; /* lambda = {lit(lams[-1])} */")  # fmt: skip
-    return header + "\n".join(lines) + "\n}\n"
+    *others, last = sorted({float(p[o + at]) for o in starts})
+    tests = "".join(f"    if (lam == {lit(v)}) {{\n        return {lit(math.exp(-v * ts))};\n    }}\n" for v in others)
+    unused = "" if others else "    (void)lam;\n"  # one λ: no test reads it
+    return header + tests + unused + f"    return {lit(math.exp(-last * ts))}; /* lambda = {lit(last)} */\n}}\n"
 
 
 def _stride(controller: MultiChannelLaw) -> int:

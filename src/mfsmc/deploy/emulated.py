@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from mfsmc.controllers.base import SampledLaw
-from mfsmc.deploy.c import TARGETS, export_c, target_real
+from mfsmc.deploy.c import TARGETS, export_c, host_compiler, target_real
 
 BOARDS = {"cortex-m4f": "mps2-an386", "cortex-m7": "mps2-an500"}
 INSTALL = "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
@@ -81,7 +81,7 @@ def missing(target: str) -> str | None:
     if target not in TARGETS:
         raise ValueError(f"target must be one of {tuple(TARGETS)}, got {target!r}")
     if target == "host":
-        return None if shutil.which("cc") else "needs a C compiler (cc)"
+        return None if host_compiler() else "needs a C compiler (cc or gcc)"
     tools = [TARGETS[target].compiler, "arm-none-eabi-size", "qemu-system-arm"]
     absent = [tool for tool in tools if shutil.which(tool) is None]
     return f"needs {', '.join(absent)} (Debian: apt install {INSTALL})" if absent else None
@@ -132,8 +132,7 @@ def replay(controller: SampledLaw, ts: float, meas: np.ndarray, ref: np.ndarray,
         program = _build(work, target)
         output = _run(program, target)
         sizes = _sizes(work, target)
-        state = _state_bytes(work, target, real)
-    return _parse(output, meas.shape[0], sizes, state)
+    return _parse(output, meas.shape[0], sizes, _state_bytes(controller.initial_state().size, target, real))
 
 
 def _data(meas: np.ndarray, ref: np.ndarray, real: str) -> str:
@@ -167,7 +166,7 @@ def _build(work: Path, target: str) -> Path:
     common = [*spec.flags, "-Wall", "-Werror", f"-I{work}"]
     program = work / ("replay" if target == "host" else "replay.elf")
     if target == "host":
-        command = [spec.compiler, *common, "-DREPLAY_HOST", "replay.c", "law.c", "-o", str(program)]
+        command = [str(host_compiler()), *common, "-DREPLAY_HOST", "replay.c", "law.c", "-o", str(program)]
     else:
         (work / "start.c").write_text(_support("start.c"), encoding="utf-8")
         (work / "link.ld").write_text(_support("link.ld"), encoding="utf-8")
@@ -206,10 +205,8 @@ def _sizes(work: Path, target: str) -> tuple[int, int] | None:
     return text + data, data + bss
 
 
-def _state_bytes(work: Path, target: str, real: str) -> int:
-    """sizeof(law_t) on the target: its memory slots of ``real`` and the sample count (an unsigned long)."""
-    slots = int(next(line for line in (work / "law.h").read_text().splitlines() if "memory[" in line)
-                .split("[")[1].split("]")[0])  # fmt: skip
+def _state_bytes(slots: int, target: str, real: str) -> int:
+    """sizeof(law_t) on the target: ``slots`` memory slots of ``real`` and the sample count (an unsigned long)."""
     size, count = (4 if real == "float" else 8), (8 if target == "host" else 4)
     return -(-(slots * size + count) // max(size, count)) * max(size, count)
 
@@ -241,8 +238,6 @@ COST_SAMPLES = 2000  # samples of the recorded run each law is replayed through
 
 def _cost_laws() -> list[tuple[str, SampledLaw, str]]:
     """(label, law, plant) of the cost table: each law of one channel on mck-linear, of two on the two-link arm."""
-    import math
-
     from mfsmc import PID, TDC, IntelligentPID, ModelFreeSMC, PerChannel, two_link_arm
 
     bbar = two_link_arm().B(0.0, np.array([0.0, 0.0, math.pi / 2, 0.0]))
@@ -273,8 +268,6 @@ def cost_table(samples: int = COST_SAMPLES) -> list[dict[str, Any]]:
     counting one cycle per instruction (a lower bound: a divide or a square
     root takes 14).
     """
-    import math
-
     from mfsmc import Sine, mck_linear, simulate, two_link_arm
 
     ts, laws = 1e-3, _cost_laws()

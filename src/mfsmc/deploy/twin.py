@@ -21,7 +21,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
-import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable
@@ -33,11 +32,9 @@ import numpy as np
 
 from mfsmc.controllers.base import SampledLaw
 from mfsmc.controllers.channels import MultiChannelLaw
-from mfsmc.deploy.c import TARGETS, c_code
+from mfsmc.deploy.c import TARGETS, c_code, host_compiler
 
 PRECISIONS = ("float64", "float32")
-
-
 ERROR_LAWS = ("model_free", "tdc")  # the laws whose step reads the measurement only as its error from the reference
 
 
@@ -93,9 +90,7 @@ def float32_twin(law: SampledLaw, ts: float, errors: bool = False) -> SampledLaw
     cls = _twin_class(type(law))
     twin: Any = object.__new__(cls)
     twin.__dict__.update({"_twin_of": law, "_twin_ts": ts, "_twin_step": step, "_twin_errors": errors})
-    twin.__setstate__(law.__getstate__())  # a copy's own buffers, as copy.copy(law) has
-    twin.__dict__["_fast"] = None
-    twin.__dict__.pop("_entry", None)
+    twin.__setstate__(law.__getstate__())  # a copy's own buffers, as copy.copy(law) has; no machine code's entry
     return twin
 
 
@@ -141,6 +136,7 @@ class _Step:
         pointer = ctypes.POINTER(ctypes.c_float)
         self._call.argtypes = [ctypes.c_void_p, pointer, pointer, pointer]
         self._state_ref = ctypes.c_void_p(ctypes.addressof(self._state))
+        self._pointer = pointer
 
     def many(self, p: np.ndarray, memory: np.ndarray, meas: np.ndarray, ref: np.ndarray, t: float, dt: float,
              u: np.ndarray) -> None:  # fmt: skip
@@ -158,7 +154,7 @@ class _Step:
         else:
             m32, r32 = np.ascontiguousarray(meas, dtype=np.float32), np.ascontiguousarray(ref, dtype=np.float32)
         u32 = np.zeros(m, dtype=np.float32)
-        pointer = ctypes.POINTER(ctypes.c_float)
+        pointer = self._pointer
         self._call(self._state_ref, m32.ctypes.data_as(pointer), r32.ctypes.data_as(pointer), u32.ctypes.data_as(pointer))
         memory[:] = self._memory
         return u32.astype(np.float64)
@@ -168,7 +164,7 @@ class _Step:
 def _library(header: str, source: str) -> tuple[ctypes.CDLL, str]:
     """The C ``source`` built as a shared library for this computer and loaded (once per source in a process),
     and the digest of its source."""
-    compiler = shutil.which(TARGETS["host"].compiler) or shutil.which("gcc")
+    compiler = host_compiler()
     if compiler is None:
         raise RuntimeError("the float32 twin needs a C compiler (cc or gcc) to build the law's exported float C")
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
