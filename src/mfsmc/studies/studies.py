@@ -251,12 +251,8 @@ def _pair(plant: Any, law: Any, reference: Any, horizon: float, ts: float, **kw:
 BREAKS = 2.0  # float32 "breaks" a run whose error is more than this many times the float64 run's
 
 
-def float32_study(quick: bool = False) -> StudyResult:
-    """The law in float32 (its exported C, as on a Cortex-M4F) against float64: the thesis's model-free cases and the
-    two-link arm, then where float32 breaks as Ts shrinks and |x| grows against the error it must resolve."""
-    import warnings
-
-    from mfsmc.deploy.twin import float32_twin
+def _float32_cases(quick: bool) -> list[dict[str, Any]]:
+    """The float32 study's first part: each thesis case (a model-based one has no C) and the two-link arm, both ways."""
     from mfsmc.plants.builtin import two_link_arm
     from mfsmc.scenarios import THESIS_CASES, thesis_case
 
@@ -275,6 +271,17 @@ def float32_study(quick: bool = False) -> StudyResult:
     arm_horizon = 0.5 if quick else 10.0
     cases.append({"case": "two-link-arm", "exported": True, "ts": 1e-3, "horizon": arm_horizon,
                   **_pair(arm, arm_law, [Sine(0.5), Sine(0.5, offset=math.pi / 2)], arm_horizon, 1e-3)})  # fmt: skip
+    return cases
+
+
+def float32_study(quick: bool = False) -> StudyResult:
+    """The law in float32 (its exported C, as on a Cortex-M4F) against float64: the thesis's model-free cases and the
+    two-link arm, then where float32 breaks as Ts shrinks and |x| grows against the error it must resolve."""
+    import warnings
+
+    from mfsmc.deploy.twin import float32_twin
+
+    cases = _float32_cases(quick)
     periods = [1e-3, 1e-4] if quick else [1e-3, 1e-4, 1e-5, 1e-6]
     offsets = [0.0, 100.0] if quick else [0.0, 1.0, 10.0, 100.0, 1000.0]
     grid = []
@@ -300,13 +307,14 @@ def float32_study(quick: bool = False) -> StudyResult:
     fixed = []
     for switching in ("sign", "boundary_layer"):
         for offset in [100.0] if quick else [10.0, 100.0, 1000.0]:  # the errors handed in, not x and x_d
-            horizon, ts = (0.5, 1e-4) if quick else (2.0, 1e-4)
-            pair = _pair(mck_linear(k=0.0), _law(switching), Sine(offset=offset), horizon, ts, settle=horizon / 2)
+            row = next(r for r in grid if (r["switching"], r["ts"], r["offset"]) == (switching, 1e-4, offset))
+            horizon, ts = row["horizon"], row["ts"]  # beside the grid's own runs of x and x_d
             errors = simulate(mck_linear(k=0.0), float32_twin(_law(switching), ts, errors=True), Sine(offset=offset), horizon,
                               ts, settle=horizon / 2, compiled=False)  # fmt: skip
             e = float(errors.metrics["max_abs_error"][0])
-            fixed.append({"switching": switching, "ts": ts, "offset": offset, **pair, "float32_errors": {"max_abs_error": e},
-                          "errors_ratio": e / pair["float64"]["max_abs_error"]})  # fmt: skip
+            fixed.append({"switching": switching, "ts": ts, "offset": offset,
+                          **{k: row[k] for k in ("float64", "float32", "error_ratio")},
+                          "float32_errors": {"max_abs_error": e}, "errors_ratio": e / row["float64"]["max_abs_error"]})  # fmt: skip
     grid = [{"lam": 20.0, **row} for row in grid]
     broken = [row for row in grid if row["error_ratio"] and row["error_ratio"] > BREAKS]
     ratios = [c["error_ratio"] for c in cases if c.get("error_ratio")]
