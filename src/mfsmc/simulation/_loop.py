@@ -47,7 +47,7 @@ import numba
 from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, PA_TAU
 from mfsmc.controllers.law import surface
-from mfsmc.simulation._rk4 import copy_into, lag_decay, rk4_interval, within
+from mfsmc.simulation._rk4 import copy_into, in_bound, lag_decay, rk4_interval
 
 # Bound in each copy before its first call.
 drift = None  # drift(t, x, p) -> f
@@ -71,12 +71,6 @@ def read(sensing, k, true_meas, u_out, noise_row, meas, ts):
     ps, ss, pe, se = sensing
     u_fb = sense(ps, ss, k, true_meas, u_out, noise_row, meas)
     return estimate(pe, se, k, meas, u_fb, ts)
-
-
-@numba.njit(inline="always", error_model="numpy")
-def in_bound(bound, x, n, hd, u0, u_cmd):
-    """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN)."""
-    return abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound and within(bound, x, n)
 
 
 @numba.njit(inline="always", error_model="numpy")
