@@ -9,8 +9,10 @@ FOLDERS = ("simulation", "controllers", "plants")
 MAX_LINES, MAX_PARAMETERS = 60, 7
 # Public entry points keep their keyword options, the vocabulary users write (simulate(..., sensor=…));
 # the laws' constructors take the thesis's gains by name; the loops' law-step protocol
-# step(p, memory, meas, ref, t, dt, n, variant) is what a registered law implements.
+# step(p, memory, meas, ref, t, dt, n, variant) is what a registered law implements. The batched loop is one
+# function: split into helpers it compiled 1.2x slower on every sweep's new drift, law or variant (its docstring).
 EXEMPT = {
+    ("simulation/_batch.py", "batch_loop"),
     ("simulation/simulate.py", "simulate"),
     ("simulation/batch.py", "simulate_batch"),
     ("simulation/kernels/templates.py", "batch_step"),

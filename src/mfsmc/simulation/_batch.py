@@ -10,8 +10,7 @@ cells, not with cells × steps.
 Layout, for speed. Cells run in blocks of ``BLOCK``; the loop releases the
 GIL, and the caller runs spans of cells on threads. Within a block every
 per-cell quantity (state, the law's parameters and the memory it carries,
-metrics) is stored structure-of-arrays in one stack array, the block W: item i
-of cell j of a quantity at its offset (``AT_*``, :func:`block_layout`) plus
+metrics) is stored structure-of-arrays on the stack, item i of cell j at
 ``i·BLOCK + j``, and the loop over the cells of a block is the innermost
 loop: per sample, one pass samples, runs the law, streams the metrics and
 takes the first RK4 step for every cell; further RK4 steps of the interval
@@ -48,7 +47,7 @@ import numba
 from mfsmc._internals import stack_empty
 from mfsmc.actuators.steps import PA_FEEDBACK_APPLIED, SA_LAST, SA_RING, actuate_with_delay
 from mfsmc.controllers.law import surface
-from mfsmc.simulation._rk4 import copy_into, rk4_step
+from mfsmc.simulation._rk4 import rk4_step
 
 # Bound in each copy before its first call (the values here are placeholders).
 drift = None  # drift(t, x, p) -> f
@@ -69,34 +68,13 @@ BLOCK = 64  # cells per block
 PC = 11  # parameters of the law per cell
 PP = 1  # parameters of the plant per cell (at least 1)
 NCOL = 14  # output columns, metric_columns(ORDER)
-# Where each of the block's arrays starts in the block W: item i of cell j of array A at AT_A + i·BLOCK + j
-# (block_layout). X: the state; PB, PPB: the law's and the plant's parameters; M: the metrics; BB: the input
-# gain; BAND, ETA: a sign law's band and η; CM: the carried memory of each law; UO: the input acting at the
-# sample; the actuator's PAB (parameters), SAL (its last command after the limits), TARGET (the command c the
-# input relaxes to), U0P (the input applied at the last sample), ULAW (the law's own last output: its u_{k-1}
-# when commands are fed back), EH and EF (the lag's decay over h/2 and h).
-AT_X = AT_PB = AT_PPB = AT_M = AT_BB = AT_BAND = AT_ETA = AT_CM = AT_UO = 0
-AT_PAB = AT_SAL = AT_TARGET = AT_U0P = AT_ULAW = AT_EH = AT_EF = 0
-BLOCK_W = 1  # the block's size
-
-
-def block_layout(order: int, pc: int, pp: int, ncarry: int, block: int) -> dict[str, int]:
-    """The offsets ``AT_*`` of the block's arrays in W, one after the other, and its size ``BLOCK_W``.
-
-    Examples
-    --------
-    >>> at = block_layout(2, 11, 1, 1, 64)
-    >>> at["AT_X"], at["AT_PB"], at["AT_M"], at["BLOCK_W"] // 64
-    (0, 128, 896, 50)
-    """
-    items = {"AT_X": order, "AT_PB": pc, "AT_PPB": pp, "AT_M": metric_columns(order), "AT_BB": 1, "AT_BAND": 1,
-             "AT_ETA": 1, "AT_CM": ncarry, "AT_UO": 1, "AT_PAB": PA_SIZE, "AT_SAL": 1, "AT_TARGET": 1,
-             "AT_U0P": 1, "AT_ULAW": 1, "AT_EH": 1, "AT_EF": 1}  # fmt: skip
-    layout, at = {}, 0
-    for name, count in items.items():
-        layout[name] = at
-        at += count * block
-    return {**layout, "BLOCK_W": at}
+# Sizes of the block arrays, products of the above.
+BLOCK_X = 64  # BLOCK · ORDER
+BLOCK_P = 704  # BLOCK · PC
+BLOCK_PP = 64  # BLOCK · PP
+BLOCK_M = 896  # BLOCK · NCOL
+BLOCK_A = 384  # BLOCK · PA_SIZE
+BLOCK_C = 64  # BLOCK · NCARRY
 
 
 @numba.njit(inline="always")
@@ -112,7 +90,7 @@ def _smaller(a, b):
 
 
 @numba.njit(inline="always")
-def _settle(W, lanes):
+def _settle(M, lanes):
     """At settling, for each order: max |x̃| before it from the running extrema so far, which restart.
 
     max |x̃| over the samples before settling is max(max x̃, −min x̃) over them, exactly; the
@@ -120,10 +98,10 @@ def _settle(W, lanes):
     """
     for j in range(lanes):
         for i in range(ORDER + 1):
-            col = AT_M + (1 + 5 * i) * BLOCK + j
-            W[col] = _larger(W[col], _larger(W[col + 4 * BLOCK], -W[col + 3 * BLOCK]))
-            W[col + 3 * BLOCK] = math.inf
-            W[col + 4 * BLOCK] = -math.inf
+            col = (1 + 5 * i) * BLOCK + j
+            M[col] = _larger(M[col], _larger(M[col + 4 * BLOCK], -M[col + 3 * BLOCK]))
+            M[col + 3 * BLOCK] = math.inf
+            M[col + 4 * BLOCK] = -math.inf
 
 
 def metric_columns(order: int) -> int:
@@ -145,211 +123,188 @@ def batch_loop(cells, shared, grid, metrics, OUT):
     ``metrics`` = (k_settle, band, eta): the settling sample, and a sign law's
     quasi-sliding band 2·K·Ts and η per cell.
 
-    Each block runs here, sample by sample, its cells the innermost loop, and
-    stops when all have diverged. The shape is for the compile's sake: Numba
-    inlines a helper by copying its body, with all that was inlined into it,
-    into the caller (a cost that grows faster than the body), so the sample's
-    steps are helpers called from this loop, one level deep, not from a helper
-    of their own; :func:`_control` and :func:`_substep` take the drift and the
-    law's step as arguments, not as the copy's globals, so those bodies are
-    copied once, into this loop; and the block is one array, not a tuple of
-    sixteen (measured: the first compile 9.5 s → 5.6–5.9 s).
+    One function, its steps marked 1–4, not helpers: Numba inlines a helper by
+    copying its IR, with all that was inlined into it, into the caller, at a
+    cost that grows faster than the body, and this loop is compiled for every
+    drift, law and variant of a sweep. Split into helpers of at most 60 lines
+    (over a tuple of the block's arrays, or over one array with offsets, one
+    level deep or nested), its first call took 6.0–6.7 s (9.5 s nested) against
+    5.0–5.5 s as one function, with the same run time.
     """
-    count = cells[4].shape[0]
+    P_plant, B, P_ctrl, MEM0, X0, P_act, decay = cells
     ref, dist = shared
     ts, substeps, bound = grid
+    k_settle, band, eta = metrics
+    count = X0.shape[0]
     samples = ref.shape[0]
+    blocks = (count + BLOCK - 1) // BLOCK
     has_dist = dist.shape[0] > 0
-    h = ts / substeps
-    for blk in range((count + BLOCK - 1) // BLOCK):
+    for blk in range(blocks):
         c0 = blk * BLOCK
-        lanes = min(BLOCK, count - c0)  # the cells of this block
-        W = stack_empty(BLOCK_W, 0)
+        # The block, structure-of-arrays: item i of cell j at i·BLOCK + j.
+        X = stack_empty(BLOCK_X, 0)
+        PB = stack_empty(BLOCK_P, 0)
+        PPB = stack_empty(BLOCK_PP, 0)
+        M = stack_empty(BLOCK_M, 0)
+        BB = stack_empty(BLOCK, 0)
+        BAND = stack_empty(BLOCK, 0)
+        ETA = stack_empty(BLOCK, 0)
+        CM = stack_empty(BLOCK_C, 0)  # the carried memory of each law
+        UO = stack_empty(BLOCK, 0)  # the input acting at the sample
+        PAB = stack_empty(BLOCK_A, 0)  # the actuator: its parameters,
+        SAL = stack_empty(BLOCK, 0)  # its last command after the limits,
+        TARGET = stack_empty(BLOCK, 0)  # the command c the input relaxes to,
+        U0P = stack_empty(BLOCK, 0)  # the input applied at the last sample,
+        ULAW = stack_empty(BLOCK, 0)  # the law's own last output (its u_{k-1} when commands are fed back),
+        EH = stack_empty(BLOCK, 0)  # and the lag's decay over h/2
+        EF = stack_empty(BLOCK, 0)  # and over h
+        # One cell's values, gathered for the law, the drift and the RK4 step.
+        xs = stack_empty(ORDER, 0)
+        p = stack_empty(PC, 0)
+        pp = stack_empty(PP, 0)
+        st = stack_empty(MEMORY, 0)
+        pa = stack_empty(PA_SIZE, 0)
+        sa = stack_empty(SA_RING, 1)  # the actuator's memory, without a delay line
+        meas = stack_empty(ORDER, 1)
+        ref_k = stack_empty(ORDER, 1)
         stages = (stack_empty(ORDER, 0), stack_empty(ORDER, 0), stack_empty(ORDER, 0), stack_empty(ORDER, 0),
-                  stack_empty(ORDER, 0))  # fmt: skip
-        one = (stack_empty(ORDER, 0), stack_empty(PC, 0), stack_empty(PP, 0), stack_empty(MEMORY, 0),
-               stack_empty(PA_SIZE, 0), stack_empty(SA_RING, 1), stack_empty(ORDER, 1), stack_empty(ORDER, 1), stages)
-        _load(W, one, cells, metrics, (c0, lanes), OUT)
-        xs, pp, meas, ref_k = one[0], one[2], one[6], one[7]
+                  stack_empty(ORDER, 0))  # xt, k1 … k4  # fmt: skip
+        lanes = min(BLOCK, count - c0)  # the cells of this block
+        for j in range(lanes):
+            c = c0 + j
+            for i in range(ORDER):
+                X[i * BLOCK + j] = X0[c, i]
+            for i in range(PC):
+                PB[i * BLOCK + j] = P_ctrl[c, i]
+            for i in range(PP):
+                PPB[i * BLOCK + j] = P_plant[c, i]
+            for i in range(NCOL):
+                M[i * BLOCK + j] = OUT[c, i]
+            BB[j] = B[c]
+            BAND[j] = band[c]
+            ETA[j] = eta[c]
+            for i in range(MEMORY):
+                st[i] = MEM0[c, i]
+            store_carried(st, CM, j)
+            UO[j] = 0.0  # u_{-1} = 0
+            if ACTUATED:
+                for i in range(PA_SIZE):
+                    PAB[i * BLOCK + j] = P_act[c, i]
+                SAL[j] = 0.0
+                U0P[j] = 0.0
+                ULAW[j] = 0.0
+                EH[j] = decay[c, 0]
+                EF[j] = decay[c, 1]
+        for i in range(MEMORY):
+            st[i] = 0.0
+        for i in range(SA_RING + 1):
+            sa[i] = 0.0
+        h = ts / substeps
         after = False
         for k in range(samples):
-            copy_into(ref[k], ref_k, ORDER + 1)
-            after = k >= metrics[0]
-            if k == metrics[0]:
-                _settle(W, lanes)
-            j0 = 2 * substeps * k  # the disturbance at t_k, t_k + h/2, t_k + h (none past the last sample)
-            forcing = (dist[j0] if has_dist else 0.0, dist[j0 + 1] if has_dist and k < samples - 1 else 0.0,
-                       dist[j0 + 2] if has_dist and k < samples - 1 else 0.0)  # fmt: skip
+            t = k * ts
+            for i in range(ORDER + 1):
+                ref_k[i] = ref[k, i]
+            after = k >= k_settle
+            if k == k_settle:
+                _settle(M, lanes)
             alive = 0
-            for j in range(lanes):  # cell j at sample k: the sample and law, the actuator, the metrics, an RK4 step
-                f0, u_cmd = _control(drift, law_step, W, one, j, (k * ts, ts), forcing[0])
-                u, c, eh, ef, u_last = _actuate(W, one, j, k, u_cmd, W[AT_UO + j], ts)
-                hd = f0 + (W[AT_BB + j] * u + forcing[0])  # x^(n) at t_k⁺
+            j0 = 2 * substeps * k  # the disturbance at t_k, t_k + h/2, t_k + h (none past the last sample)
+            d0 = dist[j0] if has_dist else 0.0
+            dh = dist[j0 + 1] if has_dist and k < samples - 1 else 0.0
+            de = dist[j0 + 2] if has_dist and k < samples - 1 else 0.0
+            for j in range(lanes):
+                for i in range(ORDER):
+                    xs[i] = X[i * BLOCK + j]
+                for i in range(PC):
+                    p[i] = PB[i * BLOCK + j]
+                for i in range(PP):
+                    pp[i] = PPB[i * BLOCK + j]
+                b = BB[j]
+                u_prev = UO[j]
+                # 1. the sample, and the law (as in _loop.py)
+                f0 = drift(t, xs, pp)
+                for i in range(ORDER):
+                    meas[i] = xs[i]
+                meas[ORDER] = f0 + (b * u_prev + d0)
+                st[0] = u_prev  # u_{k-1}: the input that produced the measurement
+                if ACTUATED:
+                    st[0] = u_prev if PAB[PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else ULAW[j]
+                load_carried(st, CM, j)
+                u_cmd = law_step(p, st, meas, ref_k, t, ts, ORDER, VARIANT)
+                store_carried(st, CM, j)
+                # 2. the actuator (as in _loop.py): the input starts at u and relaxes to c
+                u, c, eh, ef, u_last = u_cmd, u_cmd, 0.0, 0.0, u_prev
+                if ACTUATED:
+                    ULAW[j] = st[0]
+                    for i in range(PA_SIZE):
+                        pa[i] = PAB[i * BLOCK + j]
+                    sa[SA_LAST] = SAL[j]
+                    u, c = actuate_with_delay(pa, sa, k, u_cmd, u_prev, ts, 0)
+                    SAL[j] = sa[SA_LAST]
+                    TARGET[j] = c
+                    eh, ef, u_last = EH[j], EF[j], U0P[j]
+                    U0P[j] = u
+                hd = f0 + (b * u + d0)  # x^(n) at t_k⁺
                 ok = (abs(hd) <= bound) & (abs(u) <= bound) & (abs(u_cmd) <= bound)
                 for i in range(ORDER):
                     ok = ok & (abs(xs[i]) <= bound)
-                live = (W[AT_M + j] == k) & ok  # recorded: every sample so far was, and this one is in bound
-                W[AT_M + j] += 1.0 if live else 0.0
-                meas[ORDER] = hd
-                _stream(W, one, j, (live, after, k > 0), (u, u_last))
-                # the first RK4 step of the interval (after the last sample too: never read)
-                W[AT_UO + j] = rk4_step(drift, (pp, ORDER, W[AT_BB + j]), xs, (k * ts, h), (u, c, eh, ef),
-                                        (f0, forcing[0], forcing[1], forcing[2]), stages)  # fmt: skip
-                for i in range(ORDER):
-                    W[AT_X + i * BLOCK + j] = xs[i]
+                live = (M[j] == k) & ok  # recorded: every sample so far was, and this one is in bound
                 alive += live
+                M[j] += 1.0 if live else 0.0
+                # 3. the metrics (columns: see the module docstring)
+                meas[ORDER] = hd
+                rec = live & after
+                # Running extrema by _larger/_smaller (a compare and a masked store each), not
+                # np.fmax/np.fmin, whose NaN handling adds compares and blends (the loop took 20-25 %
+                # longer with them on an AVX-512 machine). The extrema run over every sample recorded;
+                # at settling, _settle takes max |x̃| before it from them and restarts them (four
+                # columns streamed a sample for each derivative, not five).
+                for i in range(ORDER + 1):
+                    e = meas[i] - ref_k[i]
+                    a = abs(e)
+                    col = (1 + 5 * i) * BLOCK + j
+                    M[col + BLOCK] += e * e if rec else 0.0
+                    M[col + 2 * BLOCK] += a if rec else 0.0
+                    M[col + 3 * BLOCK] = _smaller(M[col + 3 * BLOCK], e if live else math.inf)
+                    M[col + 4 * BLOCK] = _larger(M[col + 4 * BLOCK], e if live else -math.inf)
+                col = (NCOL - 3) * BLOCK + j
+                M[col] = _larger(M[col], abs(u) if live else 0.0)
+                M[col + BLOCK] += abs(u - u_last) if live & (k > 0) else 0.0
+                if SLIDING:
+                    s, sd = surface(p, SURFACE_AT, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
+                    if SIGN_BAND:
+                        held = (abs(s) <= BAND[j]) | (s * sd <= -ETA[j] * abs(s))
+                    else:
+                        held = abs(s) <= st[PHI_SLOT]  # |s| ≤ φ
+                    M[col + 2 * BLOCK] += 1.0 if live & held else 0.0
+                # 4. the first RK4 step of the interval (after the last sample too: never read)
+                UO[j] = rk4_step(drift, (pp, ORDER, b), xs, (t, h), (u, c, eh, ef), (f0, d0, dh, de), stages)
+                for i in range(ORDER):
+                    X[i * BLOCK + j] = xs[i]
             if alive == 0 or k == samples - 1:
                 break
             for m in range(1, substeps):  # the other RK4 steps of the interval
+                tm = t + m * h
                 jm = j0 + 2 * m
-                forcing = (dist[jm] if has_dist else 0.0, dist[jm + 1] if has_dist else 0.0,
-                           dist[jm + 2] if has_dist else 0.0)  # fmt: skip
+                da = dist[jm] if has_dist else 0.0
+                dh = dist[jm + 1] if has_dist else 0.0
+                de = dist[jm + 2] if has_dist else 0.0
                 for j in range(lanes):
-                    _substep(drift, W, one, j, k * ts + m * h, h, forcing)
+                    for i in range(ORDER):
+                        xs[i] = X[i * BLOCK + j]
+                    for i in range(PP):
+                        pp[i] = PPB[i * BLOCK + j]
+                    u = UO[j]
+                    c, eh, ef = u, 0.0, 0.0
+                    if ACTUATED:
+                        c, eh, ef = TARGET[j], EH[j], EF[j]
+                    fa = drift(tm, xs, pp)
+                    UO[j] = rk4_step(drift, (pp, ORDER, BB[j]), xs, (tm, h), (u, c, eh, ef), (fa, da, dh, de), stages)
+                    for i in range(ORDER):
+                        X[i * BLOCK + j] = xs[i]
         if not after:  # the block stopped before settling
-            _settle(W, lanes)
+            _settle(M, lanes)
         for j in range(lanes):
             for i in range(NCOL):
-                OUT[c0 + j, i] = W[AT_M + i * BLOCK + j]
-
-
-# One cell's values, gathered for the law, the drift and the RK4 step (``one``): xs, p, pp, st (the law's memory),
-# pa, sa (the actuator's memory, without a delay line), meas, ref_k and the RK4 stages.
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _load(W, one, cells, metrics, span, OUT):
-    """Cells c0 … c0 + lanes − 1 (``span``) into the block W: their values, metrics so far and memories.
-
-    Called once a block, not inlined: compiled apart, it costs the loop nothing, and copying it into
-    the loop would cost the compile.
-    """
-    P_plant, B, P_ctrl, MEM0, X0, P_act, decay = cells
-    _, band, eta = metrics
-    st, sa = one[3], one[5]
-    c0, lanes = span
-    for j in range(lanes):
-        c = c0 + j
-        for i in range(ORDER):
-            W[AT_X + i * BLOCK + j] = X0[c, i]
-        for i in range(PC):
-            W[AT_PB + i * BLOCK + j] = P_ctrl[c, i]
-        for i in range(PP):
-            W[AT_PPB + i * BLOCK + j] = P_plant[c, i]
-        for i in range(NCOL):
-            W[AT_M + i * BLOCK + j] = OUT[c, i]
-        W[AT_BB + j], W[AT_BAND + j], W[AT_ETA + j] = B[c], band[c], eta[c]
-        copy_into(MEM0[c], st, MEMORY)
-        store_carried(st, W, j)
-        W[AT_UO + j] = 0.0  # u_{-1} = 0
-        if ACTUATED:
-            for i in range(PA_SIZE):
-                W[AT_PAB + i * BLOCK + j] = P_act[c, i]
-            W[AT_SAL + j], W[AT_U0P + j], W[AT_ULAW + j] = 0.0, 0.0, 0.0
-            W[AT_EH + j], W[AT_EF + j] = decay[c, 0], decay[c, 1]
-    for i in range(MEMORY):
-        st[i] = 0.0
-    for i in range(SA_RING + 1):
-        sa[i] = 0.0
-
-
-@numba.njit(inline="always", error_model="numpy")
-def _control(drift, law_step, W, one, j, at, d0):
-    """Cell j's values gathered, its sample at t (``at`` = (t, ts)) and the law's command: returns (f0, u_cmd).
-
-    As in ``_loop.py``: the law reads x^(n) under the input acting, and takes as u_{k-1} the input
-    that produced the measurement (with an actuator feeding back commands: its own last output).
-    """
-    xs, p, pp, st, meas, ref_k = one[0], one[1], one[2], one[3], one[6], one[7]
-    t, ts = at
-    for i in range(ORDER):
-        xs[i] = W[AT_X + i * BLOCK + j]
-    for i in range(PC):
-        p[i] = W[AT_PB + i * BLOCK + j]
-    for i in range(PP):
-        pp[i] = W[AT_PPB + i * BLOCK + j]
-    u_prev = W[AT_UO + j]
-    f0 = drift(t, xs, pp)
-    copy_into(xs, meas, ORDER)
-    meas[ORDER] = f0 + (W[AT_BB + j] * u_prev + d0)
-    st[0] = u_prev  # u_{k-1}: the input that produced the measurement
-    if ACTUATED:
-        st[0] = u_prev if W[AT_PAB + PA_FEEDBACK_APPLIED * BLOCK + j] > 0.0 else W[AT_ULAW + j]
-    load_carried(st, W, j)
-    u_cmd = law_step(p, st, meas, ref_k, t, ts, ORDER, VARIANT)
-    store_carried(st, W, j)
-    return f0, u_cmd
-
-
-@numba.njit(inline="always", error_model="numpy")
-def _actuate(W, one, j, k, u_cmd, u_prev, ts):
-    """Cell j's actuator on the command: (u, c, e_half, e_full, the input applied at the last sample).
-
-    Without ``ACTUATED`` the command is applied as it is, held.
-    """
-    if not ACTUATED:
-        return u_cmd, u_cmd, 0.0, 0.0, u_prev
-    pa, sa = one[4], one[5]
-    W[AT_ULAW + j] = one[3][0]
-    for i in range(PA_SIZE):
-        pa[i] = W[AT_PAB + i * BLOCK + j]
-    sa[SA_LAST] = W[AT_SAL + j]
-    u, c = actuate_with_delay(pa, sa, k, u_cmd, u_prev, ts, 0)
-    W[AT_SAL + j] = sa[SA_LAST]
-    W[AT_TARGET + j] = c
-    u_last = W[AT_U0P + j]
-    W[AT_U0P + j] = u
-    return u, c, W[AT_EH + j], W[AT_EF + j], u_last
-
-
-@numba.njit(inline="always", error_model="numpy")
-def _stream(W, one, j, flags, inputs):
-    """Cell j's sample into its metrics (columns: see the module docstring); ``flags`` = (live, after, k > 0).
-
-    Running extrema by _larger/_smaller (a compare and a masked store each), not np.fmax/np.fmin,
-    whose NaN handling adds compares and blends (the loop took 20-25 % longer with them on an
-    AVX-512 machine). The extrema run over every sample recorded; at settling, _settle takes
-    max |x̃| before it from them and restarts them (four columns streamed a sample for each
-    derivative, not five).
-    """
-    p, st, meas, ref_k = one[1], one[3], one[6], one[7]
-    live, after, later = flags
-    u, u_last = inputs
-    rec = live & after
-    for i in range(ORDER + 1):
-        e = meas[i] - ref_k[i]
-        a = abs(e)
-        col = AT_M + (1 + 5 * i) * BLOCK + j
-        W[col + BLOCK] += e * e if rec else 0.0
-        W[col + 2 * BLOCK] += a if rec else 0.0
-        W[col + 3 * BLOCK] = _smaller(W[col + 3 * BLOCK], e if live else math.inf)
-        W[col + 4 * BLOCK] = _larger(W[col + 4 * BLOCK], e if live else -math.inf)
-    col = AT_M + (NCOL - 3) * BLOCK + j
-    W[col] = _larger(W[col], abs(u) if live else 0.0)
-    W[col + BLOCK] += abs(u - u_last) if live & later else 0.0
-    if SLIDING:
-        s, sd = surface(p, SURFACE_AT, meas, ref_k, ORDER)  # the true s, and ṡ during the interval (eq. 41)
-        if SIGN_BAND:
-            held = (abs(s) <= W[AT_BAND + j]) | (s * sd <= -W[AT_ETA + j] * abs(s))
-        else:
-            held = abs(s) <= st[PHI_SLOT]  # |s| ≤ φ
-        W[col + 2 * BLOCK] += 1.0 if live & held else 0.0
-
-
-@numba.njit(inline="always", error_model="numpy")
-def _substep(drift, W, one, j, tm, h, forcing):
-    """A further RK4 step of cell j's interval, from tm (``forcing``: the disturbance at tm, tm + h/2, tm + h)."""
-    xs, pp, stages = one[0], one[2], one[8]
-    for i in range(ORDER):
-        xs[i] = W[AT_X + i * BLOCK + j]
-    for i in range(PP):
-        pp[i] = W[AT_PPB + i * BLOCK + j]
-    u = W[AT_UO + j]
-    c, eh, ef = u, 0.0, 0.0
-    if ACTUATED:
-        c, eh, ef = W[AT_TARGET + j], W[AT_EH + j], W[AT_EF + j]
-    fa = drift(tm, xs, pp)
-    W[AT_UO + j] = rk4_step(drift, (pp, ORDER, W[AT_BB + j]), xs, (tm, h), (u, c, eh, ef),
-                            (fa, forcing[0], forcing[1], forcing[2]), stages)  # fmt: skip
-    for i in range(ORDER):
-        W[AT_X + i * BLOCK + j] = xs[i]
+                OUT[c0 + j, i] = M[i * BLOCK + j]

@@ -68,12 +68,10 @@ def term_recorder(slots: tuple[int, ...]) -> Callable[..., None]:
 
 
 @functools.cache
-def carried_movers(
-    slots: tuple[int, ...], block: int, start: int = 0
-) -> tuple[Callable[..., None], Callable[..., None]]:
-    """Compiled ``load(memory, W, j)`` and ``store(memory, W, j)`` of the memory slots a step reads.
+def carried_movers(slots: tuple[int, ...], block: int) -> tuple[Callable[..., None], Callable[..., None]]:
+    """Compiled ``load(memory, CM, j)`` and ``store(memory, CM, j)`` of the memory slots a step reads.
 
-    ``W[start + i·block + j]`` holds slot ``slots[i]`` of cell j (structure of arrays).
+    ``CM[i·block + j]`` holds slot ``slots[i]`` of cell j (structure of arrays).
     Chains of closures with the slots as constants, as :func:`term_recorder`:
     the memory stays in registers.
     """
@@ -84,8 +82,7 @@ def carried_movers(
 
     load, save = move_none, move_none
     for i, slot in enumerate(slots):
-        at = start + i * block
-        load, save = _move_one_more(load, at, slot, True), _move_one_more(save, at, slot, False)
+        load, save = _move_one_more(load, i * block, slot, True), _move_one_more(save, i * block, slot, False)
     return load, save
 
 
@@ -236,10 +233,12 @@ def batch_kernel(plant: Plant, controller: SampledLaw, actuated: bool = False) -
                  "NCOL": ncol, "MEMORY": kind.memory.size, "NCARRY": max(1, len(carried)),
                  "SLIDING": kind.sliding, "SURFACE_AT": kind.surface_at or 0, "SIGN_BAND": sign_band,
                  "PHI_SLOT": kind.memory.index("phi") if kind.sliding else 0,
-                 **module.block_layout(plant.order, pc, pp, max(1, len(carried)), BLOCK)}  # fmt: skip
+                 "BLOCK_X": BLOCK * plant.order, "BLOCK_P": BLOCK * pc, "BLOCK_PP": BLOCK * pp,
+                 "BLOCK_M": BLOCK * ncol, "BLOCK_A": BLOCK * module.PA_SIZE,
+                 "BLOCK_C": BLOCK * max(1, len(carried))}  # fmt: skip
         for name, value in sizes.items():
             setattr(module, name, value)
-        module.load_carried, module.store_carried = carried_movers(carried, BLOCK, sizes["AT_CM"])
+        module.load_carried, module.store_carried = carried_movers(carried, BLOCK)
         module.law_step = batched_step(controller)
         module.drift = _drift3(plant)
     return module.batch_loop  # type: ignore[no-any-return]
