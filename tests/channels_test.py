@@ -475,17 +475,16 @@ PER_CHANNEL = [
 def test_per_channel_laws_on_a_decoupled_plant_equal_their_single_runs(make) -> None:  # type: ignore[no-untyped-def]
     plant = mfsmc.Plant(order=(2, 1), drift=mck_and_first, gain=[0.5, 1.0])
     refs = [mfsmc.Sine(), mfsmc.Sine(amplitude=0.5, omega=3.0)]
-    cases = [(make(), [mfsmc.mck_linear(), mfsmc.first_order_linear()])]
-    for laws, singles in cases:
-        ctrl = mfsmc.PerChannel(laws)
-        both = mfsmc.simulate(plant, ctrl, refs, 1.0, TS)
-        slow = mfsmc.simulate(plant, ctrl, refs, 0.01, TS, compiled=False)
-        np.testing.assert_array_equal(slow.u, both.u[: len(slow.u)])
-        for channel, law, single_plant, ref in zip(both.channels, laws, singles, refs, strict=True):
-            single = mfsmc.simulate(single_plant, law, ref, 1.0, TS)
-            np.testing.assert_allclose(channel.x, single.x, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(channel.u, single.u, rtol=0, atol=1e-12)
-            assert list(channel.terms) == list(single.terms) and "sliding_condition" not in channel.metrics
+    laws, singles = make(), [mfsmc.mck_linear(), mfsmc.first_order_linear()]
+    ctrl = mfsmc.PerChannel(laws)
+    both = mfsmc.simulate(plant, ctrl, refs, 1.0, TS)
+    slow = mfsmc.simulate(plant, ctrl, refs, 0.01, TS, compiled=False)
+    np.testing.assert_array_equal(slow.u, both.u[: len(slow.u)])
+    for channel, law, single_plant, ref in zip(both.channels, laws, singles, refs, strict=True):
+        single = mfsmc.simulate(single_plant, law, ref, 1.0, TS)
+        np.testing.assert_allclose(channel.x, single.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(channel.u, single.u, rtol=0, atol=1e-12)
+        assert list(channel.terms) == list(single.terms) and "sliding_condition" not in channel.metrics
 
 
 def test_a_scenario_runs_a_pid_on_each_joint_with_gains_per_channel() -> None:

@@ -292,11 +292,12 @@ def float32_study(quick: bool = False) -> StudyResult:
                 for offset in offsets:  # a spring-less plant: x_d = offset + sin(πt/2) asks nothing more of u
                     horizon = min(0.5, 5e3 * ts) if quick else min(2.0, 2e5 * ts)
                     pair = _pair(mck_linear(k=0.0), _law(switching), Sine(offset=offset), horizon, ts, settle=horizon / 2)
-                    grid.append({"switching": switching, "ts": ts, "offset": offset, "horizon": horizon, **pair})
+                    grid.append({"lam": 20.0, "switching": switching, "ts": ts, "offset": offset, "horizon": horizon,
+                                 **pair})  # fmt: skip
     for switching in ("sign", "boundary_layer"):
-        for lam in [] if quick else [5.0, 20.0, 80.0]:  # λ at the grid's breaking edge: Ts = 1e-5, |x| ≈ 10
+        for lam in [] if quick else [5.0, 80.0]:  # λ at the grid's breaking edge, Ts = 1e-5, |x| ≈ 10 (λ = 20: the grid's)
             pair = _pair(mck_linear(k=0.0), _law(switching).replace(lam=lam), Sine(offset=10.0), 2.0, 1e-5, settle=1.0)
-            grid.append({"switching": switching, "ts": 1e-5, "offset": 10.0, "lam": lam, "horizon": 2.0, **pair})
+            grid.append({"lam": lam, "switching": switching, "ts": 1e-5, "offset": 10.0, "horizon": 2.0, **pair})
     loads = []
     for switching in ("sign", "boundary_layer"):
         for load in (0.0, 100.0):  # a constant push u must hold (u ≈ 2·load): u_{k-1} + Δu with Δu ≪ |u|
@@ -315,7 +316,6 @@ def float32_study(quick: bool = False) -> StudyResult:
             fixed.append({"switching": switching, "ts": ts, "offset": offset,
                           **{k: row[k] for k in ("float64", "float32", "error_ratio")},
                           "float32_errors": {"max_abs_error": e}, "errors_ratio": e / row["float64"]["max_abs_error"]})  # fmt: skip
-    grid = [{"lam": 20.0, **row} for row in grid]
     broken = [row for row in grid if row["error_ratio"] and row["error_ratio"] > BREAKS]
     ratios = [c["error_ratio"] for c in cases if c.get("error_ratio")]
     tv = [c["float32"]["u_total_variation"] / c["float64"]["u_total_variation"] for c in cases if c.get("error_ratio")]
