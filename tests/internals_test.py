@@ -8,6 +8,7 @@ from pathlib import Path
 import numba
 import numpy as np
 import pytest
+from numba.core import event
 
 from mfsmc._internals import (
     BY_ADDRESS,
@@ -16,6 +17,7 @@ from mfsmc._internals import (
     call_by_address,
     call_into_by_address,
     has_machine_code,
+    loop_helper,
     may_raise,
     stack_empty,
 )
@@ -98,6 +100,46 @@ def test_has_machine_code_in_memory() -> None:
     assert not has_machine_code(twice)  # not compiled, no cache: none
     twice(1.0)
     assert has_machine_code(twice)
+
+
+def test_a_loop_helper_compiles_once_for_every_constant_size_is_cached_and_is_its_own_twin(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(tmp_path))
+
+    def scale_into(source, target, size, factor):  # type: ignore[no-untyped-def]
+        for i in range(size):
+            target[i] = factor * source[i]
+
+    assert loop_helper(scale_into) is scale_into  # from Python, the function as written
+
+    @numba.njit
+    def sizes(x):  # type: ignore[no-untyped-def]
+        out = np.zeros(4)
+        scale_into(x, out, 2, 3.0)  # three integer constants, and a size known at run time only
+        scale_into(x[2:], out[2:], 1, -1.0)
+        scale_into(x, out, 0, 7.0)
+        scale_into(x[3:], out[3:], x.size - 3, 0.5)
+        return out
+
+    def sizes_in_python(x: np.ndarray) -> np.ndarray:
+        out = np.zeros(4)
+        scale_into(x, out, 2, 3.0)
+        scale_into(x[2:], out[2:], 1, -1.0)
+        scale_into(x, out, 0, 7.0)
+        scale_into(x[3:], out[3:], x.size - 3, 0.5)
+        return out
+
+    x = np.array([1.0, 2.0, 4.0, 8.0])
+    with event.install_recorder("numba:compile") as rec:
+        compiled = sizes(x)
+    np.testing.assert_array_equal(compiled, [3.0, 6.0, -4.0, 4.0])
+    np.testing.assert_array_equal(sizes_in_python(x), compiled)
+    helper_compiles = [str(e.data["args"]) for _, e in rec.buffer
+                       if e.is_start and e.data["dispatcher"].py_func is scale_into]  # fmt: skip
+    assert len(helper_compiles) == 1, helper_compiles  # the sizes 2, 1, 0 and x.size - 3: one int64 signature
+    assert "Literal" not in helper_compiles[0] and "int64" in helper_compiles[0]
+    assert any("scale_into" in f.name for f in tmp_path.rglob("*.nbi"))  # its machine code cached on disk
 
 
 def test_no_other_module_touches_numbas_internals() -> None:

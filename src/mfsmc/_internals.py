@@ -13,6 +13,9 @@
 - :func:`address_of`, :func:`may_raise`: a compiled overload's address and whether its code can
   return an exception (read from its LLVM listing).
 - :func:`has_machine_code`: whether a cached dispatcher has machine code, in memory or on disk.
+- :func:`loop_helper`: a small function the compiled loops call, compiled once per argument types with
+  integer constants taken as plain integers, cached on disk and linked into each caller (LLVM inlines it);
+  from Python it is the Python function itself, its own twin.
 - ``NumbaError``, ``CPUDispatcher``, :func:`typing_context`: Numba's error base, its dispatcher
   type and the CPU typing context, re-exported so that no other module imports ``numba.core``.
 
@@ -26,17 +29,21 @@ from __future__ import annotations
 
 import pickle
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numba import types as nbtypes
 from numba.core import cgutils
 from numba.core.errors import NumbaError
 from numba.core.registry import CPUDispatcher, cpu_target
-from numba.extending import intrinsic
+from numba.extending import intrinsic, register_jitable
 
 __all__ = ["BY_ADDRESS", "INTO_BY_ADDRESS", "PYTHON_TWINS", "CPUDispatcher", "NumbaError", "address_of",
-           "call_by_address", "call_into_by_address", "has_machine_code", "may_raise", "stack_empty", "typing_context"]  # fmt: skip
+           "call_by_address", "call_into_by_address", "has_machine_code", "loop_helper", "may_raise", "stack_empty",
+           "typing_context"]  # fmt: skip
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def has_machine_code(dispatcher: Any) -> bool:
@@ -48,6 +55,22 @@ def has_machine_code(dispatcher: Any) -> bool:
         return bool(dispatcher._cache._cache_file._load_index())
     except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
         return False
+
+
+def loop_helper(fn: _F) -> _F:
+    """Make ``fn`` callable from the compiled loops, compiled apart; return ``fn`` itself.
+
+    Numba compiles it once per argument types and caches the machine code on
+    disk; a caller links it and LLVM inlines it, so a call costs nothing at
+    run time, while a new loop does not retype and re-lower its body at each
+    call site (as ``inline="always"`` does). Integer constants arrive as
+    plain integers (``int64``, not one literal type per value): a size passed
+    as a loop's compile-time constant compiles the helper once, not once per
+    value. It has no Python entry of its own (none compiled): from Python,
+    ``fn`` runs as written.
+    """
+    register_jitable(cache=True, error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)(fn)
+    return fn
 
 
 def typing_context() -> Any:

@@ -3,11 +3,13 @@
 The RK4 steps call the plant's drift, so each loop copy inlines them (Numba's
 ``inline="always"``) with its own drift. The helpers that call nothing of a
 copy's (:func:`channel_rates`, :func:`copy_into`, :func:`lag_decay`,
-:func:`within`, :func:`in_bound`) are ordinary compiled functions instead,
-cached on disk: a copy calls them and LLVM inlines them into its machine code,
-so the run time is the same, but a new drift's loop does not retype and
-re-lower their bodies at every call site (measured: the single loop's compile
-2.2 s → 1.75 s, the two-link arm's 7.4 s → 6.0 s).
+:func:`within`, :func:`in_bound`) are loop helpers instead
+(:func:`mfsmc._internals.loop_helper`): compiled apart, once for every size a
+loop passes, and cached on disk; a copy links them and LLVM inlines them into
+its machine code, so the run time is the same, but a new drift's loop does not
+retype and re-lower their bodies at every call site (measured: the single
+loop's compile 2.2 s → 1.75 s, the two-link arm's 7.4 s → 6.0 s). From Python
+they are the functions as written.
 
 The plant is the chain of integrators x^(i)' = x^(i+1), x^(n)' = f(t, x) + b·u + d,
 advanced from the state at a sample. The arguments come grouped as the loops
@@ -24,6 +26,8 @@ nothing at run time):
 import math
 
 import numba
+
+from mfsmc._internals import loop_helper
 
 
 @numba.njit(inline="always", error_model="numpy")
@@ -89,7 +93,7 @@ def rk4_step(drift, model, x, step, inputs, forcing, stages):
     return ue
 
 
-@numba.njit(cache=True, error_model="numpy")
+@loop_helper
 def channel_rates(f, B, x, u, d, layout, out):  # type: ignore[no-untyped-def]
     """Ẋ of a plant of m channels: out[o+j] = x[o+j+1] (j < n_i − 1), out[o+n_i−1] = f_i + Σ_j B_ij·u_j + d_i.
 
@@ -107,21 +111,21 @@ def channel_rates(f, B, x, u, d, layout, out):  # type: ignore[no-untyped-def]
         out[o + n - 1] = acc + d[i]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@loop_helper
 def copy_into(source, target, size):
     """target[:size] = source[:size], written out so that the compiler keeps small vectors in registers."""
     for i in range(size):
         target[i] = source[i]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@loop_helper
 def lag_decay(tau, h):
     """The decay (e^{−h/2τ}, e^{−h/τ}) of an input relaxing with time constant τ over h/2 and h (0: held)."""
     e_half = math.exp(-0.5 * h / tau) if tau > 0.0 else 0.0
     return e_half, e_half * e_half
 
 
-@numba.njit(cache=True, error_model="numpy")
+@loop_helper
 def within(bound, x, size):
     """Whether |x[i]| ≤ ``bound`` for every i < size (False for a NaN)."""
     ok = True
@@ -130,7 +134,13 @@ def within(bound, x, size):
     return ok
 
 
-@numba.njit(cache=True, error_model="numpy")
+@loop_helper
 def in_bound(bound, x, n, hd, u0, u_cmd):
-    """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN)."""
-    return abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound and within(bound, x, n)
+    """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN).
+
+    Its own loop rather than :func:`within`'s: a helper fewer to compile on a single loop's first run.
+    """
+    ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
+    for i in range(n):
+        ok = ok and abs(x[i]) <= bound
+    return ok
