@@ -33,6 +33,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from mfsmc._internals import loop_helper
 from mfsmc.controllers.registry import LawKind, Layout
 
 # Switching function codes (see mfsmc.controllers.switching).
@@ -196,7 +197,7 @@ def sat(y: float) -> float:
     return y
 
 
-@numba.njit(cache=True, error_model="numpy")
+@loop_helper
 def surface(coef: np.ndarray, at: int, meas: np.ndarray, ref: np.ndarray, n: int) -> tuple[float, float]:
     """s and ṡ from the measured and desired derivatives (eq. 41).
 

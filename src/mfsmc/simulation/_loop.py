@@ -63,17 +63,6 @@ SLIDING = False  # whether the law has a sliding variable: then s and ṡ are re
 
 
 @numba.njit(inline="always", error_model="numpy")
-def read(sensing, k, true_meas, u_out, noise_row, meas, ts):
-    """The sensor and estimator steps at sample k: what the law reads into ``meas``; returns the input fed back.
-
-    ``sensing`` = (ps, ss, pe, se): the sensor's and the estimator's parameters and memories.
-    """
-    ps, ss, pe, se = sensing
-    u_fb = sense(ps, ss, k, true_meas, u_out, noise_row, meas)
-    return estimate(pe, se, k, meas, u_fb, ts)
-
-
-@numba.njit(inline="always", error_model="numpy")
 def record(records, k, t, x, hd, u0, u_cmd):
     """Row k of the records: t_k, the state with x^(n) at t_k⁺, the applied and the commanded input."""
     T, X, U, UC = records[0], records[1], records[2], records[3]
@@ -96,6 +85,7 @@ def closed_loop(plant, law, sensing, actuation, grid, piece, records):
     """
     p_plant, b = plant
     p_ctrl, variant, memory, coef = law
+    ps, ss, pe, se = sensing
     pa, sa = actuation
     ts, substeps, bound, last = grid
     k0, ref, noise, dist, x0, carry = piece
@@ -108,10 +98,9 @@ def closed_loop(plant, law, sensing, actuation, grid, piece, records):
     meas = stack_empty(ORDER, 1)
     ref_k = stack_empty(ORDER, 1)
     state = stack_empty(MEMORY, 0)  # the law's memory, copied back on return
-    # The law's parameters, copied: an array of the caller's handed to the law's inlined step is
-    # reference-counted at each sample where the law's branches defeat Numba's pruning of the
-    # counts (with a sensor: three increments and three decrements a sample, each an atomic
-    # operation behind a call); a copy on the stack has no count.
+    # The law's parameters, copied: an array of the caller's handed to the law's inlined step is reference-counted
+    # at each sample where the law's branches defeat Numba's pruning of the counts (with a sensor: three increments
+    # and three decrements a sample, each an atomic operation behind a call); a copy on the stack has no count.
     params = stack_empty(PARAMETERS, 0) if PARAMETERS > 0 else p_ctrl
     copy_into(x0, x, n)
     copy_into(memory, state, MEMORY)
@@ -129,7 +118,8 @@ def closed_loop(plant, law, sensing, actuation, grid, piece, records):
         d0 = dist[2 * substeps * k] if has_dist else 0.0
         copy_into(x, true_meas, n)
         true_meas[n] = f0 + (b * u_out + d0)  # x^(n) as a sensor reads it, under the input acting
-        u_fb = read(sensing, kg, true_meas, u_out, noise[k], meas, ts)
+        u_fb = sense(ps, ss, kg, true_meas, u_out, noise[k], meas)  # what the law reads into meas
+        u_fb = estimate(pe, se, kg, meas, u_fb, ts)
         if feedback_applied:
             state[0] = u_fb  # u_{k-1}: the input that produced the measurement
         copy_into(ref[k], ref_k, n + 1)
