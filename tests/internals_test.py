@@ -122,19 +122,11 @@ def test_a_loop_helper_compiles_once_for_every_constant_size_is_cached_and_is_it
         scale_into(x[3:], out[3:], x.size - 3, 0.5)
         return out
 
-    def sizes_in_python(x: np.ndarray) -> np.ndarray:
-        out = np.zeros(4)
-        scale_into(x, out, 2, 3.0)
-        scale_into(x[2:], out[2:], 1, -1.0)
-        scale_into(x, out, 0, 7.0)
-        scale_into(x[3:], out[3:], x.size - 3, 0.5)
-        return out
-
     x = np.array([1.0, 2.0, 4.0, 8.0])
     with event.install_recorder("numba:compile") as rec:
         compiled = sizes(x)
     np.testing.assert_array_equal(compiled, [3.0, 6.0, -4.0, 4.0])
-    np.testing.assert_array_equal(sizes_in_python(x), compiled)
+    np.testing.assert_array_equal(sizes.py_func(x), compiled)  # the same body in Python
     helper_compiles = [str(e.data["args"]) for _, e in rec.buffer
                        if e.is_start and e.data["dispatcher"].py_func is scale_into]  # fmt: skip
     assert len(helper_compiles) == 1, helper_compiles  # the sizes 2, 1, 0 and x.size - 3: one int64 signature

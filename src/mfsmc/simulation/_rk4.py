@@ -4,7 +4,7 @@ The RK4 steps call the plant's drift, so each loop copy inlines them (Numba's
 ``inline="always"``) with its own drift. The helpers that call nothing of a
 copy's (:func:`channel_rates`, :func:`copy_into`, :func:`lag_decay`,
 :func:`within`, :func:`in_bound`) are loop helpers instead
-(:func:`mfsmc._internals.loop_helper`): compiled apart, once for every size a
+(:func:`mfsmc._internals.loop_helper`): compiled apart, once whatever sizes a
 loop passes, and cached on disk; a copy links them and LLVM inlines them into
 its machine code, so the run time is the same, but a new drift's loop does not
 retype and re-lower their bodies at every call site (measured: the single
@@ -136,11 +136,5 @@ def within(bound, x, size):
 
 @loop_helper
 def in_bound(bound, x, n, hd, u0, u_cmd):
-    """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN).
-
-    Its own loop rather than :func:`within`'s: a helper fewer to compile on a single loop's first run.
-    """
-    ok = abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound
-    for i in range(n):
-        ok = ok and abs(x[i]) <= bound
-    return ok
+    """Whether |x^(i)|, |x^(n)|, |u| and |u_cmd| are all within ``bound`` (False for a NaN)."""
+    return abs(hd) <= bound and abs(u0) <= bound and abs(u_cmd) <= bound and within(bound, x, n)
